@@ -1,0 +1,48 @@
+"""What every command does around its stage: configs, provenance, saving, one-line errors."""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import typer
+
+from dlo import artifacts
+from dlo.config import load_config, to_dict
+
+ConfigOpt = typer.Option(None, "--config", help="TOML file with the stage's config (see `dlo config show`).")
+SetOpt = typer.Option([], "--set", help="Override one config key: --set key=value (dotted for tables).")
+
+
+def config_for(cls, path: Path | None, overrides: list[str], **explicit: Any):
+    """Defaults <- --config file <- --set overrides <- explicit command-line options."""
+    sets = list(overrides) + [f"{k}={_toml_literal(v)}" for k, v in explicit.items() if v is not None]
+    return load_config(cls, path, sets)
+
+
+def _toml_literal(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return '"' + v + '"'
+    return repr(v)
+
+
+def provenance(stage: str, config, inputs: dict[str, Path] | None = None, seed: int | None = None,
+               t0: float | None = None) -> artifacts.Provenance:
+    cfg = to_dict(config)
+    return artifacts.Provenance(
+        stage=stage,
+        config=cfg,
+        config_hash=artifacts.config_hash(cfg),
+        inputs={name: artifacts.content_hash(p) for name, p in (inputs or {}).items()},
+        seed=seed,
+        wall_s=None if t0 is None else round(time.perf_counter() - t0, 3),
+    )
+
+
+def say(message: str) -> None:
+    """Progress and summaries go to stderr, so stdout stays clean for pipelines."""
+    print(message, file=sys.stderr, flush=True)

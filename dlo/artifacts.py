@@ -1,0 +1,336 @@
+"""The artifact contract: typed, versioned records saved as ``<name>.json`` + ``<name>.npz``.
+
+Every artifact is a dataclass deriving from :class:`Artifact`. Its ``np.ndarray`` fields go to
+the NPZ file, everything else to the JSON file under ``data``. The JSON also carries the
+schema (``dlo.<kind>/<major>.<minor>``), the provenance, and the shape, dtype and sha256 of each
+array, so that an NPZ that does not belong to its JSON (a truncated file, a copy from another
+run) is refused on load.
+
+Loading is strict: another kind, a newer major version, a missing field, an unreadable file —
+each is an :class:`~dlo.errors.InputError` whose message names the file. Writes are atomic
+(temp file + rename, NPZ first and JSON last), so a failed stage leaves no half-written output.
+
+The content hash (:func:`content_hash`) covers what was computed and from what — data, arrays,
+stage, package version, config, inputs, seed — and leaves out when and how fast it was
+computed and at which commit, so two runs of the same command compare equal.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime as _dt
+import functools
+import hashlib
+import io
+import json
+import os
+import subprocess
+import tempfile
+import types
+import typing
+import zipfile
+from pathlib import Path
+from typing import Any, ClassVar, TypeVar
+
+import numpy as np
+
+from dlo import __version__
+from dlo.errors import InputError
+
+# Provenance fields that say when, how fast and at which commit: not part of the content hash.
+VOLATILE_PROVENANCE = ("created", "wall_s", "git_rev")
+
+
+@dataclasses.dataclass
+class Provenance:
+    stage: str
+    config: dict[str, Any] = dataclasses.field(default_factory=dict)
+    config_hash: str = ""
+    inputs: dict[str, str] = dataclasses.field(default_factory=dict)
+    seed: int | None = None
+    version: str = __version__
+    git_rev: str | None = None
+    created: str = ""
+    wall_s: float | None = None
+
+
+@dataclasses.dataclass
+class Artifact:
+    """Base of every artifact. Subclasses set KIND and VERSION and declare their fields."""
+
+    KIND: ClassVar[str] = ""
+    VERSION: ClassVar[tuple[int, int]] = (1, 0)
+
+    @classmethod
+    def schema(cls) -> str:
+        return f"dlo.{cls.KIND}/{cls.VERSION[0]}.{cls.VERSION[1]}"
+
+
+A = TypeVar("A", bound=Artifact)
+
+
+@dataclasses.dataclass
+class Saved:
+    """An artifact with the provenance it was saved with."""
+
+    artifact: Any
+    provenance: Provenance
+    json_path: Path
+
+
+def artifact_paths(path: str | os.PathLike) -> tuple[Path, Path]:
+    """``x``, ``x.json`` or ``x.npz`` -> (``x.json``, ``x.npz``)."""
+    p = Path(path)
+    if p.suffix in (".json", ".npz"):
+        p = p.with_suffix("")
+    return p.with_name(p.name + ".json"), p.with_name(p.name + ".npz")
+
+
+def _canonical(obj: Any) -> bytes:
+    return json.dumps(obj, sort_keys=True, separators=(",", ":"), allow_nan=False).encode()
+
+
+def sha256_bytes(b: bytes) -> str:
+    return hashlib.sha256(b).hexdigest()
+
+
+def _array_sha(a: np.ndarray) -> str:
+    h = hashlib.sha256()
+    h.update(f"{a.dtype.str}{a.shape}".encode())
+    h.update(np.ascontiguousarray(a).tobytes())
+    return h.hexdigest()
+
+
+def config_hash(config: dict[str, Any]) -> str:
+    return sha256_bytes(_canonical(config))[:16]
+
+
+@functools.lru_cache(maxsize=1)
+def git_revision() -> str | None:
+    try:
+        out = subprocess.run(
+            ["git", "rev-parse", "--short=12", "HEAD"],
+            cwd=Path(__file__).resolve().parent,
+            capture_output=True,
+            text=True,
+            timeout=2,
+        )
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return out.stdout.strip() or None if out.returncode == 0 else None
+
+
+def _jsonable(value: Any) -> Any:
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return {f.name: _jsonable(getattr(value, f.name)) for f in dataclasses.fields(value)}
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, float) and not np.isfinite(value):
+        raise ValueError(f"non-finite float {value} cannot be stored in JSON; use an array field")
+    return value
+
+
+def _field_is_array(tp: Any) -> bool:
+    return tp is np.ndarray or typing.get_origin(tp) is np.ndarray
+
+
+def _split_fields(cls: type) -> tuple[list[dataclasses.Field], list[dataclasses.Field]]:
+    hints = typing.get_type_hints(cls)
+    arrays, values = [], []
+    for f in dataclasses.fields(cls):
+        (arrays if _field_is_array(hints[f.name]) else values).append(f)
+    return arrays, values
+
+
+def _atomic_write(path: Path, payload: bytes) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(payload)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def write_bytes_atomic(path: str | os.PathLike, payload: bytes) -> None:
+    """Atomic write for any other output (PNG overlays, reports)."""
+    _atomic_write(Path(path), payload)
+
+
+def _document(artifact: Artifact, provenance: Provenance) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    arrays_f, values_f = _split_fields(type(artifact))
+    arrays = {f.name: np.asarray(getattr(artifact, f.name)) for f in arrays_f}
+    for name, a in arrays.items():
+        if a.dtype == object:
+            raise TypeError(f"array field {name!r} has dtype object; artifacts hold plain arrays only")
+    doc = {
+        "schema": artifact.schema(),
+        "provenance": _jsonable(provenance),
+        "data": {f.name: _jsonable(getattr(artifact, f.name)) for f in values_f},
+        "arrays": {
+            n: {"shape": list(a.shape), "dtype": a.dtype.str, "sha256": _array_sha(a)} for n, a in arrays.items()
+        },
+    }
+    return doc, arrays
+
+
+def content_hash_of_document(doc: dict[str, Any]) -> str:
+    doc = json.loads(json.dumps(doc))
+    for key in VOLATILE_PROVENANCE:
+        doc.get("provenance", {}).pop(key, None)
+    return sha256_bytes(_canonical(doc))
+
+
+def save(artifact: Artifact, path: str | os.PathLike, provenance: Provenance) -> Path:
+    """Save atomically; returns the JSON path. Fills the provenance's time, version and git rev."""
+    json_path, npz_path = artifact_paths(path)
+    provenance = dataclasses.replace(
+        provenance,
+        config_hash=provenance.config_hash or config_hash(provenance.config),
+        created=provenance.created or _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+        git_rev=provenance.git_rev or git_revision(),
+    )
+    doc, arrays = _document(artifact, provenance)
+    if arrays:
+        buf = io.BytesIO()
+        np.savez_compressed(buf, **arrays)
+        _atomic_write(npz_path, buf.getvalue())
+    _atomic_write(json_path, json.dumps(doc, indent=1, sort_keys=True).encode() + b"\n")
+    return json_path
+
+
+def read_document(path: str | os.PathLike) -> tuple[dict[str, Any], Path]:
+    json_path, _ = artifact_paths(path)
+    try:
+        raw = json_path.read_bytes()
+    except FileNotFoundError:
+        raise InputError(f"{json_path}: no such artifact") from None
+    except OSError as e:
+        raise InputError(f"{json_path}: cannot read ({e.strerror})") from None
+    try:
+        doc = json.loads(raw)
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise InputError(f"{json_path}: invalid JSON ({e})") from None
+    if not isinstance(doc, dict) or not isinstance(doc.get("schema"), str):
+        raise InputError(f"{json_path}: not a dlo artifact (no 'schema' field)")
+    return doc, json_path
+
+
+def content_hash(path: str | os.PathLike) -> str:
+    """Hash of an artifact's content, ignoring when/how fast/at which commit it was made."""
+    doc, _ = read_document(path)
+    return content_hash_of_document(doc)
+
+
+def _parse_schema(schema: str, where: Path) -> tuple[str, int, int]:
+    try:
+        kind, ver = schema.split("/")
+        major, minor = (int(x) for x in ver.split("."))
+        if not kind.startswith("dlo."):
+            raise ValueError
+    except ValueError:
+        raise InputError(f"{where}: malformed schema {schema!r}") from None
+    return kind[4:], major, minor
+
+
+def _coerce(value: Any, tp: Any, where: str) -> Any:
+    """JSON value -> the declared field type (nested dataclasses, tuples, optionals)."""
+    origin = typing.get_origin(tp)
+    if origin in (typing.Union, types.UnionType):
+        args = [a for a in typing.get_args(tp) if a is not type(None)]
+        if value is None:
+            return None
+        return _coerce(value, args[0], where) if len(args) == 1 else value
+    if dataclasses.is_dataclass(tp):
+        if not isinstance(value, dict):
+            raise InputError(f"{where}: expected an object")
+        return from_dict(tp, value, where)
+    if origin in (list, tuple):
+        args = typing.get_args(tp)
+        if not isinstance(value, list):
+            raise InputError(f"{where}: expected a list")
+        if origin is tuple and args and args[-1] is not Ellipsis:
+            return tuple(_coerce(v, a, where) for v, a in zip(value, args))
+        inner = args[0] if args else Any
+        items = [_coerce(v, inner, where) for v in value]
+        return tuple(items) if origin is tuple else items
+    if origin is dict:
+        _, vt = typing.get_args(tp) or (Any, Any)
+        return {k: _coerce(v, vt, where) for k, v in value.items()}
+    if tp is float and isinstance(value, int):
+        return float(value)
+    return value
+
+
+def from_dict(cls: type, data: dict[str, Any], where: str) -> Any:
+    """Build a dataclass from a JSON object; a missing required field is an error naming it."""
+    hints = typing.get_type_hints(cls)
+    kwargs = {}
+    for f in dataclasses.fields(cls):
+        if _field_is_array(hints[f.name]):
+            continue
+        if f.name in data:
+            kwargs[f.name] = _coerce(data[f.name], hints[f.name], f"{where}: field {f.name!r}")
+        elif f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
+            raise InputError(f"{where}: missing field {f.name!r}")
+    return cls(**kwargs)
+
+
+def load(cls: type[A], path: str | os.PathLike) -> A:
+    return load_with_provenance(cls, path).artifact
+
+
+def load_with_provenance(cls: type[A], path: str | os.PathLike) -> Saved:
+    doc, json_path = read_document(path)
+    kind, major, minor = _parse_schema(doc["schema"], json_path)
+    if kind != cls.KIND:
+        raise InputError(f"{json_path}: is a dlo.{kind} artifact, expected dlo.{cls.KIND}")
+    if major > cls.VERSION[0]:
+        raise InputError(
+            f"{json_path}: schema {doc['schema']} is newer than this dlo reads ({cls.schema()}); upgrade dlo"
+        )
+    if major < cls.VERSION[0]:
+        raise InputError(f"{json_path}: schema {doc['schema']} is older than this dlo reads ({cls.schema()})")
+    for key in ("data", "provenance", "arrays"):
+        if not isinstance(doc.get(key), dict):
+            raise InputError(f"{json_path}: missing field {key!r}")
+    where = str(json_path)
+    arrays_f, _ = _split_fields(cls)
+    arrays: dict[str, np.ndarray] = {}
+    if arrays_f:
+        arrays = _load_arrays(json_path, doc["arrays"], [f.name for f in arrays_f])
+    artifact = from_dict(cls, doc["data"], where)
+    for name, a in arrays.items():
+        setattr(artifact, name, a)
+    provenance = from_dict(Provenance, doc["provenance"], f"{where}: provenance")
+    return Saved(artifact, provenance, json_path)
+
+
+def _load_arrays(json_path: Path, declared: dict[str, Any], names: list[str]) -> dict[str, np.ndarray]:
+    _, npz_path = artifact_paths(json_path)
+    for name in names:
+        if name not in declared:
+            raise InputError(f"{json_path}: missing array {name!r}")
+    try:
+        with np.load(npz_path, allow_pickle=False) as npz:
+            out = {}
+            for name in names:
+                if name not in npz.files:
+                    raise InputError(f"{npz_path}: missing array {name!r}")
+                out[name] = npz[name]
+    except FileNotFoundError:
+        raise InputError(f"{npz_path}: no such file (the arrays of {json_path.name})") from None
+    except (zipfile.BadZipFile, EOFError, ValueError, OSError) as e:
+        raise InputError(f"{npz_path}: corrupt NPZ ({e})") from None
+    for name, a in out.items():
+        if _array_sha(a) != declared[name].get("sha256"):
+            raise InputError(f"{npz_path}: array {name!r} does not match its JSON (file from another run?)")
+    return out

@@ -1,0 +1,111 @@
+"""Poses, rotations and polylines (DESIGN.md, Conventions: SI units, z up, T_<target>_<source>)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def transform(R: np.ndarray | None = None, p: np.ndarray | None = None) -> np.ndarray:
+    T = np.eye(4)
+    if R is not None:
+        T[:3, :3] = R
+    if p is not None:
+        T[:3, 3] = p
+    return T
+
+
+def apply(T: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Apply a 4x4 transform to N x 3 points."""
+    points = np.asarray(points, dtype=float)
+    return points @ T[:3, :3].T + T[:3, 3]
+
+
+def invert(T: np.ndarray) -> np.ndarray:
+    R, p = T[:3, :3], T[:3, 3]
+    return transform(R.T, -R.T @ p)
+
+
+def rot_z(angle: float) -> np.ndarray:
+    c, s = np.cos(angle), np.sin(angle)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def look_at(eye, target, up=(0.0, 0.0, 1.0)) -> np.ndarray:
+    """T_world_camera for an optical frame (x right, y down, z forward) at ``eye`` facing ``target``."""
+    eye, target, up = (np.asarray(v, dtype=float) for v in (eye, target, up))
+    z = target - eye
+    z /= np.linalg.norm(z)
+    x = np.cross(z, up)
+    if np.linalg.norm(x) < 1e-9:  # looking along `up`: pick world x as the image's right
+        x = np.array([1.0, 0.0, 0.0]) - z * z[0]
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    return transform(np.column_stack([x, y, z]), eye)
+
+
+def is_rigid(T: np.ndarray, tol: float = 1e-6) -> bool:
+    T = np.asarray(T, dtype=float)
+    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+        return False
+    R = T[:3, :3]
+    return (
+        np.allclose(R.T @ R, np.eye(3), atol=tol)
+        and abs(np.linalg.det(R) - 1.0) < tol
+        and np.allclose(T[3], [0, 0, 0, 1], atol=tol)
+    )
+
+
+def tangents(S: np.ndarray) -> np.ndarray:
+    """Unit tangents of an ordered N x 3 polyline: central differences, one-sided at the ends (paper, Sec. III)."""
+    S = np.asarray(S, dtype=float)
+    d = np.empty_like(S)
+    d[1:-1] = S[2:] - S[:-2]
+    d[0] = S[1] - S[0]
+    d[-1] = S[-1] - S[-2]
+    return d / np.linalg.norm(d, axis=1, keepdims=True)
+
+
+def arc_length(S: np.ndarray) -> np.ndarray:
+    """Cumulative arc length at each vertex, starting at 0."""
+    seg = np.linalg.norm(np.diff(S, axis=0), axis=1)
+    return np.concatenate([[0.0], np.cumsum(seg)])
+
+
+def resample(S: np.ndarray, spacing: float) -> np.ndarray:
+    """The polyline resampled at uniform arc-length spacing (both ends kept)."""
+    s = arc_length(S)
+    n = max(2, int(round(s[-1] / spacing)) + 1)
+    t = np.linspace(0.0, s[-1], n)
+    return np.column_stack([np.interp(t, s, S[:, k]) for k in range(S.shape[1])])
+
+
+# Quaternions are (x, y, z, w), as pybullet and scipy use them.
+
+
+def quat_to_matrix(q: np.ndarray) -> np.ndarray:
+    """(..., 4) quaternions -> (..., 3, 3) rotation matrices."""
+    q = np.asarray(q, dtype=float)
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    x, y, z, w = np.moveaxis(q, -1, 0)
+    return np.stack(
+        [
+            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], -1),
+            np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], -1),
+            np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], -1),
+        ],
+        -2,
+    )
+
+
+def matrix_to_quat(R: np.ndarray) -> np.ndarray:
+    from scipy.spatial.transform import Rotation
+
+    return Rotation.from_matrix(R).as_quat()
+
+
+def rotvec_of_matrix(R: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) -> (..., 3) rotation vectors (axis * angle), vectorised."""
+    from scipy.spatial.transform import Rotation
+
+    shape = R.shape[:-2]
+    return Rotation.from_matrix(R.reshape(-1, 3, 3)).as_rotvec().reshape(*shape, 3)

@@ -1,0 +1,1 @@
+"""The simulated cell (pybullet, DIRECT mode). Only the cell backend imports pybullet."""

@@ -1,0 +1,97 @@
+"""Rendering a camera of the simulated cell, and its sensor model.
+
+Rendering: pybullet's CPU renderer (ER_TINY_RENDERER) with an OpenGL projection built from the
+pinhole intrinsics (pixel centres at integer coordinates), giving RGB, the z-buffer (converted to
+depth along the optical axis) and the segmentation buffer (body ids, mapped to cable ids).
+
+Sensor model (``SensorNoise``, all drawn from the capture's seed):
+* depth noise: zero-mean Gaussian with sigma(z) = depth_sigma0 + depth_sigma_z2 * z^2 — the z^2
+  growth of stereo / structured-light error (rc_visard 65c: ~1.3 mm at 0.8 m with the defaults;
+  D435 defaults: ~3 mm at 0.8 m);
+* missing pixels at depth edges: where the depth within a 3 x 3 neighbourhood jumps more than
+  ``edge_jump``, a pixel is dropped (NaN) with probability ``edge_dropout`` (stereo occlusion
+  and mixed pixels);
+* random missing pixels with probability ``random_dropout``; nothing beyond the far plane;
+* RGB: Gaussian noise of ``rgb_sigma`` grey levels;
+* extrinsic calibration error: the frame reports T_world_camera perturbed by a random rotation
+  (sigma ``extrinsic_rot_sigma_deg`` per axis) and translation (sigma ``extrinsic_trans_sigma``),
+  while the image is rendered from the true pose — as a miscalibrated real camera would.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from dlo.geometry import invert, transform
+from dlo.world import CameraSpec, SensorNoise
+
+GL_FROM_OPTICAL = np.diag([1.0, -1.0, -1.0, 1.0])
+
+
+def projection_matrix(cam: CameraSpec) -> np.ndarray:
+    W, H, n, f = cam.width, cam.height, cam.near, cam.far
+    return np.array(
+        [
+            [2 * cam.fx / W, 0, 1 - 2 * (cam.cx + 0.5) / W, 0],
+            [0, 2 * cam.fy / H, 2 * (cam.cy + 0.5) / H - 1, 0],
+            [0, 0, -(f + n) / (f - n), -2 * f * n / (f - n)],
+            [0, 0, -1, 0],
+        ]
+    )
+
+
+def render(client: int, cam: CameraSpec, T_world_camera: np.ndarray | None = None):
+    """-> (rgb uint8 HxWx3, depth float32 HxW with NaN beyond far, body-id buffer int32 HxW)."""
+    import pybullet as p
+
+    T = np.asarray(cam.T_world_camera if T_world_camera is None else T_world_camera, dtype=float)
+    view = invert(T @ GL_FROM_OPTICAL)
+    proj = projection_matrix(cam)
+    _, _, rgba, zbuf, seg = p.getCameraImage(
+        cam.width, cam.height,
+        viewMatrix=view.T.flatten().tolist(),
+        projectionMatrix=proj.T.flatten().tolist(),
+        renderer=p.ER_TINY_RENDERER,
+        shadow=0,
+        lightDirection=[0.3, -0.4, 1.0],
+        lightAmbientCoeff=0.6, lightDiffuseCoeff=0.45, lightSpecularCoeff=0.05,
+        physicsClientId=client,
+    )
+    rgba = np.asarray(rgba, dtype=np.uint8).reshape(cam.height, cam.width, 4)
+    zbuf = np.asarray(zbuf, dtype=np.float64).reshape(cam.height, cam.width)
+    seg = np.asarray(seg, dtype=np.int32).reshape(cam.height, cam.width)
+    n, f = cam.near, cam.far
+    depth = (f * n / (f - (f - n) * zbuf)).astype(np.float32)
+    depth[zbuf >= 1.0 - 1e-7] = np.nan
+    return np.ascontiguousarray(rgba[..., :3]), depth, seg
+
+
+def small_rotation(rotvec: np.ndarray) -> np.ndarray:
+    from scipy.spatial.transform import Rotation
+
+    return Rotation.from_rotvec(rotvec).as_matrix()
+
+
+def apply_sensor_model(
+    rgb: np.ndarray, depth: np.ndarray, T_true: np.ndarray, noise: SensorNoise, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """-> (noisy rgb, noisy depth, T_world_camera as the (mis)calibration reports it)."""
+    from scipy.ndimage import maximum_filter, minimum_filter
+
+    d = depth.astype(np.float64)
+    valid = np.isfinite(d)
+    sigma = noise.depth_sigma0 + noise.depth_sigma_z2 * np.where(valid, d, 0.0) ** 2
+    noisy = d + rng.standard_normal(d.shape) * sigma
+    filled = np.where(valid, d, np.nanmax(d) if valid.any() else 0.0)
+    jump = maximum_filter(filled, size=3) - minimum_filter(filled, size=3)
+    edge = jump > noise.edge_jump
+    drop = (edge & (rng.random(d.shape) < noise.edge_dropout)) | (rng.random(d.shape) < noise.random_dropout)
+    noisy[drop | ~valid] = np.nan
+
+    out_rgb = np.clip(rgb.astype(np.float64) + rng.standard_normal(rgb.shape) * noise.rgb_sigma, 0, 255)
+    T_reported = T_true.copy()
+    if noise.extrinsic_rot_sigma_deg > 0 or noise.extrinsic_trans_sigma > 0:
+        dR = small_rotation(rng.standard_normal(3) * np.radians(noise.extrinsic_rot_sigma_deg))
+        dt = rng.standard_normal(3) * noise.extrinsic_trans_sigma
+        T_reported = T_true @ transform(dR, dt)
+    return out_rgb.round().astype(np.uint8), noisy.astype(np.float32), T_reported

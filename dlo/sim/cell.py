@@ -1,0 +1,307 @@
+"""The simulated cell: builds a World in pybullet, steps it, and reads its state back.
+
+A stage that acts on the simulation does: ``cell = SimCell(world)`` (rebuilds every body in the
+world's order, at its saved pose and velocity), acts with ``cell.step()``, and saves
+``cell.to_world()``. The state is stored as explicit arrays (pose and velocity of every cable
+segment, joint angles of every robot) rather than a ``saveBullet`` blob: the blob embeds memory
+addresses, so two identical states would not hash equal, and it ties saved worlds to one
+pybullet build. Re-running a stage from the same saved world gives the same result.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from dlo.errors import InputError
+from dlo.geometry import matrix_to_quat
+from dlo.sim import assets
+from dlo.sim.quiet import c_stdout_silenced
+from dlo.sim.cable import CONNECTOR_COLOUR, SegmentGeometry, SpringNetwork, segment_frames, segment_geometry
+from dlo.world import World
+
+BIN_COLOUR = (0.20, 0.33, 0.55, 1.0)
+BENCH_COLOUR = (0.62, 0.60, 0.56, 1.0)
+
+
+@dataclasses.dataclass
+class CableBodies:
+    index: int
+    body_ids: list[int]
+    geometry: list[SegmentGeometry]
+
+
+class SimCell:
+    def __init__(self, world: World):
+        with c_stdout_silenced():
+            self._init(world)
+
+    def _init(self, world: World) -> None:
+        import pybullet as p
+
+        self.p = p
+        self.world = world
+        self.client = p.connect(p.DIRECT)
+        self._kw = {"physicsClientId": self.client}
+        p.resetSimulation(**self._kw)
+        p.setPhysicsEngineParameter(
+            fixedTimeStep=world.sim.timestep,
+            numSolverIterations=world.sim.solver_iterations,
+            deterministicOverlappingPairs=1,
+            erp=world.sim.constraint_erp,
+            **self._kw,
+        )
+        p.setGravity(0, 0, -9.81, **self._kw)
+        self.springs = SpringNetwork(world.sim.timestep)
+        self.cables: list[CableBodies] = []
+        self.body_ids: list[int] = []  # cable segment bodies, in world order
+        self.robot_ids: dict[str, int] = {}
+        self.static_ids: dict[str, int] = {}
+        self._build_static()
+        self._build_robots()
+        if len(world.seg_pos):
+            self._build_cables_from_state()
+
+    # -- building -------------------------------------------------------------------------------
+
+    def _box_body(self, half_extents_list, positions, colour, friction: float, name: str) -> int:
+        p, kw = self.p, self._kw
+        n = len(half_extents_list)
+        col = p.createCollisionShapeArray(
+            [p.GEOM_BOX] * n, halfExtents=half_extents_list, collisionFramePositions=positions, **kw
+        )
+        vis = p.createVisualShapeArray(
+            [p.GEOM_BOX] * n, halfExtents=half_extents_list, visualFramePositions=positions,
+            rgbaColors=[colour] * n, **kw
+        )
+        body = p.createMultiBody(0, col, vis, [0, 0, 0], **kw)
+        p.changeDynamics(body, -1, lateralFriction=friction, **kw)
+        self.static_ids[name] = body
+        return body
+
+    def _build_static(self) -> None:
+        w = self.world
+        b = w.bin
+        L, W, H = b.inner_size
+        t = b.wall
+        cx, cy = b.centre
+        # The workbench: a thick slab whose top is z = 0, spanning the whole cell.
+        self._box_body([[1.6, 1.4, 0.05]], [[0.6, -0.5, -0.05]], BENCH_COLOUR, 0.5, "bench")
+        he = [
+            [L / 2 + t, W / 2 + t, t / 2],  # floor
+            [t / 2, W / 2 + t, H / 2], [t / 2, W / 2 + t, H / 2],
+            [L / 2, t / 2, H / 2], [L / 2, t / 2, H / 2],
+        ]
+        zc = t + H / 2
+        pos = [
+            [cx, cy, t / 2],
+            [cx + L / 2 + t / 2, cy, zc], [cx - L / 2 - t / 2, cy, zc],
+            [cx, cy + W / 2 + t / 2, zc], [cx, cy - W / 2 - t / 2, zc],
+        ]
+        self._box_body(he, pos, BIN_COLOUR, b.friction, "bin")
+        T = np.asarray(w.board.T_world_board)
+        sx, sy, sz = w.board.size
+        self._box_body([[sx / 2, sy / 2, sz / 2]], [T[:3, 3].tolist()], (0.85, 0.83, 0.78, 1), 0.5, "board")
+
+    def _build_robots(self) -> None:
+        p, kw = self.p, self._kw
+        for spec in self.world.robots:
+            if spec.model == "ur10e":
+                path = assets.urdf_file(assets.ur10e_urdf(spec.gripper), "ur10e")
+            elif spec.model == "panda":
+                path = assets.urdf_file(assets.panda_urdf(), "panda")
+            else:
+                raise InputError(f"robot {spec.name!r}: unknown model {spec.model!r}")
+            T = np.asarray(spec.T_world_base)
+            body = p.loadURDF(
+                str(path), T[:3, 3].tolist(), matrix_to_quat(T[:3, :3]).tolist(), useFixedBase=True, **kw
+            )
+            self.robot_ids[spec.name] = body
+            q = self.world.robot_q.get(spec.name, spec.home)
+            arm = self.arm_joints(spec.name)
+            if len(q) != len(arm):
+                raise InputError(f"robot {spec.name!r}: {len(q)} joint values for {len(arm)} joints")
+            for j, v in zip(arm, q):
+                p.resetJointState(body, j, v, **kw)
+            p.setJointMotorControlArray(
+                body, arm, p.POSITION_CONTROL, targetPositions=list(q), forces=[500.0] * len(arm), **kw
+            )
+            if spec.ft_sensor:
+                p.enableJointForceTorqueSensor(body, self.joint_index(spec.name, "ft_sensor_joint"), True, **kw)
+
+    def joint_index(self, robot: str, name: str) -> int:
+        body = self.robot_ids[robot]
+        for j in range(self.p.getNumJoints(body, **self._kw)):
+            if self.p.getJointInfo(body, j, **self._kw)[1].decode() == name:
+                return j
+        raise KeyError(f"{robot} has no joint {name}")
+
+    def arm_joints(self, robot: str) -> list[int]:
+        """Revolute joints of the arm (the fingers are prismatic), in URDF order."""
+        body = self.robot_ids[robot]
+        return [
+            j for j in range(self.p.getNumJoints(body, **self._kw))
+            if self.p.getJointInfo(body, j, **self._kw)[2] == self.p.JOINT_REVOLUTE
+        ]
+
+    def add_cable(self, index: int, nodes: np.ndarray) -> CableBodies:
+        """Create cable ``index`` of the world along ``nodes`` ((n_segments + 1) x 3), at rest."""
+        spec = self.world.cables[index]
+        geom = segment_geometry(spec, self.world.sim)
+        if len(nodes) != len(geom) + 1:
+            raise ValueError(f"cable {index}: {len(nodes)} nodes for {len(geom)} segments")
+        centres, Rs = segment_frames(nodes)
+        # The body frame is the COM: shift each centre along the segment by -com.
+        coms = np.array([c - R[:, 2] * g.com for c, R, g in zip(centres, Rs, geom)])
+        quats = matrix_to_quat(Rs)
+        return self._create_cable_bodies(index, geom, coms, quats)
+
+    def _create_cable_bodies(self, index, geom, positions, quats) -> CableBodies:
+        p, kw = self.p, self._kw
+        spec = self.world.cables[index]
+        r = spec.radius
+        colour = (*spec.colour, 1.0)
+        ids = []
+        first = len(self.body_ids)
+        for g, pos, q in zip(geom, positions, quats):
+            types, radii, lengths, half, frames, colours = [p.GEOM_CAPSULE], [r], [g.length], [[0, 0, 0]], [[0, 0, g.com]], [colour]
+            if g.connector_z is not None:
+                cl, cw, ch = spec.connector_size
+                types.append(p.GEOM_BOX)
+                radii.append(0)
+                lengths.append(0)
+                half.append([cw / 2, ch / 2, cl / 2])
+                frames.append([0, 0, g.connector_z])
+                colours.append((*CONNECTOR_COLOUR, 1.0))
+            col = p.createCollisionShapeArray(
+                types, radii=radii, lengths=lengths, halfExtents=half, collisionFramePositions=frames, **kw
+            )
+            vis = p.createVisualShapeArray(
+                types, radii=radii, lengths=lengths, halfExtents=half, visualFramePositions=frames,
+                rgbaColors=colours, **kw
+            )
+            body = p.createMultiBody(g.mass, col, vis, list(pos), list(q), **kw)
+            p.changeDynamics(
+                body, -1, lateralFriction=spec.friction, rollingFriction=0.0, spinningFriction=0.0,
+                linearDamping=0.04, angularDamping=0.04, localInertiaDiagonal=[g.inertia] * 3, **kw
+            )
+            ids.append(body)
+        for a in range(len(ids) - 1):
+            c = p.createConstraint(
+                ids[a], -1, ids[a + 1], -1, p.JOINT_POINT2POINT, [0, 0, 0],
+                [0, 0, geom[a].node_front], [0, 0, geom[a + 1].node_back], **kw
+            )
+            p.changeConstraint(c, maxForce=500.0, **kw)
+            p.setCollisionFilterPair(ids[a], ids[a + 1], -1, -1, 0, **kw)
+        self.springs.add_cable(first, spec, geom)
+        self.body_ids.extend(ids)
+        cable = CableBodies(index, ids, geom)
+        self.cables.append(cable)
+        return cable
+
+    def _build_cables_from_state(self) -> None:
+        w = self.world
+        if len(w.seg_cable) != len(w.seg_pos) or len(w.seg_quat) != len(w.seg_pos):
+            raise InputError("world state arrays disagree in length")
+        for index, spec in enumerate(w.cables):
+            rows = np.flatnonzero(w.seg_cable == index)
+            geom = segment_geometry(spec, w.sim)
+            if len(rows) != len(geom):
+                raise InputError(f"world state has {len(rows)} segments for cable {index}, its spec {len(geom)}")
+            cable = self._create_cable_bodies(index, geom, w.seg_pos[rows], w.seg_quat[rows])
+            for body, row in zip(cable.body_ids, rows):
+                self.p.resetBaseVelocity(body, w.seg_linvel[row].tolist(), w.seg_angvel[row].tolist(), **self._kw)
+
+    # -- stepping and state ---------------------------------------------------------------------
+
+    def read_bodies(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        p, kw = self.p, self._kw
+        poses = [p.getBasePositionAndOrientation(b, **kw) for b in self.body_ids]
+        vels = [p.getBaseVelocity(b, **kw) for b in self.body_ids]
+        pos = np.array([x[0] for x in poses]).reshape(-1, 3)
+        quat = np.array([x[1] for x in poses]).reshape(-1, 4)
+        lin = np.array([v[0] for v in vels]).reshape(-1, 3)
+        ang = np.array([v[1] for v in vels]).reshape(-1, 3)
+        return pos, quat, lin, ang
+
+    def step(self, n: int = 1) -> None:
+        p, kw = self.p, self._kw
+        torque_frame = p.WORLD_FRAME
+        for _ in range(n):
+            if self.body_ids:
+                quat = np.array([p.getBasePositionAndOrientation(b, **kw)[1] for b in self.body_ids])
+                ang = np.array([p.getBaseVelocity(b, **kw)[1] for b in self.body_ids])
+                for b, t in zip(self.body_ids, self.springs.torques(quat, ang)):
+                    p.applyExternalTorque(b, -1, t.tolist(), torque_frame, **kw)
+            p.stepSimulation(**kw)
+
+    def cable_nodes(self, pos: np.ndarray | None = None, quat: np.ndarray | None = None) -> list[np.ndarray]:
+        """Each cable's centreline: its (n_segments + 1) joint nodes, world frame."""
+        from dlo.geometry import quat_to_matrix
+
+        if pos is None:
+            pos, quat, _, _ = self.read_bodies()
+        R = quat_to_matrix(quat)
+        out = []
+        row = 0
+        for cable in self.cables:
+            n = len(cable.body_ids)
+            z = R[row:row + n, :, 2]
+            back = np.array([g.node_back for g in cable.geometry])[:, None]
+            front = np.array([g.node_front for g in cable.geometry])[:, None]
+            b = pos[row:row + n] + z * back
+            f = pos[row:row + n] + z * front
+            nodes = np.vstack([b[:1], (f[:-1] + b[1:]) / 2, f[-1:]])
+            out.append(nodes)
+            row += n
+        return out
+
+    def joint_stretch(self) -> float:
+        """Largest gap at a segment joint, as a fraction of the segment length."""
+        pos, quat, _, _ = self.read_bodies()
+        from dlo.geometry import quat_to_matrix
+
+        R = quat_to_matrix(quat)
+        worst = 0.0
+        row = 0
+        for cable in self.cables:
+            n = len(cable.body_ids)
+            z = R[row:row + n, :, 2]
+            back = pos[row:row + n] + z * np.array([g.node_back for g in cable.geometry])[:, None]
+            front = pos[row:row + n] + z * np.array([g.node_front for g in cable.geometry])[:, None]
+            gap = np.linalg.norm(front[:-1] - back[1:], axis=1) / cable.geometry[0].length
+            worst = max(worst, float(gap.max(initial=0.0)))
+            row += n
+        return worst
+
+    def robot_q(self) -> dict[str, list[float]]:
+        p, kw = self.p, self._kw
+        return {
+            name: [float(p.getJointState(body, j, **kw)[0]) for j in self.arm_joints(name)]
+            for name, body in self.robot_ids.items()
+        }
+
+    def to_world(self, **changes) -> World:
+        pos, quat, lin, ang = self.read_bodies()
+        seg_cable = np.concatenate(
+            [np.full(len(c.body_ids), c.index, np.int32) for c in self.cables] or [np.zeros(0, np.int32)]
+        )
+        return dataclasses.replace(
+            self.world, seg_cable=seg_cable, seg_pos=pos, seg_quat=quat, seg_linvel=lin, seg_angvel=ang,
+            robot_q=self.robot_q(), **changes,
+        )
+
+    def body_to_cable(self) -> dict[int, int]:
+        return {b: c.index for c in self.cables for b in c.body_ids}
+
+    def close(self) -> None:
+        if self.client is not None:
+            self.p.disconnect(self.client)
+            self.client = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()

@@ -1,0 +1,69 @@
+"""Ground truth of a simulated frame: per-pixel cable ids, visibility, centrelines, the top layer."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from dlo.geometry import apply, invert, resample
+from dlo.world import World
+
+SAMPLE_SPACING = 0.005
+
+
+def sample_centrelines(nodes: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    pts, owner = [], []
+    for index, n in enumerate(nodes):
+        s = resample(n, SAMPLE_SPACING)
+        pts.append(s)
+        owner.append(np.full(len(s), index, np.int32))
+    return np.concatenate(pts), np.concatenate(owner)
+
+
+def covered_by(world: World, points: np.ndarray, owner: np.ndarray) -> np.ndarray:
+    """C x C: [i, j] when some part of cable j lies above cable i within their radii (3D, z up)."""
+    from scipy.spatial import cKDTree
+
+    C = len(world.cables)
+    radius = np.array([c.radius for c in world.cables])
+    out = np.zeros((C, C), bool)
+    tree = cKDTree(points[:, :2])
+    reach = 2 * radius.max() + 0.001
+    for a, b in tree.query_pairs(reach, output_type="ndarray"):
+        i, j = owner[a], owner[b]
+        if i == j:
+            continue
+        if np.linalg.norm(points[a, :2] - points[b, :2]) > radius[i] + radius[j] + 0.001:
+            continue
+        if points[b, 2] > points[a, 2]:
+            out[i, j] = True
+        elif points[a, 2] > points[b, 2]:
+            out[j, i] = True
+    return out
+
+
+def visible_samples(
+    points: np.ndarray, owner: np.ndarray, radius: np.ndarray, K: np.ndarray, T_world_camera: np.ndarray,
+    depth_true: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Which centreline samples the camera sees (their top surface is the nearest surface), and their pixels.
+
+    A sample counts as visible when the noise-free depth at its pixel matches the depth of the
+    cable's surface point facing the camera to within one radius: visibility is decided by geometry
+    alone, so it can be checked against the segmentation buffer.
+    """
+    T_cam_world = invert(T_world_camera)
+    cam_centre = T_world_camera[:3, 3]
+    towards = cam_centre - points
+    towards /= np.linalg.norm(towards, axis=1, keepdims=True)
+    surface = points + towards * radius[owner][:, None]
+    pc = apply(T_cam_world, surface)
+    H, W = depth_true.shape
+    z = pc[:, 2]
+    u = np.round(K[0, 0] * pc[:, 0] / z + K[0, 2]).astype(int)
+    v = np.round(K[1, 1] * pc[:, 1] / z + K[1, 2]).astype(int)
+    inside = (z > 0) & (u >= 0) & (u < W) & (v >= 0) & (v < H)
+    vis = np.zeros(len(points), bool)
+    idx = np.flatnonzero(inside)
+    d = depth_true[v[idx], u[idx]]
+    vis[idx] = np.isfinite(d) & (np.abs(d - z[idx]) < radius[owner[idx]])
+    return vis, np.column_stack([u, v])

@@ -1,0 +1,68 @@
+"""Overlays for a person to look at (PNG), drawn with OpenCV."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from dlo.artifacts import write_bytes_atomic
+
+
+def palette(n: int) -> np.ndarray:
+    """n well-separated RGB colours (golden-ratio hues)."""
+    hues = (np.arange(n) * 0.618033988749895) % 1.0
+    hsv = np.stack([hues * 179, np.full(n, 200), np.full(n, 255)], -1).astype(np.uint8)[None]
+    return cv2.cvtColor(hsv, cv2.COLOR_HSV2RGB)[0]
+
+
+def blend_labels(rgb: np.ndarray, labels: np.ndarray, alpha: float = 0.55) -> np.ndarray:
+    """Colour each label >= 0 over the image."""
+    out = rgb.astype(np.float64).copy()
+    n = int(labels.max()) + 1 if labels.size and labels.max() >= 0 else 0
+    colours = palette(max(n, 1)).astype(np.float64)
+    mask = labels >= 0
+    out[mask] = (1 - alpha) * out[mask] + alpha * colours[labels[mask]]
+    return out.round().astype(np.uint8)
+
+
+def put_label(img: np.ndarray, text: str, xy, colour=(255, 255, 255)) -> None:
+    x, y = int(xy[0]), int(xy[1])
+    cv2.putText(img, text, (x, y), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 3, cv2.LINE_AA)
+    cv2.putText(img, text, (x, y), cv2.FONT_HERSHEY_SIMPLEX, 0.45, colour, 1, cv2.LINE_AA)
+
+
+def encode_png(rgb: np.ndarray) -> bytes:
+    ok, buf = cv2.imencode(".png", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
+    if not ok:
+        raise RuntimeError("PNG encoding failed")
+    return buf.tobytes()
+
+
+def save_png(path, rgb: np.ndarray) -> None:
+    write_bytes_atomic(path, encode_png(rgb))
+
+
+def depth_to_rgb(depth: np.ndarray) -> np.ndarray:
+    valid = np.isfinite(depth)
+    if not valid.any():
+        return np.zeros((*depth.shape, 3), np.uint8)
+    lo, hi = np.percentile(depth[valid], [1, 99])
+    g = np.clip((depth - lo) / max(hi - lo, 1e-6), 0, 1)
+    img = cv2.applyColorMap(((1 - np.nan_to_num(g, nan=1.0)) * 255).astype(np.uint8), cv2.COLORMAP_VIRIDIS)
+    img = cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
+    img[~valid] = 0
+    return img
+
+
+def truth_overlay(rgb, depth, cable_ids, pixels_by_cable, top_layer) -> np.ndarray:
+    """Left: RGB with each cable's mask coloured and its visible centreline drawn, top-layer cables
+    labelled with their id in white (others grey). Right: the depth image (black = no data)."""
+    img = blend_labels(rgb, cable_ids.astype(np.int64))
+    for cable, uv in pixels_by_cable.items():
+        for u, v in uv.astype(int):
+            img[max(v - 0, 0):v + 1, max(u - 0, 0):u + 1] = (255, 255, 255)
+    for cable, uv in pixels_by_cable.items():
+        if len(uv):
+            mid = uv[len(uv) // 2]
+            put_label(img, str(cable), mid + 4, (255, 255, 255) if cable in top_layer else (150, 150, 150))
+    return np.hstack([img, depth_to_rgb(depth)])

@@ -1,0 +1,235 @@
+"""The world artifact: what the cell is made of, and (in simulation) its physics state.
+
+Frames: the world origin lies on the workbench top under the bin's centre, z up. The cell is
+laid out as in the paper's Fig. 1: the UR10e handling robot beside the bin, a shared handover
+area to its side under an inclined RGB-D camera, and two Pandas facing a board of clip fixtures.
+Every pose here is data: a real cell replaces these numbers with its calibration.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+
+from dlo.artifacts import Artifact
+from dlo.config import field
+from dlo.geometry import look_at, rot_z, transform
+
+
+def _T(R=None, p=None) -> list[list[float]]:
+    return transform(R, p).round(12).tolist()
+
+
+@dataclass
+class CableSpec:
+    """One cable's physical parameters. Defaults: the paper's bin-picking cables (Sec. IV-A)."""
+
+    length: float = field(
+        0.50,
+        "cable length without connectors, m. The paper gives none for bin picking; 0.50 m is a "
+        "typical high-voltage harness branch and spans the bin's long side, so cables lie curved "
+        "and cross each other as in Fig. 3",
+    )
+    diameter: float = field(0.011, "cable diameter, m", "Sec. IV-A")
+    mass: float = field(0.13, "total mass including both connectors, kg", "Sec. IV-A")
+    connector_mass: float = field(0.012, "mass of each dummy connector, kg (part of `mass`)")
+    connector_size: tuple[float, float, float] = field(
+        (0.032, 0.024, 0.020), "dummy connector box: length along the cable, width, height, m", "Sec. IV-A"
+    )
+    segment_length: float = field(0.028, "target length of one capsule segment, m (about 2.5 diameters)")
+    bending_stiffness: float = field(0.015, "bending stiffness EI, N m^2 (a stiff 11 mm HV cable)")
+    torsion_stiffness: float = field(0.010, "torsional stiffness GJ, N m^2")
+    damping_ratio: float = field(0.5, "damping of the bending/torsion springs as a fraction of critical")
+    friction: float = field(0.5, "Coulomb friction coefficient (cable jacket on cable, plastic, steel)")
+    colour: tuple[float, float, float] = field((0.93, 0.42, 0.06), "RGB colour 0..1 (orange HV cable)")
+
+    @property
+    def radius(self) -> float:
+        return self.diameter / 2
+
+    @property
+    def n_segments(self) -> int:
+        return max(3, int(round(self.length / self.segment_length)))
+
+
+@dataclass
+class BinSpec:
+    """A standard small-load carrier (VDA KLT 6422 class: 600 x 400 x 220 mm outside)."""
+
+    inner_size: tuple[float, float, float] = field((0.55, 0.35, 0.20), "inner length, width, depth, m")
+    wall: float = field(0.015, "wall and floor thickness, m")
+    centre: tuple[float, float] = field((0.0, 0.0), "bin centre on the workbench, world x y, m")
+    friction: float = field(0.4, "friction of the bin's plastic")
+
+    @property
+    def floor_z(self) -> float:
+        return self.wall
+
+    @property
+    def rim_z(self) -> float:
+        return self.wall + self.inner_size[2]
+
+
+@dataclass
+class SensorNoise:
+    """Depth-camera noise model (documented in dlo/sim/camera.py)."""
+
+    depth_sigma0: float = 0.0003
+    depth_sigma_z2: float = 0.0015
+    edge_jump: float = 0.008
+    edge_dropout: float = 0.5
+    random_dropout: float = 0.002
+    rgb_sigma: float = 2.0
+    extrinsic_trans_sigma: float = 0.0
+    extrinsic_rot_sigma_deg: float = 0.0
+
+
+@dataclass
+class CameraSpec:
+    name: str
+    model: str
+    width: int
+    height: int
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    T_world_camera: list[list[float]]
+    distortion: list[float] = dataclasses.field(default_factory=lambda: [0.0] * 5)
+    near: float = 0.1
+    far: float = 3.0
+    noise: SensorNoise = dataclasses.field(default_factory=SensorNoise)
+
+
+@dataclass
+class GripperSpec:
+    """Two-finger gripper with the Robotiq 2F-85's geometry."""
+
+    model: str = "robotiq_2f85"
+    stroke: float = 0.085
+    finger_width: float = 0.022
+    finger_thickness: float = 0.012
+    finger_length: float = 0.045
+    body_size: tuple[float, float, float] = (0.085, 0.065, 0.10)
+    force_limit: float = 60.0
+    vitac_finger: bool = False
+
+
+@dataclass
+class RobotSpec:
+    name: str
+    model: str
+    T_world_base: list[list[float]]
+    home: list[float]
+    gripper: GripperSpec | None = None
+    ft_sensor: str | None = None
+
+
+@dataclass
+class ClipSpec:
+    name: str
+    T_world_clip: list[list[float]]
+    slot_width: float = 0.008
+    slot_depth: float = 0.014
+
+
+@dataclass
+class BoardSpec:
+    T_world_board: list[list[float]]
+    size: tuple[float, float, float] = (0.60, 0.30, 0.02)
+
+
+@dataclass
+class SimParams:
+    """pybullet settings; why each value, in dlo/sim/cable.py."""
+
+    timestep: float = field(1 / 240, "physics step, s")
+    solver_iterations: int = field(30, "constraint solver iterations per step")
+    constraint_erp: float = field(
+        0.9, "error reduction of the joint constraints: at pybullet's 0.2 the spring torques left joints stretched 7 %"
+    )
+    inertia_scale: float = field(
+        100.0, "rotational inertia of cable segments is scaled by this so the explicit bending springs stay stable"
+    )
+
+
+@dataclass
+class World(Artifact):
+    """The cell and, in simulation, the state of every body (arrays are per cable segment)."""
+
+    KIND = "world"
+    VERSION = (1, 0)
+
+    backend: str
+    seed: int
+    bin: BinSpec
+    cables: list[CableSpec]
+    robots: list[RobotSpec]
+    cameras: list[CameraSpec]
+    board: BoardSpec
+    clips: list[ClipSpec]
+    sim: SimParams
+    robot_q: dict[str, list[float]] = dataclasses.field(default_factory=dict)
+    settle: dict[str, float] = dataclasses.field(default_factory=dict)
+    seg_cable: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0, np.int32))
+    seg_pos: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 3)))
+    seg_quat: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 4)))
+    seg_linvel: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 3)))
+    seg_angvel: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 3)))
+
+    def camera(self, name: str) -> CameraSpec:
+        from dlo.errors import InputError
+
+        for cam in self.cameras:
+            if cam.name == name:
+                return cam
+        raise InputError(f"unknown camera {name!r}; this world has {', '.join(c.name for c in self.cameras)}")
+
+    def robot(self, name: str) -> RobotSpec:
+        from dlo.errors import InputError
+
+        for r in self.robots:
+            if r.name == name:
+                return r
+        raise InputError(f"unknown robot {name!r}; this world has {', '.join(r.name for r in self.robots)}")
+
+
+# UR10e joint angles with the arm folded up beside the bin, out of the top camera's view.
+UR10E_HOME = [1.5708, -1.9, 1.9, -1.5708, -1.5708, 0.0]
+PANDA_HOME = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]
+
+
+def default_cell(bin_spec: BinSpec) -> tuple[list[RobotSpec], list[CameraSpec], BoardSpec, list[ClipSpec]]:
+    """The paper's cell (Fig. 1, Sec. IV) laid out around the bin."""
+    bx, by = bin_spec.centre
+    robots = [
+        RobotSpec(
+            "ur10e", "ur10e", _T(rot_z(np.pi / 2), [bx, by - 0.62, 0.0]), UR10E_HOME,
+            gripper=GripperSpec(), ft_sensor="bota_sensone",
+        ),
+        RobotSpec("panda_a", "panda", _T(rot_z(np.pi), [bx + 1.30, by - 1.00, 0.0]), PANDA_HOME, gripper=None),
+        RobotSpec("panda_b", "panda", _T(rot_z(np.pi), [bx + 1.30, by - 0.20, 0.0]), PANDA_HOME, gripper=None),
+    ]
+    # rc_visard 65c: 61 x 48 deg field of view; depth at 640 x 480. 0.80 m above the bin (Sec. IV).
+    top = CameraSpec(
+        "top", "rc_visard_65c", 640, 480, 543.0, 539.0, 319.5, 239.5,
+        _T(np.diag([1.0, -1.0, -1.0]), [bx, by, bin_spec.rim_z + 0.80]),
+        near=0.3, far=1.5,
+        noise=SensorNoise(depth_sigma0=0.0003, depth_sigma_z2=0.0015),
+    )
+    # RealSense D435 (colour-aligned depth, 640 x 480, 69 x 42 deg), inclined over the handover area.
+    handover_target = np.array([bx + 0.80, by - 0.60, 0.40])
+    inclined = CameraSpec(
+        "inclined", "realsense_d435", 640, 480, 615.0, 615.0, 319.5, 239.5,
+        look_at([bx + 0.30, by - 0.60, 1.05], handover_target).round(12).tolist(),
+        near=0.2, far=3.0,
+        noise=SensorNoise(depth_sigma0=0.0005, depth_sigma_z2=0.0040, edge_dropout=0.6, random_dropout=0.01),
+    )
+    board = BoardSpec(_T(None, [bx + 0.95, by - 0.60, 0.01]))
+    clips = [
+        ClipSpec(f"clip{i + 1}", _T(rot_z(np.pi / 2), [bx + 0.95, by - 0.60 + dy, 0.02]))
+        for i, dy in enumerate((-0.15, 0.0, 0.15))
+    ]
+    return robots, [top, inclined], board, clips

@@ -1,0 +1,102 @@
+"""capture: one frame of a cell camera, and (in simulation) its ground truth."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from dlo.config import field
+from dlo.frames import Frame, FrameTruth, Intrinsics
+from dlo.world import SensorNoise, World
+
+
+@dataclasses.dataclass
+class CaptureConfig:
+    seed: int = field(0, "seed of the sensor noise (combined with the world's seed)")
+    noise: bool = field(True, "apply the camera's sensor model; false gives the noise-free render")
+    noise_scale: float = field(1.0, "scales the camera's depth and RGB noise sigmas and dropout rates")
+    extrinsic_trans_sigma: float = field(
+        -1.0, "calibration error, translation sigma in m; negative keeps the camera's own value"
+    )
+    extrinsic_rot_sigma_deg: float = field(
+        -1.0, "calibration error, rotation sigma per axis in deg; negative keeps the camera's own value"
+    )
+
+    def sensor_noise(self, base: SensorNoise) -> SensorNoise:
+        s = self.noise_scale
+        return dataclasses.replace(
+            base,
+            depth_sigma0=base.depth_sigma0 * s,
+            depth_sigma_z2=base.depth_sigma_z2 * s,
+            edge_dropout=min(1.0, base.edge_dropout * s),
+            random_dropout=min(1.0, base.random_dropout * s),
+            rgb_sigma=base.rgb_sigma * s,
+            extrinsic_trans_sigma=(
+                base.extrinsic_trans_sigma if self.extrinsic_trans_sigma < 0 else self.extrinsic_trans_sigma
+            ),
+            extrinsic_rot_sigma_deg=(
+                base.extrinsic_rot_sigma_deg if self.extrinsic_rot_sigma_deg < 0 else self.extrinsic_rot_sigma_deg
+            ),
+        )
+
+
+@dataclasses.dataclass
+class Capture:
+    frame: Frame
+    truth: FrameTruth
+    truth_pixels: dict[int, np.ndarray]  # visible centreline pixels per cable, for the overlay
+
+
+def capture(world: World, camera: str, config: CaptureConfig, world_hash: str | None = None) -> Capture:
+    from dlo.sim.camera import apply_sensor_model, render
+    from dlo.sim.cell import SimCell
+    from dlo.sim.truth import covered_by, sample_centrelines, visible_samples
+
+    cam = world.camera(camera)  # an unknown name is an InputError before anything is built
+    noise = config.sensor_noise(cam.noise)
+    rng = np.random.default_rng([world.seed, config.seed, sum(map(ord, camera))])
+    T_true = np.asarray(cam.T_world_camera, dtype=float)
+    with SimCell(world) as cell:
+        rgb_clean, depth_clean, seg = render(cell.client, cam)
+        body_to_cable = cell.body_to_cable()
+        nodes = cell.cable_nodes()
+    lut_keys = np.array(list(body_to_cable) or [0])
+    cable_ids = np.full(seg.shape, -1, np.int16)
+    if body_to_cable:
+        hit = np.isin(seg, lut_keys)
+        lut = np.full(int(max(lut_keys.max(), seg.max())) + 1, -1, np.int16)
+        lut[lut_keys] = np.array(list(body_to_cable.values()), np.int16)
+        cable_ids[hit] = lut[seg[hit]]
+    if config.noise:
+        rgb, depth, T_reported = apply_sensor_model(rgb_clean, depth_clean, T_true, noise, rng)
+    else:
+        rgb, depth, T_reported = rgb_clean, depth_clean, T_true
+    intr = Intrinsics(cam.width, cam.height, cam.fx, cam.fy, cam.cx, cam.cy, list(cam.distortion))
+    frame = Frame(
+        camera=cam.name, model=cam.model, intrinsics=intr, T_world_camera=T_reported.round(12).tolist(),
+        source="sim", world_hash=world_hash, stamp=float(world.settle.get("sim_time", 0.0)),
+        rgb=rgb, depth=depth,
+    )
+    C = len(world.cables)
+    points, owner = sample_centrelines(nodes) if C else (np.zeros((0, 3)), np.zeros(0, np.int32))
+    radius = np.array([c.radius for c in world.cables])
+    cover = covered_by(world, points, owner) if C else np.zeros((0, 0), bool)
+    vis, uv = visible_samples(points, owner, radius, intr.matrix(), T_true, depth_clean) if C else (None, None)
+    visible_fraction = np.array([vis[owner == i].mean() for i in range(C)]) if C else np.zeros(0)
+    top = [i for i in range(C) if not cover[i].any()]
+    truth = FrameTruth(
+        frame_hash="",
+        T_world_camera_true=T_true.round(12).tolist(),
+        top_layer=top,
+        cable_radius=radius.tolist(),
+        cable_ids=cable_ids,
+        depth_true=depth_clean,
+        visible_fraction=visible_fraction,
+        covered_by=cover,
+        centreline=np.concatenate(nodes) if C else np.zeros((0, 3)),
+        centreline_cable=np.concatenate([np.full(len(n), i, np.int32) for i, n in enumerate(nodes)])
+        if C else np.zeros(0, np.int32),
+    )
+    pixels = {i: uv[(owner == i) & vis] for i in range(C)} if C else {}
+    return Capture(frame, truth, pixels)

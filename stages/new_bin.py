@@ -1,0 +1,47 @@
+"""sim new-bin: a small-load carrier filled with cables, settled (DESIGN.md, The world)."""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+
+import numpy as np
+
+from dlo.config import field
+from dlo.errors import InputError
+from dlo.sim.binfill import SettleConfig, fill_and_settle
+from dlo.sim.cell import SimCell
+from dlo.world import BinSpec, CableSpec, SimParams, World, default_cell
+
+
+@dataclasses.dataclass
+class NewBinConfig:
+    cables: int = field(31, "number of cables in the bin", "Sec. IV-A (31 per bin)")
+    seed: int = field(0, "seed of every random choice (shapes, poses, drop order)")
+    cable: CableSpec = field(CableSpec(), "the cables' physical parameters")
+    bin: BinSpec = field(BinSpec(), "the load carrier")
+    settle: SettleConfig = field(SettleConfig(), "dropping and settling")
+    sim: SimParams = field(SimParams(), "physics engine settings")
+
+
+def new_bin(config: NewBinConfig, progress: Callable[[str], None] | None = None) -> World:
+    if config.cables < 1:
+        raise InputError(f"--cables must be at least 1, got {config.cables}")
+    if config.cable.length <= 0 or config.cable.diameter <= 0 or config.cable.mass <= 2 * config.cable.connector_mass:
+        raise InputError("cable length, diameter and mass must be positive, and the mass above the connectors'")
+    robots, cameras, board, clips = default_cell(config.bin)
+    world = World(
+        backend="sim",
+        seed=config.seed,
+        bin=config.bin,
+        cables=[dataclasses.replace(config.cable) for _ in range(config.cables)],
+        robots=robots,
+        cameras=cameras,
+        board=board,
+        clips=clips,
+        sim=config.sim,
+    )
+    rng = np.random.default_rng(config.seed)
+    with SimCell(world) as cell:
+        report = fill_and_settle(cell, config.settle, rng, progress)
+        return cell.to_world(settle=report)
