@@ -9,7 +9,6 @@ from typing import Any
 
 import typer
 
-from dlo import artifacts
 from dlo.config import load_config, to_dict
 
 ConfigOpt = typer.Option(None, "--config", help="TOML file with the stage's config (see `dlo config show`).")
@@ -31,7 +30,9 @@ def _toml_literal(v: Any) -> str:
 
 
 def provenance(stage: str, config, inputs: dict[str, Path] | None = None, seed: int | None = None,
-               t0: float | None = None) -> artifacts.Provenance:
+               t0: float | None = None):
+    from dlo import artifacts
+
     cfg = to_dict(config)
     return artifacts.Provenance(
         stage=stage,

@@ -146,12 +146,16 @@ class SimParams:
     """pybullet settings; why each value, in dlo/sim/cable.py."""
 
     timestep: float = field(1 / 240, "physics step, s")
-    solver_iterations: int = field(30, "constraint solver iterations per step")
+    solver_iterations: int = field(60, "constraint solver iterations per step")
     constraint_erp: float = field(
         0.9, "error reduction of the joint constraints: at pybullet's 0.2 the spring torques left joints stretched 7 %"
     )
-    inertia_scale: float = field(
-        100.0, "rotational inertia of cable segments is scaled by this so the explicit bending springs stay stable"
+    linear_damping: float = field(0.04, "pybullet linear damping of cable segments (air drag)")
+    angular_damping: float = field(
+        0.3, "pybullet angular damping of cable segments: damps the slow swinging that the raised inertia brings"
+    )
+    spring_omega_dt: float = field(
+        0.5, "cable segments' rotational inertia is raised until the bending springs' omega * dt is this"
     )
 
 

@@ -8,8 +8,8 @@ connectors snag, as in a bin filled by hand. After the last batch the pile settl
 Settled (all must hold, checked every 0.1 s of simulated time):
 * every segment's centreline inside the bin's inner volume (walls and floor),
 * no segment joint stretched more than ``max_stretch`` (default 5 %),
-* the cables' translational kinetic energy below ``ke_per_cable`` per cable (default 2e-6 J:
-  a whole 0.13 kg cable moving at 5.5 mm/s). Rotational energy is left out because the segments'
+* the cables' translational kinetic energy below ``ke_per_cable`` per cable (default 2e-7 J:
+  a whole 0.13 kg cable moving at 1.75 mm/s). Rotational energy is left out because the segments'
   rotational inertia is scaled for stability (see dlo/sim/cable.py) and would not be physical.
 """
 
@@ -30,11 +30,11 @@ from dlo.world import BinSpec, CableSpec
 class SettleConfig:
     batch_size: int = field(6, "cables dropped together")
     batch_time: float = field(0.5, "simulated time between batches, s")
-    drop_clearance: float = field(0.03, "height of the lowest dropped cable above the pile, m")
-    layer_gap: float = field(0.025, "vertical spacing of the cables within a batch, m")
+    drop_clearance: float = field(0.02, "height of the lowest dropped cable above the pile, m")
+    layer_gap: float = field(0.015, "vertical spacing of the cables within a batch, m")
     max_tilt_deg: float = field(8.0, "largest random tilt of a dropped cable, deg")
     max_time: float = field(20.0, "simulated time allowed for the final settling, s")
-    ke_per_cable: float = field(2e-6, "settled: translational kinetic energy per cable below this, J")
+    ke_per_cable: float = field(2e-7, "settled: translational kinetic energy per cable below this, J")
     max_stretch: float = field(0.05, "settled: no joint gap above this fraction of a segment")
 
 

@@ -11,11 +11,13 @@ Model (measured in tests/test_cable.py and printed by ``dlo bench sim``):
   ``kb = EI / l_seg`` (bending) and ``kt = GJ / l_seg`` (torsion), rest shape straight and untwisted.
   The torques are computed for all joints at once with numpy; pybullet sees one external torque per
   body per step.
-* The springs are explicit, so they are stable only while ``sqrt(k / I) * dt`` stays small. With the
-  segments' true rotational inertia (~4e-7 kg m^2) a realistic EI would need a ~5 kHz step. The
-  rotational inertia is therefore scaled up (``SimParams.inertia_scale``, isotropic): rotations
-  become slower to react, the static equilibrium — the shapes that perception and grasping see —
-  does not change. The damping term is evaluated implicitly for each joint
+* The springs are explicit, so they are stable only while ``omega dt = sqrt(2 k / I) dt`` stays
+  small. With the segments' true rotational inertia (~4e-7 kg m^2) a realistic EI would need a
+  ~5 kHz step. Each segment's rotational inertia is therefore raised (isotropically) to the value
+  that puts ``omega dt`` at ``SimParams.spring_omega_dt`` (0.5; ~175x the true inertia for the
+  default cable): rotations react more slowly, the static equilibrium — the shapes that perception
+  and grasping see — does not change (tests/test_sim.py measures a cantilever against
+  Euler-Bernoulli). The damping term is evaluated implicitly for each joint
   (``c / (1 + c dt (1/I_i + 1/I_j))``), which keeps it stable at any damping ratio.
 * Dummy connectors are boxes rigidly part of the end segments (one compound body each): their mass
   shifts the end segments' centre of mass, and their corners are what snags other cables.
@@ -41,7 +43,7 @@ class SegmentGeometry:
     mass: float
     com: float  # capsule centre relative to the COM, along z (non-zero on connector segments)
     connector_z: float | None  # connector box centre relative to the COM, or None
-    inertia: float  # isotropic, already scaled
+    inertia: float  # isotropic, raised for spring stability
 
     @property
     def node_back(self) -> float:
@@ -60,6 +62,8 @@ def segment_geometry(spec: CableSpec, sim: SimParams) -> list[SegmentGeometry]:
         raise ValueError("cable mass must exceed the connectors' mass")
     r = spec.radius
     cl, cw, ch = spec.connector_size
+    k_max = max(spec.bending_stiffness, spec.torsion_stiffness) / seg
+    stable_inertia = 2 * k_max * (sim.timestep / sim.spring_omega_dt) ** 2
     out = []
     for i in range(n):
         box = None
@@ -79,7 +83,7 @@ def segment_geometry(spec: CableSpec, sim: SimParams) -> list[SegmentGeometry]:
                 mass=mass,
                 com=-com,
                 connector_z=None if box is None else box - com,
-                inertia=inertia * sim.inertia_scale,
+                inertia=max(inertia, stable_inertia),
             )
         )
     return out

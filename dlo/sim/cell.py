@@ -184,7 +184,8 @@ class SimCell:
             body = p.createMultiBody(g.mass, col, vis, list(pos), list(q), **kw)
             p.changeDynamics(
                 body, -1, lateralFriction=spec.friction, rollingFriction=0.0, spinningFriction=0.0,
-                linearDamping=0.04, angularDamping=0.04, localInertiaDiagonal=[g.inertia] * 3, **kw
+                linearDamping=self.world.sim.linear_damping, angularDamping=self.world.sim.angular_damping,
+                localInertiaDiagonal=[g.inertia] * 3, **kw
             )
             ids.append(body)
         for a in range(len(ids) - 1):

@@ -43,13 +43,14 @@ def covered_by(world: World, points: np.ndarray, owner: np.ndarray) -> np.ndarra
 
 def visible_samples(
     points: np.ndarray, owner: np.ndarray, radius: np.ndarray, K: np.ndarray, T_world_camera: np.ndarray,
-    depth_true: np.ndarray,
+    depth_true: np.ndarray, tolerance: float = 0.001,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Which centreline samples the camera sees (their top surface is the nearest surface), and their pixels.
 
     A sample counts as visible when the noise-free depth at its pixel matches the depth of the
-    cable's surface point facing the camera to within one radius: visibility is decided by geometry
-    alone, so it can be checked against the segmentation buffer.
+    cable's surface point facing the camera to within ``tolerance`` (1 mm: less than the depth
+    step from one cable to a neighbour lying against it): visibility is decided by geometry alone,
+    so it can be checked against the segmentation buffer.
     """
     T_cam_world = invert(T_world_camera)
     cam_centre = T_world_camera[:3, 3]
@@ -65,5 +66,5 @@ def visible_samples(
     vis = np.zeros(len(points), bool)
     idx = np.flatnonzero(inside)
     d = depth_true[v[idx], u[idx]]
-    vis[idx] = np.isfinite(d) & (np.abs(d - z[idx]) < radius[owner[idx]])
+    vis[idx] = np.isfinite(d) & (np.abs(d - z[idx]) < tolerance)
     return vis, np.column_stack([u, v])

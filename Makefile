@@ -1,0 +1,43 @@
+# Set-up, tests, and the pipeline over artifact files. Every target creates the venv it needs.
+PYTHON ?= python3
+VENV   := .venv
+DLO    := $(VENV)/bin/dlo
+OUT    ?= out/run
+CABLES ?= 31
+SEED   ?= 7
+
+.DELETE_ON_ERROR:
+.PHONY: setup test run bench fixtures clean
+
+$(VENV)/.installed: pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(VENV)/bin/pip install --quiet --upgrade pip
+	$(VENV)/bin/pip install --quiet -e '.[dev]'
+	touch $@
+
+setup: $(VENV)/.installed
+
+test: setup
+	$(VENV)/bin/python -m pytest -q
+
+# The main job on the simulated cell: a bin of cables, settled, seen by the top camera.
+run: $(OUT)/top.png
+	@echo "run: world $(OUT)/world.json, frame $(OUT)/top.json, truth $(OUT)/top.truth.json, overlay $(OUT)/top.png"
+
+$(OUT)/world.json: | setup
+	$(DLO) sim new-bin --cables $(CABLES) --seed $(SEED) --out $(OUT)
+
+$(OUT)/top.json $(OUT)/top.truth.json $(OUT)/top.png &: $(OUT)/world.json
+	$(DLO) capture --world $< --camera top --out $(OUT)/top --truth $(OUT)/top.truth --overlay $(OUT)/top.png
+
+bench: setup
+	$(DLO) bench sim --cables 6,12,31
+
+# Committed scenes (fixtures/README.md): small (6 cables), medium (12), paper (31).
+fixtures: setup
+	$(MAKE) --no-print-directory OUT=fixtures/scenes/small  CABLES=6  SEED=1 fixtures/scenes/small/top.png
+	$(MAKE) --no-print-directory OUT=fixtures/scenes/medium CABLES=12 SEED=2 fixtures/scenes/medium/top.png
+	$(MAKE) --no-print-directory OUT=fixtures/scenes/paper  CABLES=31 SEED=7 fixtures/scenes/paper/top.png
+
+clean:
+	rm -rf out

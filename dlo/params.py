@@ -1,0 +1,72 @@
+"""Configs of the perception and planning stages, defaults from the paper (DESIGN.md table).
+
+``full_run()`` gives the values the paper changes for the complete assembly (Fig. 5, Sec. IV-C).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+from dlo.config import field
+
+
+@dataclass
+class SegmentConfig:
+    n_prompts: int = field(20, "point prompts N sampled along the top-layer skeleton", "Fig. 3")
+    t_merge: float = field(0.40, "merge two masks whose IoU exceeds this", "Alg. 1, Fig. 3 (full run 0.30)")
+    t_discard: float = field(0.10, "keep a mask only if its IoU with every kept mask is at most this", "Alg. 1, Fig. 3")
+    a_threshold: int = field(
+        15000, "top layer: contiguous area (px) that stops the depth threshold search", "Fig. 3 (full run 4000)"
+    )
+    backend: str = field("embedded", "segmenter: embedded (no weights, CPU) or sam2")
+
+
+@dataclass
+class SelectGraspConfig:
+    r: float = field(0.5, "grasp position as a fraction of the skeleton length", "Fig. 3 (full run 0.9, Sec. IV-C)")
+    median_filter: int = field(15, "depth-hole filling median filter size, px", "authors' implementation")
+    prune: int = field(20, "skeleton ends pruned by min(prune, n/4) points", "authors' implementation")
+
+
+@dataclass
+class PickConfig:
+    eta_fz: float = field(1.175, "entanglement safety factor: T_Fz = m_DLO g eta_Fz", "Eq. 1, Fig. 3")
+    max_grasp_attempts: int = field(2, "a bin is done when no grasp pose is found after this many", "Sec. IV-A")
+
+
+@dataclass
+class ReconstructConfig:
+    dbscan_eps: float = field(0.02, "DBSCAN neighbourhood radius, m", "Alg. 2; authors' implementation")
+    dbscan_min_samples: int = field(10, "DBSCAN core-point threshold T_n", "Alg. 2; authors' implementation")
+    gap_min: float = field(0.01, "gaps longer than this are bridged by a polynomial, m", "authors' implementation")
+    poly_order: int = field(5, "order of the bridging polynomial", "authors' implementation")
+    poly_support: int = field(20, "points taken on each side of a gap for the fit", "authors' implementation")
+    poly_fill: int = field(100, "points that fill a bridged gap", "authors' implementation")
+
+
+@dataclass
+class HandoverConfig:
+    l_g_min: float = field(0.08, "smallest offset L_g of the second grasp from the first, m", "Sec. IV-B")
+    l_g_max: float = field(0.15, "largest offset L_g, m", "Sec. IV-B")
+    gap_success: float = field(0.0093, "handover succeeds when the grasp gap is below this, m (ViTac FoV)", "Sec. IV-B")
+    max_regrasps: int = field(3, "tactile re-grasps allowed", "Sec. IV-B")
+
+
+@dataclass
+class PaperParams:
+    segment: SegmentConfig = field(SegmentConfig(), "segmentation")
+    select_grasp: SelectGraspConfig = field(SelectGraspConfig(), "grasp selection")
+    pick: PickConfig = field(PickConfig(), "bin picking")
+    reconstruct: ReconstructConfig = field(ReconstructConfig(), "handover-area reconstruction")
+    handover: HandoverConfig = field(HandoverConfig(), "handover")
+
+
+def full_run() -> PaperParams:
+    """The full assembly run's settings (Fig. 5 caption, Sec. IV-C)."""
+    p = PaperParams()
+    return dataclasses.replace(
+        p,
+        segment=dataclasses.replace(p.segment, t_merge=0.30, a_threshold=4000),
+        select_grasp=dataclasses.replace(p.select_grasp, r=0.9),
+    )

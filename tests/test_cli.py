@@ -1,0 +1,105 @@
+"""The `dlo` command as a user meets it: help, one-line errors with exit codes, no partial output."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from tests.conftest import ROOT, run_dlo
+
+
+def test_help_lists_the_commands_without_heavy_imports():
+    r = run_dlo("--help")
+    assert r.returncode == 0
+    for cmd in ("sim", "capture", "artifact", "config", "bench"):
+        assert cmd in r.stdout
+    # `dlo --help` must stay instant: the CLI module imports no simulator, numerics or learning stack.
+    probe = ("import sys, cli.main; heavy = [m for m in ('pybullet', 'numpy', 'scipy', 'cv2', 'torch', 'open3d') "
+             "if m in sys.modules]; print(heavy)")
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, cwd=ROOT)
+    assert out.stdout.strip() == "[]", out.stdout + out.stderr
+
+
+def _assert_one_line_error(r, code, *needles):
+    assert r.returncode == code, (r.returncode, r.stdout, r.stderr)
+    lines = [line for line in r.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1, r.stderr
+    assert "Traceback" not in r.stderr
+    for n in needles:
+        assert n in lines[0], lines[0]
+
+
+def test_zero_cables_is_bad_input(tmp_path):
+    r = run_dlo("sim", "new-bin", "--cables", 0, "--out", tmp_path / "w")
+    _assert_one_line_error(r, 2, "--cables")
+    assert not (tmp_path / "w").exists()
+
+
+def test_missing_world(tmp_path):
+    r = run_dlo("capture", "--world", tmp_path / "none.json", "--out", tmp_path / "f")
+    _assert_one_line_error(r, 2, "none.json", "no such artifact")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_corrupt_world_json(tmp_path, scenes):
+    w = tmp_path / "world.json"
+    w.write_text((scenes / "small" / "world.json").read_text()[:500])
+    r = run_dlo("capture", "--world", w, "--out", tmp_path / "f")
+    _assert_one_line_error(r, 2, "world.json", "invalid JSON")
+    assert not (tmp_path / "f.json").exists()
+
+
+def test_corrupt_world_npz(tmp_path, scenes):
+    (tmp_path / "world.json").write_text((scenes / "small" / "world.json").read_text())
+    (tmp_path / "world.npz").write_bytes((scenes / "small" / "world.npz").read_bytes()[:1000])
+    r = run_dlo("capture", "--world", tmp_path / "world.json", "--out", tmp_path / "f")
+    _assert_one_line_error(r, 2, "world.npz", "corrupt NPZ")
+    assert not (tmp_path / "f.json").exists()
+
+
+def test_frame_given_as_world_is_refused(tmp_path, scenes):
+    r = run_dlo("capture", "--world", scenes / "small" / "top.json", "--out", tmp_path / "f")
+    _assert_one_line_error(r, 2, "dlo.frame", "expected dlo.world")
+    assert not (tmp_path / "f.json").exists()
+
+
+def test_unknown_camera(tmp_path, scenes):
+    r = run_dlo("capture", "--world", scenes / "small" / "world.json", "--camera", "side", "--out", tmp_path / "f")
+    _assert_one_line_error(r, 2, "unknown camera 'side'", "top")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_unknown_config_key(tmp_path, scenes):
+    r = run_dlo("capture", "--world", scenes / "small" / "world.json", "--set", "noise_sigma=3",
+                "--out", tmp_path / "f")
+    _assert_one_line_error(r, 2, "unknown config key 'noise_sigma'")
+
+
+def test_existing_output_survives_a_failed_run(tmp_path, scenes):
+    out = tmp_path / "top"
+    r = run_dlo("capture", "--world", scenes / "small" / "world.json", "--out", out)
+    assert r.returncode == 0, r.stderr
+    before = (tmp_path / "top.json").read_bytes()
+    r = run_dlo("capture", "--world", scenes / "small" / "world.json", "--camera", "side", "--out", out)
+    assert r.returncode == 2
+    assert (tmp_path / "top.json").read_bytes() == before
+
+
+def test_capture_writes_frame_truth_and_overlay(tmp_path, scenes):
+    r = run_dlo("capture", "--world", scenes / "medium" / "world.json", "--camera", "inclined",
+                "--out", tmp_path / "f", "--truth", tmp_path / "t", "--overlay", tmp_path / "o.png")
+    assert r.returncode == 0, r.stderr
+    assert r.stdout == ""  # stdout is kept for data; messages go to stderr
+    doc = json.loads((tmp_path / "f.json").read_text())
+    assert doc["schema"] == "dlo.frame/1.0" and doc["arrays"]["depth"]["dtype"] == "<f4"
+    assert doc["provenance"]["inputs"]["world"]
+    assert (tmp_path / "o.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_config_show_and_artifact_hash(scenes):
+    r = run_dlo("config", "show", "new-bin")
+    assert r.returncode == 0 and "cables = 31" in r.stdout and "[cable]" in r.stdout
+    r = run_dlo("artifact", "hash", scenes / "small" / "world.json")
+    assert r.returncode == 0 and len(r.stdout.split()[0]) == 64
+    _assert_one_line_error(run_dlo("config", "show", "nope"), 2, "unknown stage")
