@@ -200,8 +200,8 @@ class World(Artifact):
         raise InputError(f"unknown robot {name!r}; this world has {', '.join(r.name for r in self.robots)}")
 
 
-# UR10e joint angles with the arm folded up beside the bin, out of the top camera's view.
-UR10E_HOME = [1.5708, -1.9, 1.9, -1.5708, -1.5708, 0.0]
+# UR10e joint angles with the arm upright over its base ("candle"): clear of the bin, the cameras and the Pandas.
+UR10E_HOME = [0.0, -1.5708, 0.0, -1.5708, 0.0, 0.0]
 PANDA_HOME = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]
 
 
@@ -236,4 +236,11 @@ def default_cell(bin_spec: BinSpec) -> tuple[list[RobotSpec], list[CameraSpec], 
         ClipSpec(f"clip{i + 1}", _T(rot_z(np.pi / 2), [bx + 0.95, by - 0.60 + dy, 0.02]))
         for i, dy in enumerate((-0.15, 0.0, 0.15))
     ]
-    return robots, [top, inclined], board, clips
+    # A noise-free view of the whole cell, for people (debugging, image sequences), not perception.
+    overview = CameraSpec(
+        "overview", "virtual", 960, 540, 700.0, 700.0, 479.5, 269.5,
+        look_at([bx - 0.9, by - 2.2, 1.9], [bx + 0.55, by - 0.45, 0.2]).round(12).tolist(),
+        near=0.3, far=6.0,
+        noise=SensorNoise(depth_sigma0=0, depth_sigma_z2=0, edge_dropout=0, random_dropout=0, rgb_sigma=0),
+    )
+    return robots, [top, inclined, overview], board, clips

@@ -23,6 +23,7 @@ from dlo.world import World
 
 BIN_COLOUR = (0.20, 0.33, 0.55, 1.0)
 BENCH_COLOUR = (0.62, 0.60, 0.56, 1.0)
+CLIP_POST = (0.006, 0.016)  # thickness across the slot, length along the cable
 
 
 @dataclasses.dataclass
@@ -65,8 +66,10 @@ class SimCell:
 
     # -- building -------------------------------------------------------------------------------
 
-    def _box_body(self, half_extents_list, positions, colour, friction: float, name: str) -> int:
+    def _box_body(self, half_extents_list, positions, colour, friction: float, name: str,
+                  T_world_body: np.ndarray | None = None) -> int:
         p, kw = self.p, self._kw
+        T = np.eye(4) if T_world_body is None else np.asarray(T_world_body, dtype=float)
         n = len(half_extents_list)
         col = p.createCollisionShapeArray(
             [p.GEOM_BOX] * n, halfExtents=half_extents_list, collisionFramePositions=positions, **kw
@@ -75,7 +78,7 @@ class SimCell:
             [p.GEOM_BOX] * n, halfExtents=half_extents_list, visualFramePositions=positions,
             rgbaColors=[colour] * n, **kw
         )
-        body = p.createMultiBody(0, col, vis, [0, 0, 0], **kw)
+        body = p.createMultiBody(0, col, vis, T[:3, 3].tolist(), matrix_to_quat(T[:3, :3]).tolist(), **kw)
         p.changeDynamics(body, -1, lateralFriction=friction, **kw)
         self.static_ids[name] = body
         return body
@@ -102,7 +105,14 @@ class SimCell:
         self._box_body(he, pos, BIN_COLOUR, b.friction, "bin")
         T = np.asarray(w.board.T_world_board)
         sx, sy, sz = w.board.size
-        self._box_body([[sx / 2, sy / 2, sz / 2]], [T[:3, 3].tolist()], (0.85, 0.83, 0.78, 1), 0.5, "board")
+        self._box_body([[sx / 2, sy / 2, sz / 2]], [[0, 0, 0]], (0.85, 0.83, 0.78, 1), 0.5, "board", T)
+        for clip in w.clips:
+            # Two posts across the cable's direction (clip y): the slot between them is narrower
+            # than the cable, so the cable must be pushed in.
+            post = [CLIP_POST[0] / 2, CLIP_POST[1] / 2, clip.slot_depth / 2]
+            x = clip.slot_width / 2 + CLIP_POST[0] / 2
+            self._box_body([post, post], [[x, 0, clip.slot_depth / 2], [-x, 0, clip.slot_depth / 2]],
+                           (0.15, 0.15, 0.15, 1), 0.6, clip.name, np.asarray(clip.T_world_clip))
 
     def _build_robots(self) -> None:
         p, kw = self.p, self._kw
