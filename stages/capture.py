@@ -57,7 +57,7 @@ def capture(world: World, camera: str, config: CaptureConfig, world_hash: str | 
     noise = config.sensor_noise(cam.noise)
     rng = np.random.default_rng([world.seed, config.seed, sum(map(ord, camera))])
     T_true = np.asarray(cam.T_world_camera, dtype=float)
-    with SimCell(world) as cell:
+    with SimCell(world, physics=False) as cell:
         rgb_clean, depth_clean, seg = render(cell.client, cam)
         body_to_cable = cell.body_to_cable()
         nodes = cell.cable_nodes()

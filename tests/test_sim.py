@@ -180,3 +180,25 @@ def test_capture_from_a_saved_world_is_reproducible(tmp_path, scenes):
         assert r.returncode == 0, r.stderr
     assert artifacts.content_hash(tmp_path / "a" / "top") == artifacts.content_hash(tmp_path / "b" / "top")
     assert artifacts.content_hash(tmp_path / "a" / "top") == artifacts.content_hash(scenes / "small" / "top")
+
+
+def test_rendered_cable_has_its_true_width():
+    """capture draws each cable as a tube mesh: its mask is as wide as the cable's projected diameter."""
+    from dlo.sim.camera import render
+
+    spec = CableSpec()
+    widths, expected = [], []
+    n = spec.n_segments
+    for y in np.linspace(0.0, 0.004, 9):  # sub-pixel offsets: the mean width has no quantisation bias
+        nodes = np.column_stack([np.linspace(-0.25, 0.25, n + 1), np.full(n + 1, y), np.full(n + 1, 0.0205)])
+        with SimCell(empty_world([spec])) as cell:
+            cell.add_cable(0, nodes)
+            world = cell.to_world()
+        cam = world.camera("top")
+        with SimCell(world, physics=False) as cell:
+            _, _, seg = render(cell.client, cam)
+            tube = cell.cables[0].body_ids[0]
+        widths.append((seg[:, 280:360] == tube).sum(0).mean())
+        top_distance = cam.T_world_camera[2][3] - (0.0205 + spec.radius)
+        expected.append(spec.diameter * cam.fy / top_distance)
+    assert np.mean(widths) == pytest.approx(np.mean(expected), abs=0.5), (widths, expected)

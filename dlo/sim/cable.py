@@ -110,6 +110,72 @@ def segment_frames(nodes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return (nodes[:-1] + nodes[1:]) / 2, np.array(Rs)
 
 
+def segment_ends(pos: np.ndarray, quat: np.ndarray, geometry: list[SegmentGeometry]) -> tuple[np.ndarray, np.ndarray]:
+    """World positions of each segment's back and front joint node, from its COM poses."""
+    z = quat_to_matrix(quat)[:, :, 2]
+    back = pos + z * np.array([g.node_back for g in geometry])[:, None]
+    front = pos + z * np.array([g.node_front for g in geometry])[:, None]
+    return back, front
+
+
+def centreline(pos: np.ndarray, quat: np.ndarray, geometry: list[SegmentGeometry]) -> np.ndarray:
+    """The cable's (n_segments + 1) joint nodes; a joint's node is the mean of its two segment ends."""
+    back, front = segment_ends(pos, quat, geometry)
+    return np.vstack([back[:1], (front[:-1] + back[1:]) / 2, front[-1:]])
+
+
+def world_centrelines(world) -> list[np.ndarray]:
+    """Every cable's centreline from a world's saved state, without building the simulation."""
+    out = []
+    for index, spec in enumerate(world.cables):
+        rows = np.flatnonzero(world.seg_cable == index)
+        out.append(centreline(world.seg_pos[rows], world.seg_quat[rows], segment_geometry(spec, world.sim)))
+    return out
+
+
+def tube_mesh(nodes: np.ndarray, radius: float, ring: int = 10, spacing: float = 0.004):
+    """Triangle mesh of the tube of ``radius`` around a polyline, with its vertex normals and
+    closed ends: the surface of a chain of capsules (a swept sphere) along the same nodes."""
+    from dlo.geometry import resample
+
+    path = resample(nodes, spacing)
+    frames = _tube_frames(path)
+    angles = np.linspace(0, 2 * np.pi, ring, endpoint=False)
+    dirs = np.cos(angles)[None, :, None] * frames[:, None, :, 0] + np.sin(angles)[None, :, None] * frames[:, None, :, 1]
+    verts = (path[:, None, :] + radius * dirs).reshape(-1, 3)
+    normals = dirs.reshape(-1, 3)
+    m = len(path)
+    k = np.arange(ring)
+    rows = np.arange(m - 1)[:, None] * ring
+    a, b = rows + k, rows + (k + 1) % ring
+    c, d = a + ring, b + ring
+    tris = np.concatenate([np.stack([a, b, d], -1), np.stack([a, d, c], -1)], 0).reshape(-1, 3)
+    caps = []
+    for end, sign, base in ((0, -1.0, 0), (m - 1, 1.0, (m - 1) * ring)):
+        tip = len(verts) + len(caps)
+        caps.append((path[end] + sign * radius * frames[end][:, 2], sign * frames[end][:, 2]))
+        fan = np.stack([np.full(ring, tip), base + k, base + (k + 1) % ring], -1)
+        tris = np.concatenate([tris, fan if sign > 0 else fan[:, [0, 2, 1]]])
+    verts = np.concatenate([verts, [v for v, _ in caps]])
+    normals = np.concatenate([normals, [n for _, n in caps]])
+    return verts, normals, tris.astype(np.int32)
+
+
+def _tube_frames(path: np.ndarray) -> np.ndarray:
+    """Smooth frames (z along the path) at every vertex. The x axes are the projection of one
+    fixed axis — the normal of the cable's best-fit plane, least aligned with its tangents — which
+    is vectorised; a cable that runs along that axis somewhere falls back to parallel transport."""
+    t = np.gradient(path, axis=0)
+    t /= np.linalg.norm(t, axis=1, keepdims=True)
+    helper = np.linalg.svd(t, full_matrices=False)[2][-1]
+    if np.abs(t @ helper).max() > 0.9:
+        _, frames = segment_frames(path)
+        return np.concatenate([frames, frames[-1:]])
+    x = helper - t * (t @ helper)[:, None]
+    x /= np.linalg.norm(x, axis=1, keepdims=True)
+    return np.stack([x, np.cross(t, x), t], -1)
+
+
 class SpringNetwork:
     """The bending/torsion springs of every cable in the scene, evaluated together."""
 

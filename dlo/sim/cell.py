@@ -18,7 +18,10 @@ from dlo.errors import InputError
 from dlo.geometry import matrix_to_quat
 from dlo.sim import assets
 from dlo.sim.quiet import c_stdout_silenced
-from dlo.sim.cable import CONNECTOR_COLOUR, SegmentGeometry, SpringNetwork, segment_frames, segment_geometry
+from dlo.sim.cable import (
+    CONNECTOR_COLOUR, SegmentGeometry, SpringNetwork, centreline, segment_ends, segment_frames, segment_geometry,
+    tube_mesh, world_centrelines,
+)
 from dlo.world import World
 
 BIN_COLOUR = (0.20, 0.33, 0.55, 1.0)
@@ -34,15 +37,20 @@ class CableBodies:
 
 
 class SimCell:
-    def __init__(self, world: World):
-        with c_stdout_silenced():
-            self._init(world)
+    """``physics=False`` builds the scene for rendering only: each cable is one tube mesh (plus
+    its two connector boxes) instead of ~18 dynamic bodies, ten times faster to build; such a
+    cell cannot step."""
 
-    def _init(self, world: World) -> None:
+    def __init__(self, world: World, physics: bool = True):
+        with c_stdout_silenced():
+            self._init(world, physics)
+
+    def _init(self, world: World, physics: bool) -> None:
         import pybullet as p
 
         self.p = p
         self.world = world
+        self.physics = physics
         self.client = p.connect(p.DIRECT)
         self._kw = {"physicsClientId": self.client}
         p.resetSimulation(**self._kw)
@@ -59,10 +67,14 @@ class SimCell:
         self.body_ids: list[int] = []  # cable segment bodies, in world order
         self.robot_ids: dict[str, int] = {}
         self.static_ids: dict[str, int] = {}
+        self._shape_cache: dict[tuple, tuple[int, int]] = {}
         self._build_static()
         self._build_robots()
         if len(world.seg_pos):
-            self._build_cables_from_state()
+            if physics:
+                self._build_cables_from_state()
+            else:
+                self._build_cables_visual()
 
     # -- building -------------------------------------------------------------------------------
 
@@ -167,30 +179,41 @@ class SimCell:
         quats = matrix_to_quat(Rs)
         return self._create_cable_bodies(index, geom, coms, quats)
 
+    def _segment_shapes(self, spec, g: SegmentGeometry) -> tuple[int, int]:
+        """Collision and visual shape of a segment, made once per distinct geometry (creating them
+        per body was half the time of rebuilding a 31-cable world)."""
+        key = (spec.radius, g.length, g.com, g.connector_z, tuple(spec.connector_size), tuple(spec.colour))
+        if key in self._shape_cache:
+            return self._shape_cache[key]
+        p, kw = self.p, self._kw
+        r = spec.radius
+        types, radii, lengths, half, frames = [p.GEOM_CAPSULE], [r], [g.length], [[0, 0, 0]], [[0, 0, g.com]]
+        colours = [(*spec.colour, 1.0)]
+        if g.connector_z is not None:
+            cl, cw, ch = spec.connector_size
+            types.append(p.GEOM_BOX)
+            radii.append(0)
+            lengths.append(0)
+            half.append([cw / 2, ch / 2, cl / 2])
+            frames.append([0, 0, g.connector_z])
+            colours.append((*CONNECTOR_COLOUR, 1.0))
+        col = p.createCollisionShapeArray(
+            types, radii=radii, lengths=lengths, halfExtents=half, collisionFramePositions=frames, **kw
+        )
+        vis = p.createVisualShapeArray(
+            types, radii=radii, lengths=lengths, halfExtents=half, visualFramePositions=frames,
+            rgbaColors=colours, **kw
+        )
+        self._shape_cache[key] = (col, vis)
+        return col, vis
+
     def _create_cable_bodies(self, index, geom, positions, quats) -> CableBodies:
         p, kw = self.p, self._kw
         spec = self.world.cables[index]
-        r = spec.radius
-        colour = (*spec.colour, 1.0)
         ids = []
         first = len(self.body_ids)
         for g, pos, q in zip(geom, positions, quats):
-            types, radii, lengths, half, frames, colours = [p.GEOM_CAPSULE], [r], [g.length], [[0, 0, 0]], [[0, 0, g.com]], [colour]
-            if g.connector_z is not None:
-                cl, cw, ch = spec.connector_size
-                types.append(p.GEOM_BOX)
-                radii.append(0)
-                lengths.append(0)
-                half.append([cw / 2, ch / 2, cl / 2])
-                frames.append([0, 0, g.connector_z])
-                colours.append((*CONNECTOR_COLOUR, 1.0))
-            col = p.createCollisionShapeArray(
-                types, radii=radii, lengths=lengths, halfExtents=half, collisionFramePositions=frames, **kw
-            )
-            vis = p.createVisualShapeArray(
-                types, radii=radii, lengths=lengths, halfExtents=half, visualFramePositions=frames,
-                rgbaColors=colours, **kw
-            )
+            col, vis = self._segment_shapes(spec, g)
             body = p.createMultiBody(g.mass, col, vis, list(pos), list(q), **kw)
             p.changeDynamics(
                 body, -1, lateralFriction=spec.friction, rollingFriction=0.0, spinningFriction=0.0,
@@ -224,6 +247,31 @@ class SimCell:
             for body, row in zip(cable.body_ids, rows):
                 self.p.resetBaseVelocity(body, w.seg_linvel[row].tolist(), w.seg_angvel[row].tolist(), **self._kw)
 
+    def _build_cables_visual(self) -> None:
+        from dlo.geometry import quat_to_matrix
+
+        p, kw = self.p, self._kw
+        w = self.world
+        for index, (spec, nodes) in enumerate(zip(w.cables, world_centrelines(w))):
+            verts, normals, tris = tube_mesh(nodes, spec.radius)
+            vis = p.createVisualShape(
+                p.GEOM_MESH, vertices=verts.tolist(), normals=normals.tolist(), indices=tris.ravel().tolist(),
+                rgbaColor=(*spec.colour, 1.0), **kw
+            )
+            ids = [p.createMultiBody(0, -1, vis, [0, 0, 0], **kw)]
+            geom = segment_geometry(spec, w.sim)
+            rows = np.flatnonzero(w.seg_cable == index)
+            for g, row in zip(geom, rows):
+                if g.connector_z is None:
+                    continue
+                cl, cw, ch = spec.connector_size
+                R = quat_to_matrix(w.seg_quat[row])
+                box = p.createVisualShape(p.GEOM_BOX, halfExtents=[cw / 2, ch / 2, cl / 2],
+                                          rgbaColor=(*CONNECTOR_COLOUR, 1.0), **kw)
+                ids.append(p.createMultiBody(0, -1, box, (w.seg_pos[row] + R[:, 2] * g.connector_z).tolist(),
+                                             w.seg_quat[row].tolist(), **kw))
+            self.cables.append(CableBodies(index, ids, geom))
+
     # -- stepping and state ---------------------------------------------------------------------
 
     def read_bodies(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -237,6 +285,8 @@ class SimCell:
         return pos, quat, lin, ang
 
     def step(self, n: int = 1) -> None:
+        if not self.physics:
+            raise RuntimeError("a render-only cell cannot step")
         p, kw = self.p, self._kw
         torque_frame = p.WORLD_FRAME
         for _ in range(n):
@@ -247,43 +297,23 @@ class SimCell:
                     p.applyExternalTorque(b, -1, t.tolist(), torque_frame, **kw)
             p.stepSimulation(**kw)
 
-    def cable_nodes(self, pos: np.ndarray | None = None, quat: np.ndarray | None = None) -> list[np.ndarray]:
+    def cable_nodes(self) -> list[np.ndarray]:
         """Each cable's centreline: its (n_segments + 1) joint nodes, world frame."""
-        from dlo.geometry import quat_to_matrix
-
-        if pos is None:
-            pos, quat, _, _ = self.read_bodies()
-        R = quat_to_matrix(quat)
-        out = []
-        row = 0
-        for cable in self.cables:
-            n = len(cable.body_ids)
-            z = R[row:row + n, :, 2]
-            back = np.array([g.node_back for g in cable.geometry])[:, None]
-            front = np.array([g.node_front for g in cable.geometry])[:, None]
-            b = pos[row:row + n] + z * back
-            f = pos[row:row + n] + z * front
-            nodes = np.vstack([b[:1], (f[:-1] + b[1:]) / 2, f[-1:]])
-            out.append(nodes)
-            row += n
-        return out
+        if not self.physics:
+            return world_centrelines(self.world)
+        pos, quat, _, _ = self.read_bodies()
+        rows = np.cumsum([0] + [len(c.body_ids) for c in self.cables])
+        return [centreline(pos[a:b], quat[a:b], c.geometry) for c, a, b in zip(self.cables, rows, rows[1:])]
 
     def joint_stretch(self) -> float:
         """Largest gap at a segment joint, as a fraction of the segment length."""
         pos, quat, _, _ = self.read_bodies()
-        from dlo.geometry import quat_to_matrix
-
-        R = quat_to_matrix(quat)
+        rows = np.cumsum([0] + [len(c.body_ids) for c in self.cables])
         worst = 0.0
-        row = 0
-        for cable in self.cables:
-            n = len(cable.body_ids)
-            z = R[row:row + n, :, 2]
-            back = pos[row:row + n] + z * np.array([g.node_back for g in cable.geometry])[:, None]
-            front = pos[row:row + n] + z * np.array([g.node_front for g in cable.geometry])[:, None]
+        for cable, a, b in zip(self.cables, rows, rows[1:]):
+            back, front = segment_ends(pos[a:b], quat[a:b], cable.geometry)
             gap = np.linalg.norm(front[:-1] - back[1:], axis=1) / cable.geometry[0].length
             worst = max(worst, float(gap.max(initial=0.0)))
-            row += n
         return worst
 
     def robot_q(self) -> dict[str, list[float]]:

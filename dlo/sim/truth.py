@@ -27,17 +27,16 @@ def covered_by(world: World, points: np.ndarray, owner: np.ndarray) -> np.ndarra
     radius = np.array([c.radius for c in world.cables])
     out = np.zeros((C, C), bool)
     tree = cKDTree(points[:, :2])
-    reach = 2 * radius.max() + 0.001
-    for a, b in tree.query_pairs(reach, output_type="ndarray"):
-        i, j = owner[a], owner[b]
-        if i == j:
-            continue
-        if np.linalg.norm(points[a, :2] - points[b, :2]) > radius[i] + radius[j] + 0.001:
-            continue
-        if points[b, 2] > points[a, 2]:
-            out[i, j] = True
-        elif points[a, 2] > points[b, 2]:
-            out[j, i] = True
+    pairs = tree.query_pairs(2 * radius.max() + 0.001, output_type="ndarray")
+    a, b = pairs[:, 0], pairs[:, 1]
+    i, j = owner[a], owner[b]
+    close = np.linalg.norm(points[a, :2] - points[b, :2], axis=1) <= radius[i] + radius[j] + 0.001
+    keep = (i != j) & close
+    a, b, i, j = a[keep], b[keep], i[keep], j[keep]
+    b_above = points[b, 2] > points[a, 2]
+    out[i[b_above], j[b_above]] = True
+    a_above = points[a, 2] > points[b, 2]
+    out[j[a_above], i[a_above]] = True
     return out
 
 
