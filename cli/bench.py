@@ -14,7 +14,7 @@ def bench_sim(sizes: list[int], seed: int, captures: int) -> Iterator[str]:
     from stages.capture import CaptureConfig, capture
     from stages.new_bin import NewBinConfig, new_bin
 
-    yield "cables  settle_wall_s  sim_s  steps  steps_per_s  stretch  capture_s(mean/max)  render_s  step_s(settled)"
+    yield "cables  settle_wall_s  sim_s  steps  steps_per_s  stretch  capture_s(mean/max)  render_s  settled_steps_per_s"
     for n in sizes:
         t0 = time.perf_counter()
         world = new_bin(NewBinConfig(cables=n, seed=seed))
@@ -25,12 +25,13 @@ def bench_sim(sizes: list[int], seed: int, captures: int) -> Iterator[str]:
             t = time.perf_counter()
             capture(world, "top", CaptureConfig(seed=k))
             cap.append(time.perf_counter() - t)
-        with SimCell(world) as cell:
+        with SimCell(world, physics=False) as cell:
             cam = world.camera("top")
             t = time.perf_counter()
             for _ in range(captures):
                 render(cell.client, cam)
             rend = (time.perf_counter() - t) / captures
+        with SimCell(world) as cell:
             t = time.perf_counter()
             cell.step(240)
             step_rate = 240 / (time.perf_counter() - t)

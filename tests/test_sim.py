@@ -202,3 +202,16 @@ def test_rendered_cable_has_its_true_width():
         top_distance = cam.T_world_camera[2][3] - (0.0205 + spec.radius)
         expected.append(spec.diameter * cam.fy / top_distance)
     assert np.mean(widths) == pytest.approx(np.mean(expected), abs=0.5), (widths, expected)
+
+
+def test_wrist_ft_sensor_carries_the_gripper():
+    """At rest the F/T joint carries the gripper's weight: the signal pick's entanglement check builds on."""
+    with SimCell(empty_world()) as cell:
+        p, kw = cell.p, {"physicsClientId": cell.client}
+        body = cell.robot_ids["ur10e"]
+        ft = cell.joint_index("ur10e", "ft_sensor_joint")
+        cell.step(240)
+        force = np.array(p.getJointState(body, ft, **kw)[2][:3])
+        below = [j for j in range(ft + 1, p.getNumJoints(body, **kw))]
+        mass = sum(p.getDynamicsInfo(body, j, **kw)[0] for j in [ft] + below)
+    assert np.linalg.norm(force) == pytest.approx(mass * 9.81, rel=0.05)
