@@ -8,20 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from dlo.artifacts import Artifact
-
-
-@dataclass
-class Intrinsics:
-    width: int
-    height: int
-    fx: float
-    fy: float
-    cx: float
-    cy: float
-    distortion: list[float] = dataclasses.field(default_factory=lambda: [0.0] * 5)
-
-    def matrix(self) -> np.ndarray:
-        return np.array([[self.fx, 0, self.cx], [0, self.fy, self.cy], [0, 0, 1.0]])
+from dlo.geometry import Intrinsics
 
 
 @dataclass

@@ -15,7 +15,7 @@ import numpy as np
 
 from dlo.artifacts import Artifact
 from dlo.config import field
-from dlo.geometry import look_at, rot_z, transform
+from dlo.geometry import Intrinsics, look_at, rot_z, transform
 
 
 def _T(R=None, p=None) -> list[list[float]]:
@@ -90,14 +90,8 @@ class SensorNoise:
 class CameraSpec:
     name: str
     model: str
-    width: int
-    height: int
-    fx: float
-    fy: float
-    cx: float
-    cy: float
+    intrinsics: Intrinsics
     T_world_camera: list[list[float]]
-    distortion: list[float] = dataclasses.field(default_factory=lambda: [0.0] * 5)
     near: float = 0.1
     far: float = 3.0
     noise: SensorNoise = dataclasses.field(default_factory=SensorNoise)
@@ -218,7 +212,7 @@ def default_cell(bin_spec: BinSpec) -> tuple[list[RobotSpec], list[CameraSpec], 
     ]
     # rc_visard 65c: 61 x 48 deg field of view; depth at 640 x 480. 0.80 m above the bin (Sec. IV).
     top = CameraSpec(
-        "top", "rc_visard_65c", 640, 480, 543.0, 539.0, 319.5, 239.5,
+        "top", "rc_visard_65c", Intrinsics(640, 480, 543.0, 539.0, 319.5, 239.5),
         _T(np.diag([1.0, -1.0, -1.0]), [bx, by, bin_spec.rim_z + 0.80]),
         near=0.3, far=1.5,
         noise=SensorNoise(depth_sigma0=0.0003, depth_sigma_z2=0.0015),
@@ -226,7 +220,7 @@ def default_cell(bin_spec: BinSpec) -> tuple[list[RobotSpec], list[CameraSpec], 
     # RealSense D435 (colour-aligned depth, 640 x 480, 69 x 42 deg), inclined over the handover area.
     handover_target = np.array([bx + 0.80, by - 0.60, 0.40])
     inclined = CameraSpec(
-        "inclined", "realsense_d435", 640, 480, 615.0, 615.0, 319.5, 239.5,
+        "inclined", "realsense_d435", Intrinsics(640, 480, 615.0, 615.0, 319.5, 239.5),
         look_at([bx + 0.30, by - 0.60, 1.05], handover_target).round(12).tolist(),
         near=0.2, far=3.0,
         noise=SensorNoise(depth_sigma0=0.0005, depth_sigma_z2=0.0040, edge_dropout=0.6, random_dropout=0.01),
@@ -238,7 +232,7 @@ def default_cell(bin_spec: BinSpec) -> tuple[list[RobotSpec], list[CameraSpec], 
     ]
     # A noise-free view of the whole cell, for people (debugging, image sequences), not perception.
     overview = CameraSpec(
-        "overview", "virtual", 960, 540, 700.0, 700.0, 479.5, 269.5,
+        "overview", "virtual", Intrinsics(960, 540, 700.0, 700.0, 479.5, 269.5),
         look_at([bx - 0.9, by - 2.2, 1.9], [bx + 0.55, by - 0.45, 0.2]).round(12).tolist(),
         near=0.3, far=6.0,
         noise=SensorNoise(depth_sigma0=0, depth_sigma_z2=0, edge_dropout=0, random_dropout=0, rgb_sigma=0),

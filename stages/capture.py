@@ -7,7 +7,7 @@ import dataclasses
 import numpy as np
 
 from dlo.config import field
-from dlo.frames import Frame, FrameTruth, Intrinsics
+from dlo.frames import Frame, FrameTruth
 from dlo.world import SensorNoise, World
 
 
@@ -72,7 +72,7 @@ def capture(world: World, camera: str, config: CaptureConfig, world_hash: str | 
         rgb, depth, T_reported = apply_sensor_model(rgb_clean, depth_clean, T_true, noise, rng)
     else:
         rgb, depth, T_reported = rgb_clean, depth_clean, T_true
-    intr = Intrinsics(cam.width, cam.height, cam.fx, cam.fy, cam.cx, cam.cy, list(cam.distortion))
+    intr = dataclasses.replace(cam.intrinsics)
     frame = Frame(
         camera=cam.name, model=cam.model, intrinsics=intr, T_world_camera=T_reported.round(12).tolist(),
         source="sim", world_hash=world_hash, stamp=float(world.settle.get("sim_time", 0.0)),

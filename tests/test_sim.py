@@ -200,7 +200,7 @@ def test_rendered_cable_has_its_true_width():
             tube = cell.cables[0].body_ids[0]
         widths.append((seg[:, 280:360] == tube).sum(0).mean())
         top_distance = cam.T_world_camera[2][3] - (0.0205 + spec.radius)
-        expected.append(spec.diameter * cam.fy / top_distance)
+        expected.append(spec.diameter * cam.intrinsics.fy / top_distance)
     assert np.mean(widths) == pytest.approx(np.mean(expected), abs=0.5), (widths, expected)
 
 

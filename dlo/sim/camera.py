@@ -29,11 +29,12 @@ GL_FROM_OPTICAL = np.diag([1.0, -1.0, -1.0, 1.0])
 
 
 def projection_matrix(cam: CameraSpec) -> np.ndarray:
-    W, H, n, f = cam.width, cam.height, cam.near, cam.far
+    k = cam.intrinsics
+    W, H, n, f = k.width, k.height, cam.near, cam.far
     return np.array(
         [
-            [2 * cam.fx / W, 0, 1 - 2 * (cam.cx + 0.5) / W, 0],
-            [0, 2 * cam.fy / H, 2 * (cam.cy + 0.5) / H - 1, 0],
+            [2 * k.fx / W, 0, 1 - 2 * (k.cx + 0.5) / W, 0],
+            [0, 2 * k.fy / H, 2 * (k.cy + 0.5) / H - 1, 0],
             [0, 0, -(f + n) / (f - n), -2 * f * n / (f - n)],
             [0, 0, -1, 0],
         ]
@@ -48,7 +49,7 @@ def render(client: int, cam: CameraSpec, T_world_camera: np.ndarray | None = Non
     view = invert(T @ GL_FROM_OPTICAL)
     proj = projection_matrix(cam)
     _, _, rgba, zbuf, seg = p.getCameraImage(
-        cam.width, cam.height,
+        cam.intrinsics.width, cam.intrinsics.height,
         viewMatrix=view.T.flatten().tolist(),
         projectionMatrix=proj.T.flatten().tolist(),
         renderer=p.ER_TINY_RENDERER,
@@ -57,9 +58,10 @@ def render(client: int, cam: CameraSpec, T_world_camera: np.ndarray | None = Non
         lightAmbientCoeff=0.6, lightDiffuseCoeff=0.45, lightSpecularCoeff=0.05,
         physicsClientId=client,
     )
-    rgba = np.asarray(rgba, dtype=np.uint8).reshape(cam.height, cam.width, 4)
-    zbuf = np.asarray(zbuf, dtype=np.float64).reshape(cam.height, cam.width)
-    seg = np.asarray(seg, dtype=np.int32).reshape(cam.height, cam.width)
+    shape = (cam.intrinsics.height, cam.intrinsics.width)
+    rgba = np.asarray(rgba, dtype=np.uint8).reshape(*shape, 4)
+    zbuf = np.asarray(zbuf, dtype=np.float64).reshape(shape)
+    seg = np.asarray(seg, dtype=np.int32).reshape(shape)
     n, f = cam.near, cam.far
     depth = (f * n / (f - (f - n) * zbuf)).astype(np.float32)
     depth[zbuf >= 1.0 - 1e-7] = np.nan
