@@ -75,7 +75,7 @@ def capture_cmd(
     import dataclasses
 
     from dlo import artifacts
-    from dlo.world import World
+    from dlo.schema import World
     from stages.capture import CaptureConfig, capture
 
     cfg = config_for(CaptureConfig, config, set_, seed=seed)

@@ -1,4 +1,4 @@
-"""The world artifact: what the cell is made of, and (in simulation) its physics state.
+"""What the cell is made of: robots, cameras, bin, fixtures and cables (the World artifact holds them).
 
 Frames: the world origin lies on the workbench top under the bin's centre, z up. The cell is
 laid out as in the paper's Fig. 1: the UR10e handling robot beside the bin, a shared handover
@@ -13,7 +13,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dlo.artifacts import Artifact
 from dlo.config import field
 from dlo.geometry import Intrinsics, look_at, rot_z, transform
 
@@ -151,47 +150,6 @@ class SimParams:
     spring_omega_dt: float = field(
         0.5, "cable segments' rotational inertia is raised until the bending springs' omega * dt is this"
     )
-
-
-@dataclass
-class World(Artifact):
-    """The cell and, in simulation, the state of every body (arrays are per cable segment)."""
-
-    KIND = "world"
-    VERSION = (1, 0)
-
-    backend: str
-    seed: int
-    bin: BinSpec
-    cables: list[CableSpec]
-    robots: list[RobotSpec]
-    cameras: list[CameraSpec]
-    board: BoardSpec
-    clips: list[ClipSpec]
-    sim: SimParams
-    robot_q: dict[str, list[float]] = dataclasses.field(default_factory=dict)
-    settle: dict[str, float] = dataclasses.field(default_factory=dict)
-    seg_cable: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0, np.int32))
-    seg_pos: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 3)))
-    seg_quat: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 4)))
-    seg_linvel: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 3)))
-    seg_angvel: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 3)))
-
-    def camera(self, name: str) -> CameraSpec:
-        from dlo.errors import InputError
-
-        for cam in self.cameras:
-            if cam.name == name:
-                return cam
-        raise InputError(f"unknown camera {name!r}; this world has {', '.join(c.name for c in self.cameras)}")
-
-    def robot(self, name: str) -> RobotSpec:
-        from dlo.errors import InputError
-
-        for r in self.robots:
-            if r.name == name:
-                return r
-        raise InputError(f"unknown robot {name!r}; this world has {', '.join(r.name for r in self.robots)}")
 
 
 # UR10e joint angles with the arm upright over its base ("candle"): clear of the bin, the cameras and the Pandas.

@@ -7,8 +7,9 @@ import dataclasses
 import numpy as np
 
 from dlo.config import field
-from dlo.frames import Frame, FrameTruth
-from dlo.world import SensorNoise, World
+from dlo.schema import Frame, FrameTruth
+from dlo.schema import World
+from dlo.world import SensorNoise
 
 
 @dataclasses.dataclass

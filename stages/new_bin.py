@@ -11,7 +11,8 @@ from dlo.config import field
 from dlo.errors import InputError
 from dlo.sim.binfill import SettleConfig, fill_and_settle
 from dlo.sim.cell import SimCell
-from dlo.world import BinSpec, CableSpec, SimParams, World, default_cell
+from dlo.schema import World
+from dlo.world import BinSpec, CableSpec, SimParams, default_cell
 
 
 @dataclasses.dataclass

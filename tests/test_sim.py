@@ -6,9 +6,10 @@ import numpy as np
 import pytest
 
 from dlo import artifacts
-from dlo.frames import Frame, FrameTruth
+from dlo.schema import Frame, FrameTruth
 from dlo.geometry import quat_to_matrix
-from dlo.world import CableSpec, World, default_cell, BinSpec, SimParams
+from dlo.schema import World
+from dlo.world import BinSpec, CableSpec, SimParams, default_cell
 from dlo.sim.cell import SimCell
 from dlo.sim.binfill import inside_bin
 from dlo.sim.truth import sample_centrelines, visible_samples

@@ -22,7 +22,7 @@ from dlo.sim.cable import (
     CONNECTOR_COLOUR, SegmentGeometry, SpringNetwork, centreline, segment_ends, segment_frames, segment_geometry,
     tube_mesh, world_centrelines,
 )
-from dlo.world import World
+from dlo.schema import World
 
 BIN_COLOUR = (0.20, 0.33, 0.55, 1.0)
 BENCH_COLOUR = (0.62, 0.60, 0.56, 1.0)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from dlo.geometry import apply, invert, resample
-from dlo.world import World
+from dlo.schema import World
 
 SAMPLE_SPACING = 0.005
 

@@ -1,0 +1,99 @@
+"""The schema module: every artifact record of dlo, in one place (DESIGN.md, Artifacts).
+
+Each record is a dataclass deriving from :class:`~dlo.artifacts.Artifact` with its kind and
+version; ``np.ndarray`` fields go to the NPZ file, the rest to JSON (dlo/artifacts.py).
+Ground truth that only the simulator knows has records of its own (``FrameTruth``), never
+fields inside what perception reads.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+
+from dlo.artifacts import Artifact
+from dlo.geometry import Intrinsics
+from dlo.world import BinSpec, BoardSpec, CableSpec, CameraSpec, ClipSpec, RobotSpec, SimParams
+
+
+@dataclass
+class World(Artifact):
+    """The cell and, in simulation, the state of every body (arrays are per cable segment)."""
+
+    KIND = "world"
+    VERSION = (1, 0)
+
+    backend: str
+    seed: int
+    bin: BinSpec
+    cables: list[CableSpec]
+    robots: list[RobotSpec]
+    cameras: list[CameraSpec]
+    board: BoardSpec
+    clips: list[ClipSpec]
+    sim: SimParams
+    robot_q: dict[str, list[float]] = dataclasses.field(default_factory=dict)
+    settle: dict[str, float] = dataclasses.field(default_factory=dict)
+    seg_cable: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0, np.int32))
+    seg_pos: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 3)))
+    seg_quat: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 4)))
+    seg_linvel: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 3)))
+    seg_angvel: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 3)))
+
+    def camera(self, name: str) -> CameraSpec:
+        from dlo.errors import InputError
+
+        for cam in self.cameras:
+            if cam.name == name:
+                return cam
+        raise InputError(f"unknown camera {name!r}; this world has {', '.join(c.name for c in self.cameras)}")
+
+    def robot(self, name: str) -> RobotSpec:
+        from dlo.errors import InputError
+
+        for r in self.robots:
+            if r.name == name:
+                return r
+        raise InputError(f"unknown robot {name!r}; this world has {', '.join(r.name for r in self.robots)}")
+
+
+@dataclass
+class Frame(Artifact):
+    """One RGB-D image: RGB uint8 H x W x 3, depth float32 metres along the optical axis, NaN = no data."""
+
+    KIND = "frame"
+    VERSION = (1, 0)
+
+    camera: str
+    model: str
+    intrinsics: Intrinsics
+    T_world_camera: list[list[float]]
+    source: str  # "sim", "real" or "bag"
+    world_hash: str | None = None
+    stamp: float = 0.0
+    rgb: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 0, 3), np.uint8))
+    depth: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 0), np.float32))
+
+
+@dataclass
+class FrameTruth(Artifact):
+    """What only the simulator knows about a frame. Never an input of a perception stage."""
+
+    KIND = "frame_truth"
+    VERSION = (1, 0)
+
+    frame_hash: str
+    T_world_camera_true: list[list[float]]
+    top_layer: list[int]
+    cable_radius: list[float]
+    cable_ids: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 0), np.int16))
+    depth_true: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 0), np.float32))
+    visible_fraction: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
+    covered_by: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 0), bool))
+    centreline: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 3)))
+    centreline_cable: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0, np.int32))
+
+    def centreline_of(self, cable: int) -> np.ndarray:
+        return self.centreline[self.centreline_cable == cable]
