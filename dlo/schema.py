@@ -72,6 +72,9 @@ class Frame(Artifact):
     T_world_camera: list[list[float]]
     source: str  # "sim", "real" or "bag"
     world_hash: str | None = None
+    # Where the work is in the image: a polygon (x y pixels) around the bin's floor, projected
+    # from the cell's calibration; empty = the whole image (a photo, a dataset).
+    workspace: list[list[float]] = dataclasses.field(default_factory=list)
     stamp: float = 0.0
     rgb: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 0, 3), np.uint8))
     depth: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 0), np.float32))

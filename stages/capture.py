@@ -42,6 +42,23 @@ class CaptureConfig:
         )
 
 
+def bin_floor_polygon(world: World, intr, T_world_camera: np.ndarray) -> list[list[float]]:
+    """The bin's inner floor outline in the image, from the cell's calibration (not the truth).
+    At floor height the polygon leaves out the inner wall faces, which perspective shows."""
+    from dlo.geometry import apply, invert
+
+    L, W, _ = world.bin.inner_size
+    cx, cy = world.bin.centre
+    corners = np.array([[cx + sx * L / 2, cy + sy * W / 2, world.bin.floor_z]
+                        for sx, sy in ((-1, -1), (1, -1), (1, 1), (-1, 1))])
+    pc = apply(invert(T_world_camera), corners)
+    if np.any(pc[:, 2] <= 0):
+        return []
+    K = intr.matrix()
+    uv = (pc @ K.T)[:, :2] / pc[:, 2:3]
+    return uv.round(2).tolist()
+
+
 @dataclasses.dataclass
 class Capture:
     frame: Frame
@@ -77,7 +94,7 @@ def capture(world: World, camera: str, config: CaptureConfig, world_hash: str | 
     frame = Frame(
         camera=cam.name, model=cam.model, intrinsics=intr, T_world_camera=T_reported.round(12).tolist(),
         source="sim", world_hash=world_hash, stamp=float(world.settle.get("sim_time", 0.0)),
-        rgb=rgb, depth=depth,
+        workspace=bin_floor_polygon(world, intr, T_reported), rgb=rgb, depth=depth,
     )
     C = len(world.cables)
     points, owner = sample_centrelines(nodes) if C else (np.zeros((0, 3)), np.zeros(0, np.int32))

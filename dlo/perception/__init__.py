@@ -1,0 +1,1 @@
+"""Perception: works on numbers (images, depth, intrinsics, poses), never on the cell backend."""

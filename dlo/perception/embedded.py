@@ -1,0 +1,372 @@
+"""The embedded segmenter: one point prompt -> the mask of the cable under it. No learned weights.
+
+The difficulty is separating cables of one colour where they cross, touch or run side by side.
+Colour cannot do it; geometry can. The segmenter walks along the cable from the prompt, both ways:
+
+* **Ridge following.** A cable seen from above is a ridge: in depth its centre is the nearest
+  point across it; without depth, the centre is the ridge of the foreground's distance
+  transform. Each step goes ``step`` pixels ahead and re-centres across the walking direction
+  onto that ridge; the direction is the smoothed displacement (momentum), so the walk keeps the
+  continuation of least bending through a crossing instead of turning into the other cable.
+* **Depth continuity.** With depth, a step is accepted only where the cable's top surface is
+  within ``dz_step`` of the last one: a cable lying across ours (nearer by about a diameter) or
+  one beside it at another height cannot capture the walk.
+* **Depth ordering at crossings.** Where the continuation is hidden — the surface ahead is nearer
+  by more than half a diameter (a cable or connector on top) or missing (a depth hole) — the walk
+  looks further along its direction, up to ``max_gap``, for a surface at its own height and
+  continues there; the hidden stretch is not painted. If the surface ahead falls away (the floor,
+  a lower cable), the cable ends there.
+* **Colour continuity.** A step is refused where the colour differs from the cable's running mean
+  by more than ``max_colour_delta`` (CIELAB): cables of different colours never merge, cables of
+  one colour are left to the geometry.
+* **Mask.** Around every visible step the mask takes the pixels within half the cable's image
+  width (from the cable diameter, the depth and the focal length) whose depth lies in the band of
+  the cable's own surface at that point: the occluding cable's pixels (nearer) and the neighbours'
+  (farther) stay out.
+
+Score: the visible fraction of the walked length times how well the surface heights agreed
+(1 = every step on a clean ridge), so Algorithm 1 keeps the clean top-layer cables first.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from dlo.config import field
+
+
+@dataclass
+class EmbeddedConfig:
+    cable_diameter: float = field(0.011, "diameter of the cables in the bin, m (sets the mask width)")
+    step: float = field(3.0, "walking step, px")
+    max_shift: float = field(1.0, "largest sideways correction per step, px (bounds the turn per step)")
+    dz_step: float = field(0.004, "largest change of the cable's top surface height per step, m")
+    max_gap: float = field(30.0, "longest hidden stretch (under a crossing cable or a connector), px")
+    short_hole: int = field(3, "a continuation this many steps ahead needs no occluder (noise, a depth hole)")
+    momentum: float = field(0.75, "weight of the previous direction in each new one (0..1)")
+    max_colour_delta: float = field(40.0, "largest CIELAB distance to the cable's running colour")
+    width_px_rgb: float = field(0.0, "cable width in px when there is no depth (0: from the foreground)")
+    connector_length: float = field(0.032, "dummy connector length along the cable, m (0: no connectors)")
+    connector_width: float = field(0.024, "dummy connector width across the cable, m")
+
+
+@dataclass
+class Image:
+    """What the segmenter needs of one frame, prepared once for all prompts."""
+
+    rgb: np.ndarray
+    lab: np.ndarray  # float32 H x W x 3
+    depth: np.ndarray | None  # cleaned (median), FAR where missing
+    raw_depth: np.ndarray | None  # as measured, NaN where missing
+    foreground: np.ndarray  # bool
+    centre_field: np.ndarray  # lower = nearer the centre line: depth, or minus the distance transform
+    width_px: np.ndarray | float  # cable width in px (per pixel with depth)
+    fx: float
+
+
+def prepare(rgb: np.ndarray, depth: np.ndarray | None, fx: float, foreground: np.ndarray,
+            config: EmbeddedConfig) -> Image:
+    import cv2
+
+    from dlo.perception.prompts import FAR, clean_depth
+
+    lab = cv2.cvtColor(rgb, cv2.COLOR_RGB2LAB).astype(np.float32)
+    if depth is not None:
+        d = clean_depth(depth)
+        fg = foreground & (d < FAR / 2)
+        width = np.where(d < FAR / 2, config.cable_diameter * fx / np.maximum(d, 1e-3), 0.0)
+        return Image(rgb, lab, d, depth, fg, d, width, fx)
+    dt = cv2.distanceTransform(foreground.astype(np.uint8), cv2.DIST_L2, 5)
+    width = config.width_px_rgb or float(2 * np.median(dt[dt > 0.5 * dt.max()]) if dt.max() > 0 else 5.0)
+    return Image(rgb, lab, None, None, foreground, -dt, width, fx)
+
+
+@dataclass
+class Walk:
+    points: np.ndarray  # M x 2 (x, y), ordered along the cable
+    visible: np.ndarray  # M bool: observed (True) or walked under an occluder (False)
+    heights: np.ndarray  # M: depth of the cable's top at each point (NaN without depth)
+    score: float
+    ends: tuple[str, str] = ("", "")  # why the walk stopped at its first and last point
+
+
+class _Walker:
+    def __init__(self, img: Image, cfg: EmbeddedConfig):
+        self.img, self.cfg = img, cfg
+        self.H, self.W = img.foreground.shape
+
+    def width_at(self, x: int, y: int) -> float:
+        w = self.img.width_px
+        return float(w[y, x]) if isinstance(w, np.ndarray) else float(w)
+
+    def inside(self, x: float, y: float) -> bool:
+        return 0 <= x < self.W - 0.5 and 0 <= y < self.H - 0.5
+
+    def recentre(self, q, u, z_ref, colour, tolerance, max_shift=None):
+        """The centre line across the direction ``u`` near ``q``, or None.
+
+        The cable's cross-section along the normal is the run of pixels that are foreground, at
+        the walk's height (within ``tolerance``) and of its colour; the centre is that run's
+        middle (robust to depth noise, unlike the nearest pixel). The run taken is the one
+        nearest to ``q``; the shift is clamped to ``max_shift`` pixels so that one step can turn
+        the walk only so far.
+        """
+        img = self.img
+        if not self.inside(q[0], q[1]):
+            return None
+        n0, n1 = -u[1], u[0]
+        xi, yi = int(round(q[0])), int(round(q[1]))
+        width = self.width_at(xi, yi) if img.depth is not None else self.width_at(0, 0)
+        half = int(np.ceil(max(2.0, 0.9 * width)))
+        offs = np.arange(-half, half + 1)
+        xs = np.round(q[0] + offs * n0).astype(int)
+        ys = np.round(q[1] + offs * n1).astype(int)
+        ok = (xs >= 0) & (xs < self.W) & (ys >= 0) & (ys < self.H)
+        xs, ys = np.clip(xs, 0, self.W - 1), np.clip(ys, 0, self.H - 1)
+        ok &= img.foreground[ys, xs]
+        if img.depth is not None:
+            ok &= np.abs(img.depth[ys, xs] - z_ref) <= tolerance
+        if colour is not None:
+            ok &= np.linalg.norm(img.lab[ys, xs] - colour, axis=1) <= self.cfg.max_colour_delta
+        if not ok.any():
+            return None
+        # runs of consecutive accepted offsets; take the one nearest to 0
+        idx = np.flatnonzero(ok)
+        splits = np.flatnonzero(np.diff(idx) > 1) + 1
+        runs = np.split(idx, splits)
+        run = min(runs, key=lambda r: min(abs(offs[r[0]]), abs(offs[r[-1]])) if offs[r[0]] * offs[r[-1]] > 0 else 0)
+        centre = 0.5 * (offs[run[0]] + offs[run[-1]])
+        if max_shift is not None:
+            centre = float(np.clip(centre, -max_shift, max_shift))
+        return (q[0] + centre * n0, q[1] + centre * n1)
+
+    def hidden_between(self, p, q) -> bool:
+        """True when the stretch from p to q is covered (nearer than the walk) or has no depth."""
+        img = self.img
+        if img.depth is None:
+            return False
+        from dlo.perception.prompts import FAR
+
+        n = max(2, int(np.hypot(q[0] - p[0], q[1] - p[1])))
+        xs = np.clip(np.round(np.linspace(p[0], q[0], n)).astype(int), 0, self.W - 1)
+        ys = np.clip(np.round(np.linspace(p[1], q[1], n)).astype(int), 0, self.H - 1)
+        d = img.depth[ys, xs]
+        return bool(np.all((d < self._z - 0.5 * self.cfg.cable_diameter) | (d >= FAR / 2)))
+
+    def walk_one_way(self, p0, u0, z0, colour0, max_steps):
+        """Walk from p0 along u0 until the cable ends; returns points, visibility, heights, residuals.
+
+        The height is predicted with the running slope, so a cable that slopes steeply over
+        another one is followed; a continuation up to ``short_hole`` steps ahead is taken as
+        visible (a noisy or missing pixel), a longer one only if what lies between is hidden.
+        """
+        img, cfg = self.img, self.cfg
+        has_depth = img.depth is not None
+        p, u, z, slope = np.array(p0, float), np.array(u0, float), z0, 0.0
+        colour = None if colour0 is None else colour0.copy()
+        pts, vis, zs, residuals = [], [], [], []
+        self.stop = "max-steps"
+        max_slope = 2.0 * cfg.step / img.fx * (z0 if has_depth else 1.0)  # ~63 deg per step
+        for _ in range(max_steps):
+            found, k = None, 1
+            while k * cfg.step <= max(cfg.max_gap, cfg.step):
+                qk = p + k * cfg.step * u
+                if not self.inside(qk[0], qk[1]):
+                    break
+                tol = cfg.dz_step * (1 + 0.5 * (k - 1))
+                ck = self.recentre(qk, u, z + k * slope, colour, tol, cfg.max_shift)
+                if ck is not None:
+                    found = ck
+                    break
+                k += 1
+            if found is None:
+                self.stop = "no-continuation"
+                break
+            hidden = False
+            if k > cfg.short_hole:
+                self._z = z
+                if not self.hidden_between(p + cfg.step * u, p + k * cfg.step * u):
+                    self.stop = "surface-falls-away"
+                    break
+                hidden = True
+            c = np.array(found)
+            disp = c - p
+            norm = np.hypot(*disp)
+            if norm < 1e-6:
+                break
+            u = cfg.momentum * u + (1 - cfg.momentum) * disp / norm
+            u /= np.hypot(*u)
+            if hidden:  # the hidden stretch is walked straight, unpainted
+                for t in np.arange(cfg.step, norm - 0.5 * cfg.step, cfg.step):
+                    pts.append(p + t * disp / norm)
+                    vis.append(False)
+                    zs.append(np.nan)
+            xi, yi = int(round(c[0])), int(round(c[1]))
+            if has_depth:
+                zc = float(img.depth[yi, xi])
+                predicted = z + k * slope
+                residuals.append(min(1.0, abs(zc - predicted) / cfg.dz_step))
+                new_z = 0.5 * predicted + 0.5 * zc
+                slope = float(np.clip(0.7 * slope + 0.3 * (new_z - z) / k, -max_slope, max_slope))
+                z = new_z
+            else:
+                residuals.append(0.0)
+            if colour is not None:
+                colour = 0.9 * colour + 0.1 * img.lab[yi, xi]
+            p = c
+            pts.append(p.copy())
+            vis.append(True)
+            zs.append(z if has_depth else np.nan)
+        return pts, vis, zs, residuals
+
+    def initial_direction(self, p, z):
+        """Principal axis of the cable pixels around the prompt at the prompt's height."""
+        img = self.img
+        xi, yi = int(round(p[0])), int(round(p[1]))
+        r = int(max(4, 2 * self.width_at(xi, yi)))
+        y0, y1, x0, x1 = max(0, yi - r), min(self.H, yi + r + 1), max(0, xi - r), min(self.W, xi + r + 1)
+        sel = img.foreground[y0:y1, x0:x1].copy()
+        if img.depth is not None:
+            sel &= np.abs(img.depth[y0:y1, x0:x1] - z) < 0.5 * self.cfg.cable_diameter
+        ys, xs = np.nonzero(sel)
+        if len(xs) < 3:
+            return np.array([1.0, 0.0])
+        pts = np.column_stack([xs, ys]).astype(float)
+        pts -= pts.mean(0)
+        _, _, vt = np.linalg.svd(pts, full_matrices=False)
+        return vt[0]
+
+
+def walk(img: Image, prompt, cfg: EmbeddedConfig) -> Walk | None:
+    """Walk the cable under ``prompt`` (x, y) both ways; None when the prompt is not on a cable."""
+    w = _Walker(img, cfg)
+    x, y = float(prompt[0]), float(prompt[1])
+    if not w.inside(x, y):
+        return None
+    xi, yi = int(round(x)), int(round(y))
+    # Snap to the nearest cable pixel's centre line (prompts may sit on an edge).
+    z = float(img.depth[yi, xi]) if img.depth is not None else 0.0
+    u = w.initial_direction((x, y), z)
+    colour = img.lab[yi, xi].copy() if img.foreground[yi, xi] else None
+    c = w.recentre((x, y), u, z, None, np.inf if img.depth is None else 0.5 * cfg.cable_diameter)
+    if c is None:
+        return None
+    xi, yi = int(round(c[0])), int(round(c[1]))
+    z = float(img.depth[yi, xi]) if img.depth is not None else np.nan
+    colour = img.lab[yi, xi].copy()
+    max_steps = int(2 * (w.W + w.H) / cfg.step)
+    fwd = w.walk_one_way(c, u, z, colour, max_steps)
+    stop_fwd = w.stop
+    bwd = w.walk_one_way(c, -u, z, colour, max_steps)
+    stop_bwd = w.stop
+    pts = bwd[0][::-1] + [np.array(c)] + fwd[0]
+    vis = bwd[1][::-1] + [True] + fwd[1]
+    zs = bwd[2][::-1] + [z] + fwd[2]
+    res = bwd[3] + fwd[3]
+    vis_arr = np.array(vis)
+    score = float(vis_arr.mean() * (1 - 0.5 * (np.mean(res) if res else 1.0)))
+    return Walk(np.array(pts), vis_arr, np.array(zs, float), score, (stop_bwd, stop_fwd))
+
+
+def walk_mask(img: Image, wk: Walk, cfg: EmbeddedConfig) -> np.ndarray:
+    """The visible pixels of the walked cable (see the module docstring, Mask)."""
+    import cv2
+
+    H, W = img.foreground.shape
+    out = np.zeros((H, W), bool)
+    vis = wk.visible
+    pts = wk.points
+    if not vis.any():
+        return out
+    width = img.width_px
+    pad = int(np.ceil(np.max(width) if isinstance(width, np.ndarray) else width)) + 2
+    x0, y0 = np.maximum(np.floor(pts.min(0)).astype(int) - pad, 0)
+    x1, y1 = np.minimum(np.ceil(pts.max(0)).astype(int) + pad + 1, [W, H])
+    line = np.full((y1 - y0, x1 - x0), 255, np.uint8)
+    zmap = np.zeros((y1 - y0, x1 - x0), np.float32)
+    for a in range(len(pts) - 1):
+        if not (vis[a] and vis[a + 1]):
+            continue
+        pa = (int(round(pts[a][0])) - x0, int(round(pts[a][1])) - y0)
+        pb = (int(round(pts[a + 1][0])) - x0, int(round(pts[a + 1][1])) - y0)
+        cv2.line(line, pa, pb, 0, 1)
+        if img.depth is not None:
+            cv2.line(zmap, pa, pb, float(wk.heights[a]), 7)
+    # Distance to the walked centre line: the mask is the cable's exact image width around it.
+    dist = cv2.distanceTransform(line, cv2.DIST_L2, 5)
+    if isinstance(width, np.ndarray):
+        half = 0.5 * width[y0:y1, x0:x1] - 0.25
+    else:
+        half = 0.5 * width - 0.25
+    crop = dist <= half
+    if img.depth is not None:
+        # The band of the cable's own surface, on the measured depth; a pixel without depth
+        # (dropped at the cable's edge) has no evidence against it and stays in.
+        D = cfg.cable_diameter
+        d = img.raw_depth[y0:y1, x0:x1]
+        z = cv2.dilate(zmap, np.ones((9, 9), np.uint8))  # the path's height, spread over the width
+        crop &= ~((d < z - 0.3 * D) | (d > z + 0.7 * D))
+    else:
+        crop &= img.foreground[y0:y1, x0:x1]
+    out[y0:y1, x0:x1] = crop
+    return out
+
+
+def connector_masks(img: Image, wk: Walk, cfg: EmbeddedConfig) -> np.ndarray:
+    """The connector at each end of the walk, where there is one (depth only).
+
+    Beyond an end, within the connector's footprint, the pixels at the connector's height (its
+    top is nearer than the cable's by up to half a diameter) connected to the end form the
+    candidate. A crossing cable would be at that height too, but it runs on beyond the footprint:
+    a candidate that touches the footprint's sides is refused.
+    """
+    import cv2
+
+    H, W = img.foreground.shape
+    out = np.zeros((H, W), bool)
+    if img.depth is None or cfg.connector_length <= 0 or len(wk.points) < 3:
+        return out
+    vis = np.flatnonzero(wk.visible)
+    if len(vis) < 3:
+        return out
+    D = cfg.cable_diameter
+    for end, inner in ((vis[0], vis[min(3, len(vis) - 1)]), (vis[-1], vis[max(-4, -len(vis))])):
+        e = wk.points[end]
+        u = e - wk.points[inner]
+        if np.hypot(*u) < 1e-6:
+            continue
+        u /= np.hypot(*u)
+        n = np.array([-u[1], u[0]])
+        z = wk.heights[end]
+        xi, yi = int(round(e[0])), int(round(e[1]))
+        if not (0 <= xi < W and 0 <= yi < H) or not np.isfinite(z):
+            continue
+        px = img.fx / z
+        length, half_w = 1.3 * cfg.connector_length * px, 0.5 * cfg.connector_width * px
+        r = int(np.ceil(length + half_w)) + 2
+        x0, x1, y0, y1 = max(0, xi - r), min(W, xi + r + 1), max(0, yi - r), min(H, yi + r + 1)
+        gx, gy = np.meshgrid(np.arange(x0, x1) - e[0], np.arange(y0, y1) - e[1])
+        along, across = gx * u[0] + gy * u[1], gx * n[0] + gy * n[1]
+        footprint = (along >= -1) & (along <= length) & (np.abs(across) <= 1.4 * half_w)
+        d = img.depth[y0:y1, x0:x1]
+        band = footprint & (d >= z - 1.2 * D) & (d <= z + 0.3 * D)
+        k, labels = cv2.connectedComponents(band.astype(np.uint8), connectivity=8)
+        label = labels[yi - y0, xi - x0]
+        if label == 0:
+            continue
+        blob = labels == label
+        sides = np.abs(across) > 1.2 * half_w
+        if (blob & sides).any() or blob.sum() < 0.3 * length * half_w:
+            continue  # runs on sideways: a crossing cable, not a connector
+        out[y0:y1, x0:x1] |= blob
+    return out
+
+
+def segment_prompt(img: Image, prompt, cfg: EmbeddedConfig) -> tuple[np.ndarray, float]:
+    wk = walk(img, prompt, cfg)
+    H, W = img.foreground.shape
+    if wk is None:
+        return np.zeros((H, W), bool), 0.0
+    return walk_mask(img, wk, cfg) | connector_masks(img, wk, cfg), wk.score

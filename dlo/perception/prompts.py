@@ -1,0 +1,100 @@
+"""Point prompts from the top layer of a bin (paper, Sec. III-A and Fig. 3).
+
+With depth: a threshold search from the nearest surface down — the threshold grows until a
+contiguous region of pixels nearer than it reaches ``A_threshold`` pixels — gives the binary top
+layer, whose skeleton paths carry N equidistant prompts. The largest contiguous area only grows
+as the threshold grows, so the search is a bisection (about 14 connected-component passes).
+
+Without depth (a photo, a dataset): the top layer is a foreground mask, given (``mask:PATH``) or
+found automatically (``auto``): on a plain background, the colour distance (CIELAB) of every
+pixel to the background colour — the median of the image border — thresholded by Otsu's method.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from dlo.errors import InputError
+from dlo.perception.skeleton import sample_equidistant, skeleton_paths, skeletonize
+
+FAR = 1e3  # stands in for missing depth: never part of a top layer
+
+
+@dataclass
+class TopLayer:
+    mask: np.ndarray  # H x W bool
+    threshold: float | None  # depth threshold, m (None without depth)
+    paths: list[np.ndarray]  # skeleton paths, x y pixels
+    prompts: np.ndarray  # N x 2, x y pixels
+
+
+def clean_depth(depth: np.ndarray) -> np.ndarray:
+    """NaN -> FAR, then a 5 x 5 median against speckle (float32 in, float32 out)."""
+    import cv2
+
+    d = np.where(np.isfinite(depth), depth, FAR).astype(np.float32)
+    return cv2.medianBlur(d, 5)
+
+
+def _largest_area(binary: np.ndarray) -> int:
+    import cv2
+
+    n, _, stats, _ = cv2.connectedComponentsWithStats(binary.astype(np.uint8), connectivity=8)
+    return int(stats[1:, cv2.CC_STAT_AREA].max()) if n > 1 else 0
+
+
+def top_layer_from_depth(depth: np.ndarray, a_threshold: int, roi: np.ndarray | None = None,
+                         tolerance: float = 0.0005) -> tuple[np.ndarray, float]:
+    d = clean_depth(depth)
+    valid = d < FAR / 2
+    if roi is not None:
+        valid &= roi
+    if not valid.any():
+        raise InputError("depth has no valid pixel inside the region of interest")
+    values = d[valid]
+    lo, hi = float(np.percentile(values, 0.05)), float(values.max())
+    if _largest_area(valid & (d <= hi)) < a_threshold:
+        raise InputError(f"no contiguous region of {a_threshold} px in the depth image (A_threshold too large?)")
+    while hi - lo > tolerance:
+        mid = (lo + hi) / 2
+        if _largest_area(valid & (d <= mid)) >= a_threshold:
+            hi = mid
+        else:
+            lo = mid
+    return valid & (d <= hi), hi
+
+
+def foreground_auto(rgb: np.ndarray) -> np.ndarray:
+    import cv2
+
+    lab = cv2.cvtColor(rgb, cv2.COLOR_RGB2LAB).astype(np.float32)
+    border = np.concatenate([lab[0], lab[-1], lab[:, 0], lab[:, -1]])
+    background = np.median(border, axis=0)
+    dist = np.linalg.norm(lab - background, axis=2)
+    scaled = np.clip(dist * (255.0 / max(dist.max(), 1e-6)), 0, 255).astype(np.uint8)
+    thr, fg = cv2.threshold(cv2.GaussianBlur(scaled, (5, 5), 0), 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
+    fg = cv2.morphologyEx(fg, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
+    mask = fg > 0
+    if mask.mean() < 0.002 or thr < 8:
+        raise InputError("no foreground found in the image (is the background plain?)")
+    return mask
+
+
+def remove_small(mask: np.ndarray, min_area: int) -> np.ndarray:
+    import cv2
+
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
+    keep = np.zeros(n, bool)
+    keep[1:] = stats[1:, cv2.CC_STAT_AREA] >= min_area
+    return keep[labels]
+
+
+def prompts_from_mask(mask: np.ndarray, n: int, threshold: float | None = None) -> TopLayer:
+    mask = remove_small(mask, 30)
+    paths = skeleton_paths(skeletonize(mask))
+    prompts = sample_equidistant(paths, n)
+    if len(prompts) == 0:
+        raise InputError("the top layer has no skeleton to place prompts on")
+    return TopLayer(mask, threshold, paths, prompts)
