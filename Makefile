@@ -21,14 +21,18 @@ test: setup
 	$(VENV)/bin/python -m pytest -q
 
 # The main job on the simulated cell: a bin of cables, settled, seen by the top camera.
-run: $(OUT)/top.png
-	@echo "run: world $(OUT)/world.json, frame $(OUT)/top.json, truth $(OUT)/top.truth.json, overlay $(OUT)/top.png"
+run: $(OUT)/seg.png
+	@$(DLO) eval segment --seg $(OUT)/seg --truth $(OUT)/top.truth --out $(OUT)/seg.eval.json | tail -1
+	@echo "run: world $(OUT)/world.json, frame $(OUT)/top.json (truth overlay $(OUT)/top.png), segmentation $(OUT)/seg.json (overlay $(OUT)/seg.png)"
 
 $(OUT)/world.json: | setup
 	$(DLO) sim new-bin --cables $(CABLES) --seed $(SEED) --out $(OUT)
 
 $(OUT)/top.json $(OUT)/top.truth.json $(OUT)/top.png &: $(OUT)/world.json
 	$(DLO) capture --world $< --camera top --out $(OUT)/top --truth $(OUT)/top.truth --overlay $(OUT)/top.png
+
+$(OUT)/seg.json $(OUT)/seg.png &: $(OUT)/top.json
+	$(DLO) segment --frame $< --out $(OUT)/seg --overlay $(OUT)/seg.png
 
 bench: setup
 	$(DLO) bench sim --cables 6,12,31

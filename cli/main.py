@@ -29,10 +29,11 @@ app.add_typer(bench_app, name="bench")
 
 
 def _stage_configs() -> dict[str, type]:
+    from dlo.params import SegmentConfig
     from stages.capture import CaptureConfig
     from stages.new_bin import NewBinConfig
 
-    return {"new-bin": NewBinConfig, "capture": CaptureConfig}
+    return {"new-bin": NewBinConfig, "capture": CaptureConfig, "segment": SegmentConfig}
 
 
 @sim_app.command("new-bin")
@@ -98,6 +99,118 @@ def capture_cmd(
                                         t.top_layer))
     say(f"capture: {camera} {result.frame.intrinsics.width}x{result.frame.intrinsics.height}, "
         f"top layer {result.truth.top_layer} -> {frame_path}" + (f", overlay {overlay}" if overlay else ""))
+
+
+eval_app = typer.Typer(help="Score stage outputs against ground truth.", no_args_is_help=True)
+app.add_typer(eval_app, name="eval")
+
+
+def _read_image(path: Path):
+    import cv2
+
+    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if img is None:
+        raise InputError(f"{path}: cannot read the image")
+    return img
+
+
+@app.command("segment")
+def segment_cmd(
+    out: Path = typer.Option(..., "--out", help="Segmentation artifact to write (OUT.json + OUT.npz)."),
+    frame: Path = typer.Option(None, "--frame", help="Frame artifact (RGB-D, intrinsics, workspace)."),
+    rgb: Path = typer.Option(None, "--rgb", help="Or: a plain RGB image (PNG/JPEG)."),
+    depth: Path = typer.Option(None, "--depth", help="With --rgb: depth as .npy (m) or 16-bit PNG."),
+    depth_scale: float = typer.Option(0.001, "--depth-scale", help="Metres per PNG depth unit."),
+    fx: float = typer.Option(None, "--fx", help="With --rgb: focal length in px (default: 60 deg field of view)."),
+    foreground: str = typer.Option("auto", "--foreground", help="RGB only: auto, or mask:PATH."),
+    overlay: Path = typer.Option(None, "--overlay", help="Also write a PNG: masks, prompts, ids."),
+    config: Path = ConfigOpt,
+    set_: list[str] = SetOpt,
+) -> None:
+    """Segment the cables of the top layer: prompts, one mask per prompt, Algorithm 1."""
+    import dataclasses
+
+    import numpy as np
+
+    from dlo import artifacts
+    from dlo.params import SegmentConfig
+    from dlo.schema import Frame
+    from stages.segment import segment
+
+    cfg = config_for(SegmentConfig, config, set_)
+    t0 = time.perf_counter()
+    inputs = {}
+    fg = None
+    if (frame is None) == (rgb is None):
+        raise InputError("give either --frame or --rgb")
+    if frame is not None:
+        f = artifacts.load(Frame, frame)
+        image, dep, focal, workspace = f.rgb, f.depth, f.intrinsics.fx, f.workspace
+        inputs["frame"] = frame
+    else:
+        import cv2
+
+        bgr = _read_image(rgb)
+        if bgr.ndim != 3:
+            raise InputError(f"{rgb}: not a colour image")
+        image = np.ascontiguousarray(cv2.cvtColor(bgr[..., :3], cv2.COLOR_BGR2RGB))
+        dep = None
+        if depth is not None:
+            if depth.suffix == ".npy":
+                try:
+                    dep = np.load(depth, allow_pickle=False).astype(np.float32)
+                except (OSError, ValueError) as e:
+                    raise InputError(f"{depth}: cannot read depth ({e})") from None
+            else:
+                raw = _read_image(depth)
+                dep = raw.astype(np.float32) * depth_scale
+                dep[raw == 0] = np.nan
+        focal = fx or image.shape[1] / (2 * np.tan(np.radians(30)))
+        workspace = []
+        if dep is None and foreground != "auto":
+            if not foreground.startswith("mask:"):
+                raise InputError(f"--foreground {foreground!r}: expected auto or mask:PATH")
+            fg = _read_image(Path(foreground[5:]))
+            fg = (fg if fg.ndim == 2 else fg[..., 0]) > 0
+    result = segment(image, dep, focal, cfg, workspace, fg)
+    if frame is not None:
+        result = dataclasses.replace(result, frame_hash=artifacts.content_hash(frame))
+    path = artifacts.save(result, out, provenance("segment", cfg, inputs=inputs, t0=t0))
+    if overlay is not None:
+        from dlo.viz import save_png, segmentation_overlay
+
+        save_png(overlay, segmentation_overlay(image, result.masks, result.prompts, result.top_layer))
+    say(f"segment: {len(result.prompts)} prompts -> {len(result.masks)} masks "
+        f"({time.perf_counter() - t0:.2f} s) -> {path}" + (f", overlay {overlay}" if overlay else ""))
+
+
+@eval_app.command("segment")
+def eval_segment_cmd(
+    seg: Path = typer.Option(..., "--seg", help="Segmentation artifact."),
+    truth: Path = typer.Option(..., "--truth", help="Frame truth artifact (simulation)."),
+    out: Path = typer.Option(None, "--out", help="Also write the scores as JSON."),
+) -> None:
+    """Score masks against the simulator's truth: dominant cable, purity, IoU, top layer."""
+    import json
+
+    from dlo import artifacts
+    from dlo.perception.evaluate import score_against_labels, summary
+    from dlo.schema import FrameTruth, Segmentation
+
+    s = artifacts.load(Segmentation, seg)
+    t = artifacts.load(FrameTruth, truth)
+    if t.cable_ids.shape != (s.height, s.width):
+        raise InputError(f"{truth}: truth is {t.cable_ids.shape[1]}x{t.cable_ids.shape[0]}, "
+                         f"the segmentation {s.width}x{s.height}")
+    rows = score_against_labels(s.masks, t.cable_ids, t.top_layer)
+    summ = summary(rows)
+    print("mask  cable  purity   iou  top_layer")
+    for r in rows:
+        print(f"{r['mask']:4d}  {r['cable']:5d}  {r['purity']:6.2f}  {r['iou']:4.2f}  {r['top_layer']}")
+    print(f"masks {summ['masks']}, purity>=0.9 {summ['pure_fraction']:.0%}, mean IoU {summ['mean_iou']:.2f}, "
+          f"top-layer cable hit {summ['top_layer_hit']}")
+    if out is not None:
+        artifacts.write_bytes_atomic(out, json.dumps({"masks": rows, "summary": summ}, indent=1).encode())
 
 
 @artifact_app.command("hash")

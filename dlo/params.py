@@ -9,6 +9,7 @@ import dataclasses
 from dataclasses import dataclass
 
 from dlo.config import field
+from dlo.perception.embedded import EmbeddedConfig
 
 
 @dataclass
@@ -19,7 +20,16 @@ class SegmentConfig:
     a_threshold: int = field(
         15000, "top layer: contiguous area (px) that stops the depth threshold search", "Fig. 3 (full run 4000)"
     )
+    a_threshold_resolution: tuple[int, int] = field(
+        (1280, 960),
+        "image size A_threshold is counted in (the rc_visard 65c's); other sizes scale it by their pixel count",
+    )
     backend: str = field("embedded", "segmenter: embedded (no weights, CPU) or sam2")
+    embedded: EmbeddedConfig = field(EmbeddedConfig(), "the embedded segmenter (dlo/perception/embedded.py)")
+
+    def a_threshold_px(self, width: int, height: int) -> int:
+        ref_w, ref_h = self.a_threshold_resolution
+        return max(1, int(round(self.a_threshold * width * height / (ref_w * ref_h))))
 
 
 @dataclass

@@ -100,3 +100,24 @@ class FrameTruth(Artifact):
 
     def centreline_of(self, cable: int) -> np.ndarray:
         return self.centreline[self.centreline_cable == cable]
+
+
+@dataclass
+class Segmentation(Artifact):
+    """Instance masks of the cables of one image (paper, Sec. III-A, Algorithm 1)."""
+
+    KIND = "segmentation"
+    VERSION = (1, 0)
+
+    backend: str
+    width: int
+    height: int
+    frame_hash: str | None = None
+    top_threshold: float | None = None  # depth threshold of the top layer, m (None without depth)
+    a_threshold_px: int = 0
+    merged_from: list[list[int]] = dataclasses.field(default_factory=list)  # prompt indices per mask
+    masks: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 0, 0), bool))
+    scores: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
+    prompts: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 2)))  # N x 2, x then y
+    raw_scores: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
+    top_layer: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 0), bool))

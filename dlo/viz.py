@@ -66,3 +66,21 @@ def truth_overlay(rgb, depth, cable_ids, pixels_by_cable, top_layer) -> np.ndarr
             mid = uv[len(uv) // 2]
             put_label(img, str(cable), mid + 4, (255, 255, 255) if cable in top_layer else (150, 150, 150))
     return np.hstack([img, depth_to_rgb(depth)])
+
+
+def segmentation_overlay(rgb, masks, prompts, top_layer) -> np.ndarray:
+    """Kept masks coloured by id over the image, the top layer outlined, prompts as white dots."""
+    labels = np.full(rgb.shape[:2], -1, np.int64)
+    for k in range(len(masks) - 1, -1, -1):  # the best mask on top
+        labels[masks[k]] = k
+    img = blend_labels(rgb, labels, 0.6)
+    contours, _ = cv2.findContours(top_layer.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    cv2.drawContours(img, contours, -1, (255, 255, 0), 1)
+    for x, y in np.round(prompts).astype(int):
+        cv2.circle(img, (int(x), int(y)), 3, (255, 255, 255), -1)
+    for k, m in enumerate(masks):
+        ys, xs = np.nonzero(m)
+        if len(xs):
+            i = len(xs) // 2
+            put_label(img, str(k), (xs[i] + 4, ys[i]))
+    return img

@@ -65,6 +65,12 @@ class Image:
     width_px: np.ndarray | float  # cable width in px (per pixel with depth)
     fx: float
 
+    def __post_init__(self):
+        # float64 planes: scalar reads from them are plain Python floats (the walker's hot loop)
+        self.lab_channels = tuple(np.ascontiguousarray(self.lab[..., k], np.float64) for k in range(3))
+        if self.depth is not None:
+            self.depth = self.depth.astype(np.float64)
+
 
 def prepare(rgb: np.ndarray, depth: np.ndarray | None, fx: float, foreground: np.ndarray,
             config: EmbeddedConfig) -> Image:
@@ -96,6 +102,9 @@ class _Walker:
     def __init__(self, img: Image, cfg: EmbeddedConfig):
         self.img, self.cfg = img, cfg
         self.H, self.W = img.foreground.shape
+        self._fg = img.foreground
+        self._depth = img.depth
+        self._L, self._A, self._B = img.lab_channels
 
     def width_at(self, x: int, y: int) -> float:
         w = self.img.width_px
@@ -111,36 +120,45 @@ class _Walker:
         the walk's height (within ``tolerance``) and of its colour; the centre is that run's
         middle (robust to depth noise, unlike the nearest pixel). The run taken is the one
         nearest to ``q``; the shift is clamped to ``max_shift`` pixels so that one step can turn
-        the walk only so far.
+        the walk only so far. Scalar indexing: for ~13 samples it is ~5x faster than array ops.
         """
-        img = self.img
-        if not self.inside(q[0], q[1]):
+        qx, qy = float(q[0]), float(q[1])
+        W, H = self.W, self.H
+        if not (0 <= qx < W - 0.5 and 0 <= qy < H - 0.5):
             return None
-        n0, n1 = -u[1], u[0]
-        xi, yi = int(round(q[0])), int(round(q[1]))
-        width = self.width_at(xi, yi) if img.depth is not None else self.width_at(0, 0)
-        half = int(np.ceil(max(2.0, 0.9 * width)))
-        offs = np.arange(-half, half + 1)
-        xs = np.round(q[0] + offs * n0).astype(int)
-        ys = np.round(q[1] + offs * n1).astype(int)
-        ok = (xs >= 0) & (xs < self.W) & (ys >= 0) & (ys < self.H)
-        xs, ys = np.clip(xs, 0, self.W - 1), np.clip(ys, 0, self.H - 1)
-        ok &= img.foreground[ys, xs]
-        if img.depth is not None:
-            ok &= np.abs(img.depth[ys, xs] - z_ref) <= tolerance
-        if colour is not None:
-            ok &= np.linalg.norm(img.lab[ys, xs] - colour, axis=1) <= self.cfg.max_colour_delta
-        if not ok.any():
+        n0, n1 = -float(u[1]), float(u[0])
+        width = self.width_at(int(qx + 0.5), int(qy + 0.5))
+        half = int(max(2.0, 0.9 * width) + 0.999)
+        fg, depth = self._fg, self._depth
+        check_colour = colour is not None
+        if check_colour:
+            c0, c1, c2 = float(colour[0]), float(colour[1]), float(colour[2])
+            lim2 = self.cfg.max_colour_delta ** 2
+        runs, start, prev = [], None, None
+        for o in range(-half, half + 1):
+            x, y = int(qx + o * n0 + 0.5), int(qy + o * n1 + 0.5)
+            ok = 0 <= x < W and 0 <= y < H and fg[y, x]
+            if ok and depth is not None:
+                ok = abs(depth[y, x] - z_ref) <= tolerance
+            if ok and check_colour:
+                d0, d1, d2 = self._L[y, x] - c0, self._A[y, x] - c1, self._B[y, x] - c2
+                ok = d0 * d0 + d1 * d1 + d2 * d2 <= lim2
+            if ok:
+                if start is None:
+                    start = o
+                prev = o
+            elif start is not None:
+                runs.append((start, prev))
+                start = None
+        if start is not None:
+            runs.append((start, prev))
+        if not runs:
             return None
-        # runs of consecutive accepted offsets; take the one nearest to 0
-        idx = np.flatnonzero(ok)
-        splits = np.flatnonzero(np.diff(idx) > 1) + 1
-        runs = np.split(idx, splits)
-        run = min(runs, key=lambda r: min(abs(offs[r[0]]), abs(offs[r[-1]])) if offs[r[0]] * offs[r[-1]] > 0 else 0)
-        centre = 0.5 * (offs[run[0]] + offs[run[-1]])
+        a, b = min(runs, key=lambda r: 0 if r[0] <= 0 <= r[1] else min(abs(r[0]), abs(r[1])))
+        centre = 0.5 * (a + b)
         if max_shift is not None:
-            centre = float(np.clip(centre, -max_shift, max_shift))
-        return (q[0] + centre * n0, q[1] + centre * n1)
+            centre = max(-max_shift, min(max_shift, centre))
+        return (qx + centre * n0, qy + centre * n1)
 
     def hidden_between(self, p, q) -> bool:
         """True when the stretch from p to q is covered (nearer than the walk) or has no depth."""

@@ -1,0 +1,82 @@
+"""segment on the simulator's bins, measured against the truth; bad input refused."""
+
+import cv2
+import numpy as np
+import pytest
+
+from dlo import artifacts
+from dlo.params import SegmentConfig
+from dlo.perception.evaluate import score_against_labels, summary
+from dlo.schema import Frame, FrameTruth, Segmentation
+from stages.segment import segment
+from tests.conftest import run_dlo
+
+
+@pytest.mark.parametrize("name", ["small", "medium", "paper"])
+def test_masks_match_the_truth_on_the_fixture_bins(scenes, name):
+    frame = artifacts.load(Frame, scenes / name / "top")
+    truth = artifacts.load(FrameTruth, scenes / name / "top.truth")
+    result = segment(frame.rgb, frame.depth, frame.intrinsics.fx, SegmentConfig(), frame.workspace)
+    assert result.masks.shape[1:] == frame.rgb.shape[:2] and len(result.prompts) == 20
+    rows = score_against_labels(result.masks, truth.cable_ids, truth.top_layer)
+    s = summary(rows)
+    # Regression floor at what the embedded segmenter achieves today (issue 3 asks for more).
+    assert s["top_layer_hit"] and s["top_layer_best_iou"] >= 0.7, rows
+    best = max((r for r in rows if r["top_layer"]), key=lambda r: r["iou"])
+    assert best["purity"] >= 0.9, best
+    assert s["pure_fraction"] >= 0.5, rows
+
+
+def test_segment_command_is_reproducible_and_writes_an_overlay(tmp_path, scenes):
+    for d in ("a", "b"):
+        r = run_dlo("segment", "--frame", scenes / "small" / "top.json", "--out", tmp_path / d / "seg",
+                    "--overlay", tmp_path / d / "seg.png")
+        assert r.returncode == 0, r.stderr
+    assert artifacts.content_hash(tmp_path / "a" / "seg") == artifacts.content_hash(tmp_path / "b" / "seg")
+    s = artifacts.load(Segmentation, tmp_path / "a" / "seg")
+    assert s.masks.dtype == bool and s.prompts.shape == (20, 2) and len(s.scores) == len(s.masks)
+    assert list(s.scores) == sorted(s.scores, reverse=True)
+    r = run_dlo("eval", "segment", "--seg", tmp_path / "a" / "seg", "--truth", scenes / "small" / "top.truth",
+                "--out", tmp_path / "eval.json")
+    assert r.returncode == 0 and "purity" in r.stdout and (tmp_path / "eval.json").exists()
+
+
+def test_rgb_only_on_a_plain_background(tmp_path):
+    img = np.full((240, 320, 3), 235, np.uint8)
+    x = np.linspace(20, 300, 60)
+    red_line = np.column_stack([x, 60 + 25 * np.sin(x / 60)])
+    blue_line = np.column_stack([x, 200 - 0.004 * (x - 160) ** 2 - 60 * np.exp(-((x - 160) / 50) ** 2)])
+    cv2.polylines(img, [red_line.astype(np.int32)], False, (200, 40, 30), 7)  # two cables, two colours
+    cv2.polylines(img, [blue_line.astype(np.int32)], False, (30, 60, 200), 7)
+    cv2.imwrite(str(tmp_path / "cables.png"), img)
+    r = run_dlo("segment", "--rgb", tmp_path / "cables.png", "--out", tmp_path / "seg")
+    assert r.returncode == 0, r.stderr
+    s = artifacts.load(Segmentation, tmp_path / "seg")
+    blue = np.all(img == (30, 60, 200), axis=2)
+    red = np.all(img == (200, 40, 30), axis=2)
+    for cable in (red, blue):
+        best = max(((m & cable).sum() / (m | cable).sum() for m in s.masks), default=0)
+        assert best > 0.6
+
+
+def _one_line(r, code, needle):
+    assert r.returncode == code, (r.returncode, r.stderr)
+    lines = [x for x in r.stderr.splitlines() if x.strip()]
+    assert len(lines) == 1 and needle in lines[0], r.stderr
+
+
+def test_bad_input_is_refused_and_writes_nothing(tmp_path, scenes):
+    rgb = np.zeros((60, 80, 3), np.uint8)
+    cv2.imwrite(str(tmp_path / "rgb.png"), rgb)
+    np.save(tmp_path / "depth.npy", np.ones((50, 80), np.float32))
+    _one_line(run_dlo("segment", "--rgb", tmp_path / "rgb.png", "--depth", tmp_path / "depth.npy",
+                      "--out", tmp_path / "s1"), 2, "depth is 80x50 but the RGB image is 80x60")
+    np.save(tmp_path / "nan.npy", np.full((60, 80), np.nan, np.float32))
+    _one_line(run_dlo("segment", "--rgb", tmp_path / "rgb.png", "--depth", tmp_path / "nan.npy",
+                      "--out", tmp_path / "s2"), 2, "all NaN")
+    _one_line(run_dlo("segment", "--rgb", tmp_path / "rgb.png", "--out", tmp_path / "s3"), 2, "no foreground")
+    (tmp_path / "broken.png").write_bytes(b"not an image")
+    _one_line(run_dlo("segment", "--rgb", tmp_path / "broken.png", "--out", tmp_path / "s4"), 2, "cannot read")
+    _one_line(run_dlo("segment", "--frame", scenes / "small" / "world.json", "--out", tmp_path / "s5"), 2,
+              "expected dlo.frame")
+    assert not list(tmp_path.glob("s*.json"))
