@@ -45,6 +45,7 @@ class EmbeddedConfig:
     dz_step: float = field(0.004, "largest change of the cable's top surface height per step, m")
     max_gap: float = field(30.0, "longest hidden stretch (under a crossing cable or a connector), px")
     short_hole: int = field(3, "a continuation this many steps ahead needs no occluder (noise, a depth hole)")
+    max_section: float = field(1.6, "widest accepted cross-section, in cable widths")
     momentum: float = field(0.75, "weight of the previous direction in each new one (0..1)")
     max_colour_delta: float = field(40.0, "largest CIELAB distance to the cable's running colour")
     width_px_rgb: float = field(0.0, "cable width in px when there is no depth (0: from the foreground)")
@@ -80,7 +81,9 @@ def prepare(rgb: np.ndarray, depth: np.ndarray | None, fx: float, foreground: np
 
     lab = cv2.cvtColor(rgb, cv2.COLOR_RGB2LAB).astype(np.float32)
     if depth is not None:
-        d = clean_depth(depth)
+        # A 3 x 3 median: enough against speckle, and it keeps the 1-2 px valley between two
+        # cables lying side by side (a 5 x 5 median filled it and the walk drifted across).
+        d = clean_depth(depth, 3)
         fg = foreground & (d < FAR / 2)
         width = np.where(d < FAR / 2, config.cable_diameter * fx / np.maximum(d, 1e-3), 0.0)
         return Image(rgb, lab, d, depth, fg, d, width, fx)
@@ -152,6 +155,9 @@ class _Walker:
                 start = None
         if start is not None:
             runs.append((start, prev))
+        # A cross-section much wider than a cable is another cable crossing at an angle (its
+        # section along our normal is w / sin(angle)) or a connector: not the continuation.
+        runs = [r for r in runs if r[1] - r[0] + 1 <= self.cfg.max_section * width + 1]
         if not runs:
             return None
         a, b = min(runs, key=lambda r: 0 if r[0] <= 0 <= r[1] else min(abs(r[0]), abs(r[1])))
@@ -160,8 +166,25 @@ class _Walker:
             centre = max(-max_shift, min(max_shift, centre))
         return (qx + centre * n0, qy + centre * n1)
 
+    def connector_between(self, p, q, colour) -> bool:
+        """True when the stretch from p to q looks like this cable's own connector: mostly another
+        colour than the cable, at about the cable's height (a crossing cable on top is a whole
+        diameter nearer). A connector ends the cable: the walk must not jump across it."""
+        if self.img.depth is None or colour is None or self.cfg.connector_length <= 0:
+            return False
+        n = max(2, int(np.hypot(q[0] - p[0], q[1] - p[1])))
+        xs = np.clip(np.round(np.linspace(p[0], q[0], n)).astype(int), 0, self.W - 1)
+        ys = np.clip(np.round(np.linspace(p[1], q[1], n)).astype(int), 0, self.H - 1)
+        d = self.img.depth[ys, xs]
+        D = self.cfg.cable_diameter
+        other = np.linalg.norm(self.img.lab[ys, xs] - colour, axis=1) > self.cfg.max_colour_delta
+        level = (d > self._z - 0.8 * D) & (d < self._z + 0.3 * D)
+        return bool((other & level).mean() >= 0.4)
+
     def hidden_between(self, p, q) -> bool:
-        """True when the stretch from p to q is covered (nearer than the walk) or has no depth."""
+        """True when something covers the walk between p and q: most of the stretch is nearer
+        than the walk by half a diameter (or has no depth), and none of it falls away below the
+        walk's own surface (which would mean a gap, i.e. the cable ended)."""
         img = self.img
         if img.depth is None:
             return False
@@ -171,7 +194,10 @@ class _Walker:
         xs = np.clip(np.round(np.linspace(p[0], q[0], n)).astype(int), 0, self.W - 1)
         ys = np.clip(np.round(np.linspace(p[1], q[1], n)).astype(int), 0, self.H - 1)
         d = img.depth[ys, xs]
-        return bool(np.all((d < self._z - 0.5 * self.cfg.cable_diameter) | (d >= FAR / 2)))
+        D = self.cfg.cable_diameter
+        covered = (d < self._z - 0.5 * D) | (d >= FAR / 2)
+        falls = (d > self._z + 0.8 * D) & (d < FAR / 2)
+        return bool(covered.mean() >= 0.5 and not falls.any())
 
     def walk_one_way(self, p0, u0, z0, colour0, max_steps):
         """Walk from p0 along u0 until the cable ends; returns points, visibility, heights, residuals.
@@ -205,7 +231,11 @@ class _Walker:
             hidden = False
             if k > cfg.short_hole:
                 self._z = z
-                if not self.hidden_between(p + cfg.step * u, p + k * cfg.step * u):
+                a, b = p + cfg.step * u, p + k * cfg.step * u
+                if self.connector_between(a, b, colour):
+                    self.stop = "connector"
+                    break
+                if not self.hidden_between(a, b):
                     self.stop = "surface-falls-away"
                     break
                 hidden = True
@@ -332,13 +362,14 @@ def walk_mask(img: Image, wk: Walk, cfg: EmbeddedConfig) -> np.ndarray:
     return out
 
 
-def connector_masks(img: Image, wk: Walk, cfg: EmbeddedConfig) -> np.ndarray:
+def connector_masks(img: Image, wk: Walk, cfg: EmbeddedConfig, body: np.ndarray) -> np.ndarray:
     """The connector at each end of the walk, where there is one (depth only).
 
-    Beyond an end, within the connector's footprint, the pixels at the connector's height (its
-    top is nearer than the cable's by up to half a diameter) connected to the end form the
-    candidate. A crossing cable would be at that height too, but it runs on beyond the footprint:
-    a candidate that touches the footprint's sides is refused.
+    Beyond an end, within the connector's footprint (its size from the config, scaled by the
+    depth), the pixels at the connector's height (its top is nearer than the cable's by up to half
+    a diameter) whose colour is not the cable's, connected to the end, are the connector. A cable
+    crossing there has the cable's colour and stays out; a candidate smaller than a third of the
+    footprint is no connector.
     """
     import cv2
 
@@ -350,6 +381,9 @@ def connector_masks(img: Image, wk: Walk, cfg: EmbeddedConfig) -> np.ndarray:
     if len(vis) < 3:
         return out
     D = cfg.cable_diameter
+    if not body.any():
+        return out
+    cable_colour = img.lab[body].mean(0)
     for end, inner in ((vis[0], vis[min(3, len(vis) - 1)]), (vis[-1], vis[max(-4, -len(vis))])):
         e = wk.points[end]
         u = e - wk.points[inner]
@@ -367,17 +401,19 @@ def connector_masks(img: Image, wk: Walk, cfg: EmbeddedConfig) -> np.ndarray:
         x0, x1, y0, y1 = max(0, xi - r), min(W, xi + r + 1), max(0, yi - r), min(H, yi + r + 1)
         gx, gy = np.meshgrid(np.arange(x0, x1) - e[0], np.arange(y0, y1) - e[1])
         along, across = gx * u[0] + gy * u[1], gx * n[0] + gy * n[1]
-        footprint = (along >= -1) & (along <= length) & (np.abs(across) <= 1.4 * half_w)
+        footprint = (along >= -1) & (along <= length) & (np.abs(across) <= 1.25 * half_w)
         d = img.depth[y0:y1, x0:x1]
+        other_colour = np.linalg.norm(img.lab[y0:y1, x0:x1] - cable_colour, axis=2) > cfg.max_colour_delta
         band = footprint & (d >= z - 1.2 * D) & (d <= z + 0.3 * D)
-        k, labels = cv2.connectedComponents(band.astype(np.uint8), connectivity=8)
-        label = labels[yi - y0, xi - x0]
-        if label == 0:
+        seed = band & other_colour & (along <= 0.35 * length)  # the connector starts at the end
+        cand = band & other_colour
+        k, labels = cv2.connectedComponents(cand.astype(np.uint8), connectivity=8)
+        hit = np.unique(labels[seed & (labels > 0)])
+        if len(hit) == 0:
             continue
-        blob = labels == label
-        sides = np.abs(across) > 1.2 * half_w
-        if (blob & sides).any() or blob.sum() < 0.3 * length * half_w:
-            continue  # runs on sideways: a crossing cable, not a connector
+        blob = np.isin(labels, hit)
+        if blob.sum() < (2 / 3) * length * half_w:  # a third of the footprint's area
+            continue
         out[y0:y1, x0:x1] |= blob
     return out
 
@@ -387,4 +423,5 @@ def segment_prompt(img: Image, prompt, cfg: EmbeddedConfig) -> tuple[np.ndarray,
     H, W = img.foreground.shape
     if wk is None:
         return np.zeros((H, W), bool), 0.0
-    return walk_mask(img, wk, cfg) | connector_masks(img, wk, cfg), wk.score
+    body = walk_mask(img, wk, cfg)
+    return body | connector_masks(img, wk, cfg, body), wk.score

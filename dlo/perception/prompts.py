@@ -30,12 +30,12 @@ class TopLayer:
     prompts: np.ndarray  # N x 2, x y pixels
 
 
-def clean_depth(depth: np.ndarray) -> np.ndarray:
-    """NaN -> FAR, then a 5 x 5 median against speckle (float32 in, float32 out)."""
+def clean_depth(depth: np.ndarray, ksize: int = 5) -> np.ndarray:
+    """NaN -> FAR, then a ksize x ksize median against speckle (float32 in, float32 out)."""
     import cv2
 
     d = np.where(np.isfinite(depth), depth, FAR).astype(np.float32)
-    return cv2.medianBlur(d, 5)
+    return cv2.medianBlur(d, ksize)
 
 
 def _largest_area(binary: np.ndarray) -> int:
