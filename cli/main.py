@@ -186,17 +186,37 @@ def segment_cmd(
 
 @eval_app.command("segment")
 def eval_segment_cmd(
-    seg: Path = typer.Option(..., "--seg", help="Segmentation artifact."),
-    truth: Path = typer.Option(..., "--truth", help="Frame truth artifact (simulation)."),
+    seg: Path = typer.Option(None, "--seg", help="Segmentation artifact."),
+    truth: Path = typer.Option(None, "--truth", help="Frame truth artifact (simulation)."),
+    dataset: Path = typer.Option(None, "--dataset", help="Or: a folder of NNNNN.jpg + NNNNN_mask_K.png "
+                                 "(segmented RGB-only, Hungarian-matched IoU per cable)."),
+    limit: int = typer.Option(None, "--limit", help="With --dataset: only the first LIMIT scenes."),
     out: Path = typer.Option(None, "--out", help="Also write the scores as JSON."),
+    config: Path = ConfigOpt,
+    set_: list[str] = SetOpt,
 ) -> None:
-    """Score masks against the simulator's truth: dominant cable, purity, IoU, top layer."""
+    """Score masks: against the simulator's truth (dominant cable, purity, IoU, top layer), or on a dataset."""
     import json
 
     from dlo import artifacts
     from dlo.perception.evaluate import score_against_labels, summary
     from dlo.schema import FrameTruth, Segmentation
 
+    if dataset is not None:
+        from cli.experiments import segment_on_dataset
+        from dlo.params import SegmentConfig
+
+        if not dataset.is_dir():
+            raise InputError(f"{dataset}: no such folder")
+        lines = []
+        for line in segment_on_dataset(dataset, config_for(SegmentConfig, config, set_), limit, say):
+            print(line, flush=True)
+            lines.append(line)
+        if out is not None:
+            artifacts.write_bytes_atomic(out, json.dumps({"table": lines}, indent=1).encode())
+        return
+    if seg is None or truth is None:
+        raise InputError("give --seg and --truth, or --dataset")
     s = artifacts.load(Segmentation, seg)
     t = artifacts.load(FrameTruth, truth)
     if t.cable_ids.shape != (s.height, s.width):
@@ -211,6 +231,30 @@ def eval_segment_cmd(
           f"top-layer cable hit {summ['top_layer_hit']}")
     if out is not None:
         artifacts.write_bytes_atomic(out, json.dumps({"masks": rows, "summary": summ}, indent=1).encode())
+
+
+experiment_app = typer.Typer(help="The paper's experiments, in simulation (long: minutes).", no_args_is_help=True)
+app.add_typer(experiment_app, name="experiment")
+
+
+@experiment_app.command("segment")
+def experiment_segment(
+    bins: int = typer.Option(10, "--bins"),
+    cables: int = typer.Option(31, "--cables"),
+    seed: int = typer.Option(100, "--seed", help="Seed of the first bin; bin i uses seed + i."),
+    out: Path = typer.Option(None, "--out", help="Folder for the frames, truths, segmentations and the JSON."),
+    config: Path = ConfigOpt,
+    set_: list[str] = SetOpt,
+) -> None:
+    """Segment seeded bins of identical cables and score every kept mask against the truth."""
+    from cli.experiments import segment_on_bins
+    from dlo.params import SegmentConfig
+
+    if bins < 1 or cables < 1:
+        raise InputError("--bins and --cables must be at least 1")
+    cfg = config_for(SegmentConfig, config, set_)
+    for line in segment_on_bins(bins, cables, seed, out, cfg, say):
+        print(line, flush=True)
 
 
 @artifact_app.command("hash")

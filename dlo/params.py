@@ -24,12 +24,20 @@ class SegmentConfig:
         (1280, 960),
         "image size A_threshold is counted in (the rc_visard 65c's); other sizes scale it by their pixel count",
     )
+    min_mask_area: int = field(
+        1200, "raw masks smaller than this (px, counted like A_threshold) are dropped before Algorithm 1: "
+        "fragments where a walk could not start"
+    )
     backend: str = field("embedded", "segmenter: embedded (no weights, CPU) or sam2")
     embedded: EmbeddedConfig = field(EmbeddedConfig(), "the embedded segmenter (dlo/perception/embedded.py)")
 
-    def a_threshold_px(self, width: int, height: int) -> int:
+    def scaled_px(self, area: int, width: int, height: int) -> int:
+        """An area given at ``a_threshold_resolution``, in pixels of a width x height image."""
         ref_w, ref_h = self.a_threshold_resolution
-        return max(1, int(round(self.a_threshold * width * height / (ref_w * ref_h))))
+        return max(1, int(round(area * width * height / (ref_w * ref_h))))
+
+    def a_threshold_px(self, width: int, height: int) -> int:
+        return self.scaled_px(self.a_threshold, width, height)
 
 
 @dataclass

@@ -59,10 +59,15 @@ def segment(rgb: np.ndarray, depth: np.ndarray | None, fx: float, config: Segmen
         mask, score = embedded.segment_prompt(img, (x, y), config.embedded)
         masks.append(mask)
         scores.append(score)
+    # Fragments (a walk that could not get going) carry no instance: drop them, keep the index
+    # of every prompt so that merged_from still names prompts.
+    small = config.scaled_px(config.min_mask_area, W, H)
+    raw_scores = np.array(scores)
+    scores = [s if m.sum() >= small else -1.0 for m, s in zip(masks, scores)]
     merged = sort_merge_discard(np.array(masks), np.array(scores), config.t_merge, config.t_discard)
-    keep = [k for k, m in enumerate(merged.masks) if m.any()]
+    keep = [k for k, (m, sc) in enumerate(zip(merged.masks, merged.scores)) if m.any() and sc >= 0]
     return Segmentation(
         backend=config.backend, width=W, height=H, top_threshold=threshold, a_threshold_px=a_px,
         merged_from=[merged.members[k] for k in keep], masks=merged.masks[keep], scores=merged.scores[keep],
-        prompts=layer.prompts, raw_scores=np.array(scores), top_layer=layer.mask,
+        prompts=layer.prompts, raw_scores=raw_scores, top_layer=layer.mask,
     )

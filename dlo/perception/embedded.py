@@ -42,7 +42,8 @@ class EmbeddedConfig:
     cable_diameter: float = field(0.011, "diameter of the cables in the bin, m (sets the mask width)")
     step: float = field(3.0, "walking step, px")
     max_shift: float = field(1.0, "largest sideways correction per step, px (bounds the turn per step)")
-    dz_step: float = field(0.004, "largest change of the cable's top surface height per step, m")
+    dz_step: float = field(0.003, "largest deviation of the cable's top surface from its predicted height per step, m")
+    max_slope: float = field(0.7, "steepest slope the walk follows (rise over run; 0.7 = 35 deg)")
     max_gap: float = field(30.0, "longest hidden stretch (under a crossing cable or a connector), px")
     short_hole: int = field(3, "a continuation this many steps ahead needs no occluder (noise, a depth hole)")
     max_section: float = field(1.6, "widest accepted cross-section, in cable widths")
@@ -155,9 +156,22 @@ class _Walker:
                 start = None
         if start is not None:
             runs.append((start, prev))
-        # A cross-section much wider than a cable is another cable crossing at an angle (its
-        # section along our normal is w / sin(angle)) or a connector: not the continuation.
-        runs = [r for r in runs if r[1] - r[0] + 1 <= self.cfg.max_section * width + 1]
+        # Two cables lying side by side at one height make one wide run: split it at its deepest
+        # pixel (the valley where they touch). A section still much wider than a cable is another
+        # cable crossing at an angle (its section along our normal is w / sin(angle)) or a
+        # connector: not the continuation.
+        limit = self.cfg.max_section * width + 1
+        if depth is not None:
+            split = []
+            for a, b in runs:
+                if b - a + 1 > limit and b - a >= 4:
+                    inner = range(a + 2, b - 1)
+                    v = max(inner, key=lambda o: depth[int(qy + o * n1 + 0.5), int(qx + o * n0 + 0.5)])
+                    split += [(a, v - 1), (v + 1, b)]
+                else:
+                    split.append((a, b))
+            runs = split
+        runs = [r for r in runs if r[1] - r[0] + 1 <= limit]
         if not runs:
             return None
         a, b = min(runs, key=lambda r: 0 if r[0] <= 0 <= r[1] else min(abs(r[0]), abs(r[1])))
@@ -212,7 +226,7 @@ class _Walker:
         colour = None if colour0 is None else colour0.copy()
         pts, vis, zs, residuals = [], [], [], []
         self.stop = "max-steps"
-        max_slope = 2.0 * cfg.step / img.fx * (z0 if has_depth else 1.0)  # ~63 deg per step
+        max_slope = cfg.max_slope * cfg.step / img.fx * (z0 if has_depth else 1.0)
         for _ in range(max_steps):
             found, k = None, 1
             while k * cfg.step <= max(cfg.max_gap, cfg.step):

@@ -66,17 +66,31 @@ def top_layer_from_depth(depth: np.ndarray, a_threshold: int, roi: np.ndarray | 
     return valid & (d <= hi), hi
 
 
-def foreground_auto(rgb: np.ndarray) -> np.ndarray:
+def foreground_auto(rgb: np.ndarray, max_width: int = 21) -> np.ndarray:
+    """Cable pixels of an RGB image on a plain background (see the module docstring).
+
+    The background colour is the most common one (the mode of a coarse CIELAB histogram), which
+    holds when the background fills most of the image; pixels far from it are foreground, split
+    by Otsu's threshold on the distance. Cables are thin: anything that survives a morphological
+    opening with a disk of ``max_width`` pixels (a table edge, a wooden border, a box) is no
+    cable and is removed.
+    """
     import cv2
 
     lab = cv2.cvtColor(rgb, cv2.COLOR_RGB2LAB).astype(np.float32)
-    border = np.concatenate([lab[0], lab[-1], lab[:, 0], lab[:, -1]])
-    background = np.median(border, axis=0)
+    q = (lab // 16).astype(np.int32).reshape(-1, 3)
+    keys = q[:, 0] * 256 + q[:, 1] * 16 + q[:, 2]
+    mode = np.bincount(keys).argmax()
+    sel = keys == mode
+    background = lab.reshape(-1, 3)[sel].mean(0)
     dist = np.linalg.norm(lab - background, axis=2)
     scaled = np.clip(dist * (255.0 / max(dist.max(), 1e-6)), 0, 255).astype(np.uint8)
     thr, fg = cv2.threshold(cv2.GaussianBlur(scaled, (5, 5), 0), 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
     fg = cv2.morphologyEx(fg, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
-    mask = fg > 0
+    disk = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (max_width, max_width))
+    thick = cv2.dilate(cv2.morphologyEx(fg, cv2.MORPH_OPEN, disk), np.ones((5, 5), np.uint8))
+    mask = (fg > 0) & (thick == 0)
+    mask = remove_small(mask, 40)
     if mask.mean() < 0.002 or thr < 8:
         raise InputError("no foreground found in the image (is the background plain?)")
     return mask
