@@ -7,7 +7,7 @@ CABLES ?= 31
 SEED   ?= 7
 
 .DELETE_ON_ERROR:
-.PHONY: setup test run bench fixtures clean
+.PHONY: setup setup-sam2 test run bench fixtures clean
 
 $(VENV)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -17,7 +17,18 @@ $(VENV)/.installed: pyproject.toml
 
 setup: $(VENV)/.installed
 
-test: setup
+# The optional SAM2 backend (dlo/perception/sam2_backend.py): torch 2.13.0 CPU and sam2, built
+# against it without build isolation (its build would otherwise fetch another torch) and
+# without its CUDA extension.
+$(VENV)/.sam2: $(VENV)/.installed
+	$(VENV)/bin/pip install --quiet -e '.[sam2]'
+	SAM2_BUILD_CUDA=0 $(VENV)/bin/pip install --quiet --no-deps --no-build-isolation 'sam2==1.1.0'
+	touch $@
+
+setup-sam2: $(VENV)/.sam2
+
+# The tests cover the SAM2 backend too (a randomly initialised model, no download).
+test: setup setup-sam2
 	$(VENV)/bin/python -m pytest -q
 
 # The main job on the simulated cell: a bin of cables, settled, seen by the top camera.

@@ -124,6 +124,10 @@ def segment_cmd(
     fx: float = typer.Option(None, "--fx", help="With --rgb: focal length in px (default: 60 deg field of view)."),
     foreground: str = typer.Option("auto", "--foreground", help="RGB only: auto, or mask:PATH."),
     overlay: Path = typer.Option(None, "--overlay", help="Also write a PNG: masks, prompts, ids."),
+    backend: str = typer.Option(None, "--backend", help="embedded (default) or sam2."),
+    checkpoint: Path = typer.Option(None, "--checkpoint", help="sam2: the SAM2 checkpoint (.pt)."),
+    model_config: str = typer.Option(None, "--model-config", help="sam2: its model config, e.g. "
+                                     "configs/sam2.1/sam2.1_hiera_t.yaml."),
     config: Path = ConfigOpt,
     set_: list[str] = SetOpt,
 ) -> None:
@@ -137,7 +141,10 @@ def segment_cmd(
     from dlo.schema import Frame
     from stages.segment import segment
 
-    cfg = config_for(SegmentConfig, config, set_)
+    explicit = [f'backend="{backend}"'] if backend else []
+    explicit += [f'sam2.checkpoint="{checkpoint}"'] if checkpoint else []
+    explicit += [f'sam2.model_config="{model_config}"'] if model_config else []
+    cfg = config_for(SegmentConfig, config, list(set_) + explicit)
     t0 = time.perf_counter()
     inputs = {}
     fg = None

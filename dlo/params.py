@@ -10,6 +10,7 @@ from dataclasses import dataclass
 
 from dlo.config import field
 from dlo.perception.embedded import EmbeddedConfig
+from dlo.perception.sam2_backend import Sam2Config
 
 
 @dataclass
@@ -28,8 +29,12 @@ class SegmentConfig:
         1200, "raw masks smaller than this (px, counted like A_threshold) are dropped before Algorithm 1: "
         "fragments where a walk could not start"
     )
+    reuse_radius: float = field(
+        1.0, "embedded: a prompt within this many px of an earlier walk's centre line reuses that walk (0: never)"
+    )
     backend: str = field("embedded", "segmenter: embedded (no weights, CPU) or sam2")
     embedded: EmbeddedConfig = field(EmbeddedConfig(), "the embedded segmenter (dlo/perception/embedded.py)")
+    sam2: Sam2Config = field(Sam2Config(), "the SAM2 segmenter (dlo/perception/sam2_backend.py)")
 
     def scaled_px(self, area: int, width: int, height: int) -> int:
         """An area given at ``a_threshold_resolution``, in pixels of a width x height image."""

@@ -33,13 +33,17 @@ def check_image(rgb: np.ndarray, depth: np.ndarray | None) -> None:
 def segment(rgb: np.ndarray, depth: np.ndarray | None, fx: float, config: SegmentConfig,
             workspace: list[list[float]] | None = None, foreground: np.ndarray | None = None) -> Segmentation:
     """Masks of the cables of one image. ``foreground`` (RGB-only) replaces the automatic one."""
-    from dlo.perception import embedded, prompts
-    from dlo.perception.merge import sort_merge_discard
+    from dlo.perception import prompts
 
     check_image(rgb, depth)
     H, W = rgb.shape[:2]
-    if config.backend != "embedded":
-        raise InputError(f"unknown segmenter backend {config.backend!r} (this build has: embedded)")
+    if config.backend not in ("embedded", "sam2"):
+        raise InputError(f"unknown segmenter backend {config.backend!r} (embedded or sam2)")
+    sam = None
+    if config.backend == "sam2":  # built first: a missing checkpoint fails before any work
+        from dlo.perception.sam2_backend import Sam2Segmenter
+
+        sam = Sam2Segmenter(config.sam2)
     roi = workspace_mask(workspace or [], H, W)
     a_px = config.a_threshold_px(W, H)
     if depth is not None:
@@ -53,21 +57,51 @@ def segment(rgb: np.ndarray, depth: np.ndarray | None, fx: float, config: Segmen
             raise InputError("the foreground mask is empty")
         top, threshold = (fg & roi if roi is not None else fg), None
     layer = prompts.prompts_from_mask(top, config.n_prompts, threshold)
+    if sam is not None:
+        # SAM2 segments the RGB image; depth serves the prompts only (paper, Sec. III-A)
+        sam.set_image(rgb)
+        raw, raw_sc = sam.predict(layer.prompts)
+        masks, scores = list(raw), [float(x) for x in raw_sc]
+    else:
+        masks, scores = _embedded_masks(rgb, depth, fx, fg, layer.prompts, config)
+    return _merge(masks, scores, layer, threshold, a_px, config, W, H)
+
+
+def _embedded_masks(rgb, depth, fx, fg, prompt_xy, config: SegmentConfig):
+    from dlo.perception import embedded
+
     img = embedded.prepare(rgb, depth, fx, fg, config.embedded)
-    masks, scores = [], []
-    for x, y in layer.prompts:
-        mask, score = embedded.segment_prompt(img, (x, y), config.embedded)
+    masks, scores, walked = [], [], []
+    for x, y in prompt_xy:
+        # A prompt on the centre line of a cable already walked gets that walk's result: the walk
+        # from there retraces the same cable, and each walk costs ~5-10 ms.
+        same = next((k for k, path in walked if path is not None
+                     and np.min(np.hypot(path[:, 0] - x, path[:, 1] - y)) <= config.reuse_radius), None)
+        if same is not None:
+            masks.append(masks[same])
+            scores.append(scores[same])
+            walked.append((len(masks) - 1, None))
+            continue
+        mask, score, wk = embedded.segment_prompt(img, (x, y), config.embedded)
         masks.append(mask)
         scores.append(score)
-    # Fragments (a walk that could not get going) carry no instance: drop them, keep the index
-    # of every prompt so that merged_from still names prompts.
+        walked.append((len(masks) - 1, None if wk is None else wk.points[wk.visible]))
+    return masks, scores
+
+
+def _merge(masks, scores, layer, threshold, a_px, config: SegmentConfig, W: int, H: int) -> Segmentation:
+    from dlo.perception.merge import sort_merge_discard
+
+    # Fragments (a walk that could not get going) carry no instance and do not enter Algorithm 1;
+    # merged_from still names the prompts.
     small = config.scaled_px(config.min_mask_area, W, H)
-    raw_scores = np.array(scores)
-    scores = [s if m.sum() >= small else -1.0 for m, s in zip(masks, scores)]
-    merged = sort_merge_discard(np.array(masks), np.array(scores), config.t_merge, config.t_discard)
-    keep = [k for k, (m, sc) in enumerate(zip(merged.masks, merged.scores)) if m.any() and sc >= 0]
+    big = [k for k, m in enumerate(masks) if m.sum() >= small]
+    merged = sort_merge_discard(
+        np.array([masks[k] for k in big]).reshape(len(big), H, W), np.array([scores[k] for k in big]),
+        config.t_merge, config.t_discard,
+    )
     return Segmentation(
         backend=config.backend, width=W, height=H, top_threshold=threshold, a_threshold_px=a_px,
-        merged_from=[merged.members[k] for k in keep], masks=merged.masks[keep], scores=merged.scores[keep],
-        prompts=layer.prompts, raw_scores=raw_scores, top_layer=layer.mask,
+        merged_from=[[big[i] for i in members] for members in merged.members], masks=merged.masks,
+        scores=merged.scores, prompts=layer.prompts, raw_scores=np.array(scores), top_layer=layer.mask,
     )

@@ -41,7 +41,7 @@ from dlo.config import field
 class EmbeddedConfig:
     cable_diameter: float = field(0.011, "diameter of the cables in the bin, m (sets the mask width)")
     step: float = field(3.0, "walking step, px")
-    max_shift: float = field(1.0, "largest sideways correction per step, px (bounds the turn per step)")
+    max_shift: float = field(1.5, "largest sideways correction per step, px (bounds the turn per step)")
     dz_step: float = field(0.003, "largest deviation of the cable's top surface from its predicted height per step, m")
     max_slope: float = field(0.7, "steepest slope the walk follows (rise over run; 0.7 = 35 deg)")
     max_gap: float = field(30.0, "longest hidden stretch (under a crossing cable or a connector), px")
@@ -233,7 +233,9 @@ class _Walker:
                 qk = p + k * cfg.step * u
                 if not self.inside(qk[0], qk[1]):
                     break
-                tol = cfg.dz_step * (1 + 0.5 * (k - 1))
+                # the prediction grows less certain with distance, but never so loose that the
+                # surface of a cable lying across ours (a diameter nearer) passes for ours
+                tol = min(cfg.dz_step * (1 + 0.25 * (k - 1)), 0.45 * cfg.cable_diameter) if has_depth else 0.0
                 ck = self.recentre(qk, u, z + k * slope, colour, tol, cfg.max_shift)
                 if ck is not None:
                     found = ck
@@ -432,10 +434,11 @@ def connector_masks(img: Image, wk: Walk, cfg: EmbeddedConfig, body: np.ndarray)
     return out
 
 
-def segment_prompt(img: Image, prompt, cfg: EmbeddedConfig) -> tuple[np.ndarray, float]:
+def segment_prompt(img: Image, prompt, cfg: EmbeddedConfig) -> tuple[np.ndarray, float, Walk | None]:
+    """Mask and score of the cable under ``prompt``, and the walk that found it."""
     wk = walk(img, prompt, cfg)
     H, W = img.foreground.shape
     if wk is None:
-        return np.zeros((H, W), bool), 0.0
+        return np.zeros((H, W), bool), 0.0, None
     body = walk_mask(img, wk, cfg)
-    return body | connector_masks(img, wk, cfg, body), wk.score
+    return body | connector_masks(img, wk, cfg, body), wk.score, wk
