@@ -93,3 +93,47 @@ def segment_on_dataset(folder: Path, segment_config, limit: int | None,
         yield f"{path.stem}  {len(truth):6d}  {len(masks):5d}  {mean:17.2f}  {times[-1]:9.3f}"
     yield (f"all     {len(images)} scenes, {len(per_cable)} cables: mean matched IoU per cable "
            f"{np.mean(per_cable):.3f}, {np.mean(times):.3f} s/frame")
+
+
+def bench_segment(scenes_dir: Path, repeats: int, with_sam2: bool) -> Iterator[str]:
+    """Time per frame of each backend: 640 x 480 and the top camera's native 1280 x 960, N = 20;
+    growth with N and with the number of cables (the fixture bins)."""
+    import dataclasses
+
+    import cv2
+
+    from dlo import artifacts
+    from dlo.params import SegmentConfig
+    from dlo.perception.sam2_backend import Sam2Config
+    from dlo.schema import Frame
+    from stages.segment import segment
+
+    def timed(frame_rgb, depth, fx, cfg, workspace):
+        best = np.inf
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            segment(frame_rgb, depth, fx, cfg, workspace)
+            best = min(best, time.perf_counter() - t0)
+        return best
+
+    frames = {name: artifacts.load(Frame, scenes_dir / name / "top") for name in ("small", "medium", "paper")}
+    paper = frames["paper"]
+    native_rgb = cv2.resize(paper.rgb, (1280, 960), interpolation=cv2.INTER_LINEAR)
+    native_depth = cv2.resize(paper.depth, (1280, 960), interpolation=cv2.INTER_NEAREST)
+    native_ws = (np.asarray(paper.workspace) * 2).tolist()
+    backends = [("embedded", SegmentConfig())]
+    if with_sam2:
+        backends.append(("sam2 (cpu, hiera-tiny)", SegmentConfig(
+            backend="sam2", sam2=Sam2Config(random_weights=True, device="cpu"))))
+    yield "backend                 case                          s/frame (best of %d)" % repeats
+    for name, cfg in backends:
+        rows = [("640x480, N=20, 31 cables", paper.rgb, paper.depth, paper.intrinsics.fx, paper.workspace, cfg),
+                ("1280x960, N=20, 31 cables", native_rgb, native_depth, 2 * paper.intrinsics.fx, native_ws, cfg)]
+        for n in (10, 40):
+            rows.append((f"640x480, N={n}, 31 cables", paper.rgb, paper.depth, paper.intrinsics.fx, paper.workspace,
+                         dataclasses.replace(cfg, n_prompts=n)))
+        for scene, cables in (("small", 6), ("medium", 12)):
+            f = frames[scene]
+            rows.append((f"640x480, N=20, {cables} cables", f.rgb, f.depth, f.intrinsics.fx, f.workspace, cfg))
+        for label, rgb, depth, fx, ws, c in rows:
+            yield f"{name:22s}  {label:28s}  {timed(rgb, depth, fx, c, ws):8.3f}"

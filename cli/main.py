@@ -313,6 +313,25 @@ def bench_sim(
         print(line, flush=True)
 
 
+@bench_app.command("segment")
+def bench_segment_cmd(
+    repeats: int = typer.Option(3, "--repeats"),
+    sam2: bool = typer.Option(True, "--sam2/--no-sam2", help="Also time SAM2 (random weights: same compute)."),
+) -> None:
+    """Segmentation time per frame for each backend, by image size, prompt count and cable count."""
+    from cli.experiments import bench_segment
+
+    scenes = Path(__file__).resolve().parents[1] / "fixtures" / "scenes"
+    if sam2:
+        try:
+            import sam2 as _  # noqa: F401
+        except ImportError:
+            say("bench segment: sam2 extra not installed, timing the embedded backend only")
+            sam2 = False
+    for line in bench_segment(scenes, repeats, sam2):
+        print(line, flush=True)
+
+
 def main() -> None:
     try:
         app()  # usage errors are typer's: one message, exit code 2

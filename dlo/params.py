@@ -29,6 +29,7 @@ class SegmentConfig:
         1200, "raw masks smaller than this (px, counted like A_threshold) are dropped before Algorithm 1: "
         "fragments where a walk could not start"
     )
+    crop_margin: int = field(40, "px around the workspace polygon that segmentation still looks at")
     reuse_radius: float = field(
         1.0, "embedded: a prompt within this many px of an earlier walk's centre line reuses that walk (0: never)"
     )

@@ -44,8 +44,17 @@ def segment(rgb: np.ndarray, depth: np.ndarray | None, fx: float, config: Segmen
         from dlo.perception.sam2_backend import Sam2Segmenter
 
         sam = Sam2Segmenter(config.sam2)
-    roi = workspace_mask(workspace or [], H, W)
     a_px = config.a_threshold_px(W, H)
+    # Work on the workspace's bounding box (plus a margin for cables that rise out of it): the
+    # bin is a third of the top camera's image, so everything image-sized costs a third.
+    (x0, y0, x1, y1) = _crop_box(workspace, W, H, config.crop_margin)
+    full_hw = (H, W)
+    rgb = rgb[y0:y1, x0:x1]
+    depth = depth[y0:y1, x0:x1] if depth is not None else None
+    if foreground is not None:
+        foreground = np.asarray(foreground)[y0:y1, x0:x1]
+    H, W = rgb.shape[:2]
+    roi = workspace_mask([[x - x0, y - y0] for x, y in workspace or []], H, W)
     if depth is not None:
         top, threshold = prompts.top_layer_from_depth(depth, a_px, roi)
         fg = np.isfinite(depth)
@@ -64,7 +73,34 @@ def segment(rgb: np.ndarray, depth: np.ndarray | None, fx: float, config: Segmen
         masks, scores = list(raw), [float(x) for x in raw_sc]
     else:
         masks, scores = _embedded_masks(rgb, depth, fx, fg, layer.prompts, config)
-    return _merge(masks, scores, layer, threshold, a_px, config, W, H)
+    small = config.scaled_px(config.min_mask_area, full_hw[1], full_hw[0])
+    result = _merge(masks, scores, layer, threshold, a_px, small, config, W, H)
+    return _uncrop(result, (x0, y0), full_hw)
+
+
+def _crop_box(workspace, W: int, H: int, margin: int) -> tuple[int, int, int, int]:
+    if not workspace:
+        return 0, 0, W, H
+    pts = np.asarray(workspace, dtype=float)
+    x0, y0 = np.floor(pts.min(0)).astype(int) - margin
+    x1, y1 = np.ceil(pts.max(0)).astype(int) + margin + 1
+    return max(0, x0), max(0, y0), min(W, x1), min(H, y1)
+
+
+def _uncrop(seg: Segmentation, offset: tuple[int, int], full_hw: tuple[int, int]) -> Segmentation:
+    import dataclasses
+
+    x0, y0 = offset
+    H, W = full_hw
+    h, w = seg.top_layer.shape
+
+    def pad(a):
+        out = np.zeros((*a.shape[:-2], H, W), bool)
+        out[..., y0:y0 + h, x0:x0 + w] = a
+        return out
+
+    return dataclasses.replace(seg, width=W, height=H, masks=pad(seg.masks), top_layer=pad(seg.top_layer),
+                               prompts=seg.prompts + [x0, y0])
 
 
 def _embedded_masks(rgb, depth, fx, fg, prompt_xy, config: SegmentConfig):
@@ -89,12 +125,11 @@ def _embedded_masks(rgb, depth, fx, fg, prompt_xy, config: SegmentConfig):
     return masks, scores
 
 
-def _merge(masks, scores, layer, threshold, a_px, config: SegmentConfig, W: int, H: int) -> Segmentation:
+def _merge(masks, scores, layer, threshold, a_px, small: int, config: SegmentConfig, W: int, H: int) -> Segmentation:
     from dlo.perception.merge import sort_merge_discard
 
     # Fragments (a walk that could not get going) carry no instance and do not enter Algorithm 1;
     # merged_from still names the prompts.
-    small = config.scaled_px(config.min_mask_area, W, H)
     big = [k for k, m in enumerate(masks) if m.sum() >= small]
     merged = sort_merge_discard(
         np.array([masks[k] for k in big]).reshape(len(big), H, W), np.array([scores[k] for k in big]),
