@@ -6,8 +6,9 @@ layer, whose skeleton paths carry N equidistant prompts. The largest contiguous 
 as the threshold grows, so the search is a bisection (about 14 connected-component passes).
 
 Without depth (a photo, a dataset): the top layer is a foreground mask, given (``mask:PATH``) or
-found automatically (``auto``): on a plain background, the colour distance (CIELAB) of every
-pixel to the background colour — the median of the image border — thresholded by Otsu's method.
+found automatically (``auto``): on a plain (possibly shaded) background, the colour distance
+(CIELAB) of every pixel to its local background colour, thresholded by Otsu's method, without
+the blobs too thick to be cables (``foreground_auto``).
 """
 
 from __future__ import annotations
@@ -66,32 +67,34 @@ def top_layer_from_depth(depth: np.ndarray, a_threshold: int, roi: np.ndarray | 
     return valid & (d <= hi), hi
 
 
-def foreground_auto(rgb: np.ndarray, max_width: int = 21) -> np.ndarray:
+def foreground_auto(rgb: np.ndarray, max_width: int = 21, min_contrast: float = 12.0) -> np.ndarray:
     """Cable pixels of an RGB image on a plain background (see the module docstring).
 
-    The background colour is the most common one (the mode of a coarse CIELAB histogram), which
-    holds when the background fills most of the image; pixels far from it are foreground, split
-    by Otsu's threshold on the distance. Cables are thin: anything that survives a morphological
-    opening with a disk of ``max_width`` pixels (a table edge, a wooden border, a box) is no
-    cable and is removed.
+    The background is plain but may be shaded or made of a few panels, so its colour is taken
+    locally: a median over a window much wider than a cable (cables are thin and cover little of
+    any such window). Pixels far from their local background (CIELAB distance above Otsu's
+    threshold, and at least ``min_contrast``) are foreground. Cables are thin: anything that
+    survives a morphological opening with a disk of ``max_width`` pixels (a table edge, a wooden
+    border, a box) is no cable and is removed.
     """
     import cv2
 
-    lab = cv2.cvtColor(rgb, cv2.COLOR_RGB2LAB).astype(np.float32)
-    q = (lab // 16).astype(np.int32).reshape(-1, 3)
-    keys = q[:, 0] * 256 + q[:, 1] * 16 + q[:, 2]
-    mode = np.bincount(keys).argmax()
-    sel = keys == mode
-    background = lab.reshape(-1, 3)[sel].mean(0)
-    dist = np.linalg.norm(lab - background, axis=2)
-    scaled = np.clip(dist * (255.0 / max(dist.max(), 1e-6)), 0, 255).astype(np.uint8)
-    thr, fg = cv2.threshold(cv2.GaussianBlur(scaled, (5, 5), 0), 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
+    H, W = rgb.shape[:2]
+    lab8 = cv2.cvtColor(rgb, cv2.COLOR_RGB2LAB)
+    small = cv2.resize(lab8, (max(1, W // 4), max(1, H // 4)), interpolation=cv2.INTER_AREA)
+    background = cv2.resize(cv2.medianBlur(small, 11), (W, H), interpolation=cv2.INTER_LINEAR)
+    dist = np.linalg.norm(lab8.astype(np.float32) - background.astype(np.float32), axis=2)
+    dist = cv2.GaussianBlur(dist, (3, 3), 0)
+    scaled = np.clip(dist * (255.0 / max(float(dist.max()), 1e-6)), 0, 255).astype(np.uint8)
+    thr, _ = cv2.threshold(scaled, 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
+    level = max(thr * float(dist.max()) / 255.0, min_contrast)
+    fg = ((dist > level) * 255).astype(np.uint8)
     fg = cv2.morphologyEx(fg, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
     disk = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (max_width, max_width))
     thick = cv2.dilate(cv2.morphologyEx(fg, cv2.MORPH_OPEN, disk), np.ones((5, 5), np.uint8))
     mask = (fg > 0) & (thick == 0)
     mask = remove_small(mask, 40)
-    if mask.mean() < 0.002 or thr < 8:
+    if mask.mean() < 0.002 or float(dist.max()) < min_contrast:
         raise InputError("no foreground found in the image (is the background plain?)")
     return mask
 
