@@ -180,15 +180,20 @@ class _Walker:
             centre = max(-max_shift, min(max_shift, centre))
         return (qx + centre * n0, qy + centre * n1)
 
+    def _line(self, p, q) -> tuple[np.ndarray, np.ndarray]:
+        """Pixel coordinates every ~1 px from p to q (clipped to the image)."""
+        n = max(2, int(np.hypot(q[0] - p[0], q[1] - p[1])))
+        xs = np.clip(np.round(np.linspace(p[0], q[0], n)).astype(int), 0, self.W - 1)
+        ys = np.clip(np.round(np.linspace(p[1], q[1], n)).astype(int), 0, self.H - 1)
+        return xs, ys
+
     def connector_between(self, p, q, colour) -> bool:
         """True when the stretch from p to q looks like this cable's own connector: mostly another
         colour than the cable, at about the cable's height (a crossing cable on top is a whole
         diameter nearer). A connector ends the cable: the walk must not jump across it."""
         if self.img.depth is None or colour is None or self.cfg.connector_length <= 0:
             return False
-        n = max(2, int(np.hypot(q[0] - p[0], q[1] - p[1])))
-        xs = np.clip(np.round(np.linspace(p[0], q[0], n)).astype(int), 0, self.W - 1)
-        ys = np.clip(np.round(np.linspace(p[1], q[1], n)).astype(int), 0, self.H - 1)
+        xs, ys = self._line(p, q)
         d = self.img.depth[ys, xs]
         D = self.cfg.cable_diameter
         other = np.linalg.norm(self.img.lab[ys, xs] - colour, axis=1) > self.cfg.max_colour_delta
@@ -204,9 +209,7 @@ class _Walker:
             return False
         from dlo.perception.prompts import FAR
 
-        n = max(2, int(np.hypot(q[0] - p[0], q[1] - p[1])))
-        xs = np.clip(np.round(np.linspace(p[0], q[0], n)).astype(int), 0, self.W - 1)
-        ys = np.clip(np.round(np.linspace(p[1], q[1], n)).astype(int), 0, self.H - 1)
+        xs, ys = self._line(p, q)
         d = img.depth[ys, xs]
         D = self.cfg.cable_diameter
         covered = (d < self._z - 0.5 * D) | (d >= FAR / 2)
@@ -310,10 +313,9 @@ def walk(img: Image, prompt, cfg: EmbeddedConfig) -> Walk | None:
     if not w.inside(x, y):
         return None
     xi, yi = int(round(x)), int(round(y))
-    # Snap to the nearest cable pixel's centre line (prompts may sit on an edge).
+    # Snap to the centre line across the cable's direction (a prompt may sit on an edge).
     z = float(img.depth[yi, xi]) if img.depth is not None else 0.0
     u = w.initial_direction((x, y), z)
-    colour = img.lab[yi, xi].copy() if img.foreground[yi, xi] else None
     c = w.recentre((x, y), u, z, None, np.inf if img.depth is None else 0.5 * cfg.cable_diameter)
     if c is None:
         return None
