@@ -128,12 +128,17 @@ class _Walker:
         """
         qx, qy = float(q[0]), float(q[1])
         W, H = self.W, self.H
+        fg, depth = self._fg, self._depth
         if not (0 <= qx < W - 0.5 and 0 <= qy < H - 0.5):
             return None
         n0, n1 = -float(u[1]), float(u[0])
-        width = self.width_at(int(qx + 0.5), int(qy + 0.5))
+        # The cable's width in the image from the walk's own depth: the pixel under q may have
+        # none (dropped at a depth edge), and a zero width would refuse every cross-section.
+        if depth is None or not np.isfinite(z_ref) or z_ref <= 0:
+            width = self.width_at(int(qx + 0.5), int(qy + 0.5))
+        else:
+            width = self.cfg.cable_diameter * self.img.fx / z_ref
         half = int(max(2.0, 0.9 * width) + 0.999)
-        fg, depth = self._fg, self._depth
         check_colour = colour is not None
         if check_colour:
             c0, c1, c2 = float(colour[0]), float(colour[1]), float(colour[2])
