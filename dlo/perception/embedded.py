@@ -44,6 +44,9 @@ class EmbeddedConfig:
     max_shift: float = field(1.5, "largest sideways correction per step, px (bounds the turn per step)")
     dz_step: float = field(0.003, "largest deviation of the cable's top surface from its predicted height per step, m")
     max_slope: float = field(0.7, "steepest slope the walk follows (rise over run; 0.7 = 35 deg)")
+    dz_growth: float = field(0.25, "looking further ahead, the height tolerance grows by this fraction per step")
+    dz_cap: float = field(0.45, "... up to this fraction of the diameter (a crossing cable is a diameter away)")
+    max_jump: float = field(0.004, "largest depth step between neighbouring pixels along a visible step, m")
     max_gap: float = field(30.0, "longest hidden stretch (under a crossing cable or a connector), px")
     short_hole: int = field(3, "a continuation this many steps ahead needs no occluder (noise, a depth hole)")
     max_section: float = field(1.6, "widest accepted cross-section, in cable widths")
@@ -181,6 +184,11 @@ class _Walker:
             return None
         a, b = min(runs, key=lambda r: 0 if r[0] <= 0 <= r[1] else min(abs(r[0]), abs(r[1])))
         centre = 0.5 * (a + b)
+        if depth is not None:
+            # the height of the cable is read at the run's middle (its top), even where the
+            # step itself may move only part of the way there
+            mid = int(round(centre))
+            self.last_depth = depth[int(qy + mid * n1 + 0.5), int(qx + mid * n0 + 0.5)]
         if max_shift is not None:
             centre = max(-max_shift, min(max_shift, centre))
         return (qx + centre * n0, qy + centre * n1)
@@ -191,6 +199,19 @@ class _Walker:
         xs = np.clip(np.round(np.linspace(p[0], q[0], n)).astype(int), 0, self.W - 1)
         ys = np.clip(np.round(np.linspace(p[1], q[1], n)).astype(int), 0, self.H - 1)
         return xs, ys
+
+    def continuous(self, p, q) -> bool:
+        """True when the surface from p to q has no depth step larger than ``max_jump`` between
+        neighbouring pixels (missing pixels skipped): a cable rising or falling steeply is a
+        smooth ramp, the edge of a cable lying across ours is a step."""
+        if self.img.depth is None:
+            return True
+        from dlo.perception.prompts import FAR
+
+        xs, ys = self._line(p, q)
+        d = self.img.depth[ys, xs]
+        d = d[d < FAR / 2]
+        return len(d) < 2 or float(np.abs(np.diff(d)).max()) <= self.cfg.max_jump
 
     def connector_between(self, p, q, colour) -> bool:
         """True when the stretch from p to q looks like this cable's own connector: mostly another
@@ -243,9 +264,9 @@ class _Walker:
                     break
                 # the prediction grows less certain with distance, but never so loose that the
                 # surface of a cable lying across ours (a diameter nearer) passes for ours
-                tol = min(cfg.dz_step * (1 + 0.25 * (k - 1)), 0.45 * cfg.cable_diameter) if has_depth else 0.0
+                tol = min(cfg.dz_step * (1 + cfg.dz_growth * (k - 1)), cfg.dz_cap * cfg.cable_diameter) if has_depth else 0.0
                 ck = self.recentre(qk, u, z + k * slope, colour, tol, cfg.max_shift)
-                if ck is not None:
+                if ck is not None and (k > cfg.short_hole or self.continuous(p, ck)):
                     found = ck
                     break
                 k += 1
@@ -277,7 +298,7 @@ class _Walker:
                     zs.append(np.nan)
             xi, yi = int(round(c[0])), int(round(c[1]))
             if has_depth:
-                zc = float(img.depth[yi, xi])
+                zc = float(self.last_depth)
                 predicted = z + k * slope
                 residuals.append(min(1.0, abs(zc - predicted) / cfg.dz_step))
                 new_z = 0.5 * predicted + 0.5 * zc
