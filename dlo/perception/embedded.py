@@ -50,6 +50,7 @@ class EmbeddedConfig:
     max_gap: float = field(30.0, "longest hidden stretch (under a crossing cable or a connector), px")
     short_hole: int = field(3, "a continuation this many steps ahead needs no occluder (noise, a depth hole)")
     max_section: float = field(1.6, "widest accepted cross-section, in cable widths")
+    valley: float = field(0.002, "a cross-section is cut where it dips this much between two tops, m")
     momentum: float = field(0.75, "weight of the previous direction in each new one (0..1)")
     max_colour_delta: float = field(40.0, "largest CIELAB distance to the cable's running colour")
     width_px_rgb: float = field(0.0, "cable width in px when there is no depth (0: from the foreground)")
@@ -73,8 +74,12 @@ class Image:
     def __post_init__(self):
         # float64 planes: scalar reads from them are plain Python floats (the walker's hot loop)
         self.lab_channels = tuple(np.ascontiguousarray(self.lab[..., k], np.float64) for k in range(3))
+        self.valley_depth = None
         if self.depth is not None:
             self.depth = self.depth.astype(np.float64)
+            # measured depth where there is some, else the cleaned one (for valleys, see recentre)
+            raw = self.raw_depth.astype(np.float64)
+            self.valley_depth = np.where(np.isfinite(raw), raw, self.depth)
 
 
 def prepare(rgb: np.ndarray, depth: np.ndarray | None, fx: float, foreground: np.ndarray,
@@ -105,12 +110,35 @@ class Walk:
     ends: tuple[str, str] = ("", "")  # why the walk stopped at its first and last point
 
 
+def _valley(profile, depth_min: float):
+    """Index of the deepest interior point of a cross-section that lies ``depth_min`` below the
+    nearest points on both its sides — the contact line of two cables side by side — or None.
+    One cable's section is convex (nearest in the middle) and has none."""
+    n = len(profile)
+    if n < 5:
+        return None
+    best, best_depth = None, -np.inf
+    left_min = profile[0]
+    right_min = [0.0] * n
+    m = profile[-1]
+    for i in range(n - 1, -1, -1):
+        m = min(m, profile[i])
+        right_min[i] = m
+    for i in range(1, n - 1):
+        left_min = min(left_min, profile[i - 1])
+        d = profile[i]
+        if d - left_min > depth_min and d - right_min[i + 1] > depth_min and d > best_depth:
+            best, best_depth = i, d
+    return best
+
+
 class _Walker:
     def __init__(self, img: Image, cfg: EmbeddedConfig):
         self.img, self.cfg = img, cfg
         self.H, self.W = img.foreground.shape
         self._fg = img.foreground
         self._depth = img.depth
+        self._valley_depth = img.valley_depth
         self._L, self._A, self._B = img.lab_channels
 
     def width_at(self, x: int, y: int) -> float:
@@ -172,18 +200,26 @@ class _Walker:
         if depth is not None:
             split = []
             for a, b in runs:
-                if b - a + 1 > limit and b - a >= 4:
-                    inner = range(a + 2, b - 1)
-                    v = max(inner, key=lambda o: depth[int(qy + o * n1 + 0.5), int(qx + o * n0 + 0.5)])
-                    split += [(a, v - 1), (v + 1, b)]
-                else:
+                # on the unfiltered depth: the median keeps tops, but fills a 1 px valley
+                raw = self._valley_depth
+                prof = [raw[int(qy + o * n1 + 0.5), int(qx + o * n0 + 0.5)] for o in range(a, b + 1)]
+                cut = _valley(prof, self.cfg.valley)
+                if cut is None and b - a + 1 > limit and b - a >= 4:
+                    cut = max(range(2, b - a - 1), key=lambda i: prof[i])
+                if cut is None:
                     split.append((a, b))
+                else:
+                    split += [(a, a + cut - 1), (a + cut + 1, b)]
             runs = split
         runs = [r for r in runs if r[1] - r[0] + 1 <= limit]
         if not runs:
             return None
         a, b = min(runs, key=lambda r: 0 if r[0] <= 0 <= r[1] else min(abs(r[0]), abs(r[1])))
         centre = 0.5 * (a + b)
+        if depth is not None and self._cut_by_occluder(qx, qy, n0, n1, a, b, z_ref, tolerance):
+            # Part of the section is hidden under a nearer cable: its middle is not the cable's.
+            # Stay on the walked line as far as the visible part allows.
+            centre = float(min(max(0, a), b))
         if depth is not None:
             # the height of the cable is read at the run's middle (its top), even where the
             # step itself may move only part of the way there
@@ -226,10 +262,20 @@ class _Walker:
         level = (d > self._z - 0.8 * D) & (d < self._z + 0.3 * D)
         return bool((other & level).mean() >= 0.4)
 
+    def _cut_by_occluder(self, qx, qy, n0, n1, a, b, z_ref, tolerance) -> bool:
+        """True when the section a..b ends against something nearer than the walk (an occluder)."""
+        depth, W, H = self._depth, self.W, self.H
+        for o in (a - 1, b + 1):
+            x, y = int(qx + o * n0 + 0.5), int(qy + o * n1 + 0.5)
+            if 0 <= x < W and 0 <= y < H and depth[y, x] < z_ref - max(tolerance, 0.3 * self.cfg.cable_diameter):
+                return True
+        return False
+
     def hidden_between(self, p, q) -> bool:
-        """True when something covers the walk between p and q: most of the stretch is nearer
-        than the walk by half a diameter (or has no depth), and none of it falls away below the
-        walk's own surface (which would mean a gap, i.e. the cable ended)."""
+        """True when something covers the walk between p and q: a quarter of the stretch or more
+        is nearer than the walk by half a diameter (or has no depth) — the rest may be the walk's
+        own cable on either side of the occluder — and none of it falls away below the walk's
+        own surface (which would mean a gap, i.e. the cable ended)."""
         img = self.img
         if img.depth is None:
             return False
@@ -240,7 +286,7 @@ class _Walker:
         D = self.cfg.cable_diameter
         covered = (d < self._z - 0.5 * D) | (d >= FAR / 2)
         falls = (d > self._z + 0.8 * D) & (d < FAR / 2)
-        return bool(covered.mean() >= 0.5 and not falls.any())
+        return bool(covered.mean() >= 0.25 and not falls.any())
 
     def walk_one_way(self, p0, u0, z0, colour0, max_steps):
         """Walk from p0 along u0 until the cable ends; returns points, visibility, heights, residuals.

@@ -1,0 +1,72 @@
+"""The embedded segmenter on synthetic depth: cables of one colour that cross, and that touch side
+by side — the cases its design is for (dlo/perception/embedded.py)."""
+
+import numpy as np
+import pytest
+
+from dlo.perception import embedded as E
+
+F = 500.0  # px
+FLOOR = 1.0  # m
+D = 0.011
+R = D / 2
+ORANGE = (230, 110, 20)
+BLUE = (40, 70, 140)
+
+
+def render(cables, size=(240, 320)):
+    """Depth and labels of straight horizontal cylinders seen from above.
+
+    cables: (point (x, y) px on the axis, direction angle rad, axis height above the floor m)."""
+    H, W = size
+    v, u = np.mgrid[0:H, 0:W].astype(float)
+    depth = np.full((H, W), FLOOR)
+    labels = np.full((H, W), -1)
+    for k, ((x0, y0), angle, height) in enumerate(cables):
+        z_axis = FLOOR - height
+        n = np.array([-np.sin(angle), np.cos(angle)])
+        s = ((u - x0) * n[0] + (v - y0) * n[1]) * z_axis / F  # lateral distance from the axis, m
+        on = np.abs(s) < R
+        d = np.where(on, z_axis - np.sqrt(np.clip(R * R - s * s, 0, None)), np.inf)
+        nearer = d < depth
+        depth[nearer] = d[nearer]
+        labels[nearer] = k
+    rgb = np.zeros((H, W, 3), np.uint8)
+    rgb[:] = BLUE
+    rgb[labels >= 0] = ORANGE
+    return rgb, depth.astype(np.float32), labels
+
+
+def segment_at(rgb, depth, prompt):
+    cfg = E.EmbeddedConfig(cable_diameter=D, connector_length=0.0)
+    img = E.prepare(rgb, depth, F, np.isfinite(depth), cfg)
+    mask, score, walk = E.segment_prompt(img, prompt, cfg)
+    return mask, walk
+
+
+def test_a_cable_is_followed_under_the_one_that_crosses_it():
+    # cable 0 on the floor along x; cable 1 lies across it at 60 deg, one diameter higher
+    rgb, depth, labels = render([((160, 120), 0.0, R), ((160, 120), np.radians(60), R + D)])
+    mask, walk = segment_at(rgb, depth, (40, 120))
+    truth = labels == 0
+    assert (mask & truth).sum() / mask.sum() >= 0.95  # purity
+    assert (mask & truth).sum() / (mask | truth).sum() >= 0.85  # both sides of the crossing
+    assert (~walk.visible).any(), "the hidden stretch under the crossing cable was walked"
+
+
+def test_the_crossing_cable_is_not_taken_over_by_the_one_below():
+    rgb, depth, labels = render([((160, 120), 0.0, R), ((160, 120), np.radians(60), R + D)])
+    mask, _ = segment_at(rgb, depth, (160 + 70 * np.cos(np.radians(60)), 120 + 70 * np.sin(np.radians(60))))
+    truth = labels == 1
+    assert (mask & truth).sum() / mask.sum() >= 0.95
+    assert (mask & truth).sum() / (mask | truth).sum() >= 0.85
+
+
+@pytest.mark.parametrize("which", [0, 1])
+def test_two_cables_touching_side_by_side_stay_apart(which):
+    gap = 2 * R * F / (FLOOR - R)  # axes one diameter apart, in pixels: they touch
+    rgb, depth, labels = render([((160, 120), 0.05, R), ((160, 120 + gap), 0.05, R)])
+    mask, _ = segment_at(rgb, depth, (60, 120 + which * gap + np.tan(0.05) * -100))
+    truth = labels == which
+    assert (mask & truth).sum() / mask.sum() >= 0.95
+    assert (mask & truth).sum() / (mask | truth).sum() >= 0.8
