@@ -70,3 +70,24 @@ def test_two_cables_touching_side_by_side_stay_apart(which):
     truth = labels == which
     assert (mask & truth).sum() / mask.sum() >= 0.95
     assert (mask & truth).sum() / (mask | truth).sum() >= 0.8
+
+
+@pytest.mark.parametrize("same_colour", [False, True])
+def test_rgb_only_walks_straight_through_a_crossing(same_colour):
+    import cv2
+
+    from dlo.perception.prompts import foreground_auto
+
+    red, blue = (200, 40, 30), (30, 60, 200)
+    img = np.full((240, 320, 3), 235, np.uint8)
+    cv2.line(img, (10, 120), (310, 120), red, 8)
+    diagonal = np.zeros((240, 320), np.uint8)
+    cv2.line(diagonal, (60, 10), (260, 230), 1, 8)
+    img[diagonal > 0] = red if same_colour else blue
+    horizontal = np.all(img == red, axis=2) & (diagonal == 0)
+    cfg = E.EmbeddedConfig()
+    prepared = E.prepare(img, None, 277.0, foreground_auto(img), cfg)
+    for prompt, truth in (((40, 120), horizontal), ((80, 32), diagonal > 0)):
+        mask, _, _ = E.segment_prompt(prepared, prompt, cfg)
+        assert (mask & truth).sum() / mask.sum() >= 0.95
+        assert (mask & truth).sum() / (mask | truth).sum() >= 0.7  # both arms of the cross

@@ -271,6 +271,13 @@ class _Walker:
                 return True
         return False
 
+    def junction_between(self, p, q) -> bool:
+        """Without depth: True when the stretch is foreground throughout — a crossing, where the
+        section is too wide to be one cable; the walk goes straight through (least bending)
+        without painting it, since which cable is on top cannot be told."""
+        xs, ys = self._line(p, q)
+        return bool(self.img.foreground[ys, xs].mean() >= 0.9)
+
     def hidden_between(self, p, q) -> bool:
         """True when something covers the walk between p and q: a quarter of the stretch or more
         is nearer than the walk by half a diameter (or has no depth) — the rest may be the walk's
@@ -326,8 +333,11 @@ class _Walker:
                 if self.connector_between(a, b, colour):
                     self.stop = "connector"
                     break
-                if not self.hidden_between(a, b):
+                if has_depth and not self.hidden_between(a, b):
                     self.stop = "surface-falls-away"
+                    break
+                if not has_depth and not self.junction_between(a, b):
+                    self.stop = "gap"
                     break
                 hidden = True
             c = np.array(found)
