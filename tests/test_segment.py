@@ -80,3 +80,17 @@ def test_bad_input_is_refused_and_writes_nothing(tmp_path, scenes):
     _one_line(run_dlo("segment", "--frame", scenes / "small" / "world.json", "--out", tmp_path / "s5"), 2,
               "expected dlo.frame")
     assert not list(tmp_path.glob("s*.json"))
+
+
+ARIADNE = __import__("pathlib").Path(__file__).resolve().parents[2] / "shared" / "datasets" / "ariadne-cables"
+
+
+@pytest.mark.skipif(not ARIADNE.is_dir(), reason="../shared/datasets/ariadne-cables is absent (a fresh clone has none)")
+def test_rgb_only_on_real_photos_of_cables():
+    from pathlib import Path
+
+    from cli.experiments import segment_on_dataset
+
+    lines = list(segment_on_dataset(Path(ARIADNE / "cable_dataset_simple"), SegmentConfig(), 5, print))
+    mean = float(lines[-1].split("mean matched IoU per cable ")[1].split(",")[0])
+    assert mean >= 0.45, lines  # regression floor at today's ~0.52 over the first scenes; issue 3 asks 0.7
