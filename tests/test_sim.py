@@ -1,6 +1,5 @@
 """The simulated cell against what it promises: physics, determinism, kinematics, truth."""
 
-import dataclasses
 
 import numpy as np
 import pytest

@@ -183,7 +183,12 @@ def panda_urdf() -> str:
 
 @functools.lru_cache(maxsize=None)
 def _tmpdir() -> Path:
-    return Path(tempfile.mkdtemp(prefix="dlo-urdf-"))
+    import atexit
+    import shutil
+
+    path = Path(tempfile.mkdtemp(prefix="dlo-urdf-"))
+    atexit.register(shutil.rmtree, path, True)
+    return path
 
 
 def urdf_file(text: str, name: str) -> Path:
