@@ -26,8 +26,8 @@ class SegmentConfig:
         "image size A_threshold is counted in (the rc_visard 65c's); other sizes scale it by their pixel count",
     )
     min_mask_area: int = field(
-        1200, "raw masks smaller than this (px, counted like A_threshold) are dropped before Algorithm 1: "
-        "fragments where a walk could not start"
+        2000, "raw masks smaller than this (px, counted like A_threshold) are dropped before Algorithm 1: "
+        "fragments, and pieces too short to grasp (500 px at 640x480 ~ 14 cm of an 11 mm cable)"
     )
     crop_margin: int = field(40, "px around the workspace polygon that segmentation still looks at")
     reuse_radius: float = field(
