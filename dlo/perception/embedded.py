@@ -199,9 +199,12 @@ class _Walker:
         limit = self.cfg.max_section * width + 1
         if depth is not None:
             split = []
+            raw = self._valley_depth
             for a, b in runs:
+                if b - a + 1 <= 1.1 * width:  # one cable's top band: no room for two
+                    split.append((a, b))
+                    continue
                 # on the unfiltered depth: the median keeps tops, but fills a 1 px valley
-                raw = self._valley_depth
                 prof = [raw[int(qy + o * n1 + 0.5), int(qx + o * n0 + 0.5)] for o in range(a, b + 1)]
                 cut = _valley(prof, self.cfg.valley)
                 if cut is None and b - a + 1 > limit and b - a >= 4:
@@ -240,14 +243,26 @@ class _Walker:
         """True when the surface from p to q has no depth step larger than ``max_jump`` between
         neighbouring pixels (missing pixels skipped): a cable rising or falling steeply is a
         smooth ramp, the edge of a cable lying across ours is a step."""
-        if self.img.depth is None:
+        depth = self._depth
+        if depth is None:
             return True
         from dlo.perception.prompts import FAR
 
-        xs, ys = self._line(p, q)
-        d = self.img.depth[ys, xs]
-        d = d[d < FAR / 2]
-        return len(d) < 2 or float(np.abs(np.diff(d)).max()) <= self.cfg.max_jump
+        # scalar loop: called on every step, over ~3-5 pixels
+        px, py, qx, qy = float(p[0]), float(p[1]), float(q[0]), float(q[1])
+        n = max(2, int(((qx - px) ** 2 + (qy - py) ** 2) ** 0.5))
+        prev = None
+        for i in range(n):
+            t = i / (n - 1)
+            x = min(max(int(px + t * (qx - px) + 0.5), 0), self.W - 1)
+            y = min(max(int(py + t * (qy - py) + 0.5), 0), self.H - 1)
+            d = depth[y, x]
+            if d >= FAR / 2:
+                continue
+            if prev is not None and abs(d - prev) > self.cfg.max_jump:
+                return False
+            prev = d
+        return True
 
     def connector_between(self, p, q, colour) -> bool:
         """True when the stretch from p to q looks like this cable's own connector: mostly another
@@ -304,22 +319,27 @@ class _Walker:
         """
         img, cfg = self.img, self.cfg
         has_depth = img.depth is not None
-        p, u, z, slope = np.array(p0, float), np.array(u0, float), z0, 0.0
+        # plain floats: this loop runs some 150 times per walk and numpy scalars cost ~1 us each
+        px, py = float(p0[0]), float(p0[1])
+        ux, uy = float(u0[0]), float(u0[1])
+        z, slope, step = z0, 0.0, cfg.step
         colour = None if colour0 is None else colour0.copy()
         pts, vis, zs, residuals = [], [], [], []
         self.stop = "max-steps"
-        max_slope = cfg.max_slope * cfg.step / img.fx * (z0 if has_depth else 1.0)
+        max_slope = cfg.max_slope * step / img.fx * (z0 if has_depth else 1.0)
+        tol_cap = cfg.dz_cap * cfg.cable_diameter
+        k_max = max(cfg.max_gap, step)
         for _ in range(max_steps):
             found, k = None, 1
-            while k * cfg.step <= max(cfg.max_gap, cfg.step):
-                qk = p + k * cfg.step * u
-                if not self.inside(qk[0], qk[1]):
+            while k * step <= k_max:
+                qx, qy = px + k * step * ux, py + k * step * uy
+                if not self.inside(qx, qy):
                     break
                 # the prediction grows less certain with distance, but never so loose that the
                 # surface of a cable lying across ours (a diameter nearer) passes for ours
-                tol = min(cfg.dz_step * (1 + cfg.dz_growth * (k - 1)), cfg.dz_cap * cfg.cable_diameter) if has_depth else 0.0
-                ck = self.recentre(qk, u, z + k * slope, colour, tol, cfg.max_shift)
-                if ck is not None and (k > cfg.short_hole or self.continuous(p, ck)):
+                tol = min(cfg.dz_step * (1 + cfg.dz_growth * (k - 1)), tol_cap) if has_depth else 0.0
+                ck = self.recentre((qx, qy), (ux, uy), z + k * slope, colour, tol, cfg.max_shift)
+                if ck is not None and (k > cfg.short_hole or self.continuous((px, py), ck)):
                     found = ck
                     break
                 k += 1
@@ -329,7 +349,8 @@ class _Walker:
             hidden = False
             if k > cfg.short_hole:
                 self._z = z
-                a, b = p + cfg.step * u, p + k * cfg.step * u
+                a = (px + step * ux, py + step * uy)
+                b = (px + k * step * ux, py + k * step * uy)
                 if self.connector_between(a, b, colour):
                     self.stop = "connector"
                     break
@@ -340,32 +361,36 @@ class _Walker:
                     self.stop = "gap"
                     break
                 hidden = True
-            c = np.array(found)
-            disp = c - p
-            norm = np.hypot(*disp)
+            cx, cy = found
+            dx, dy = cx - px, cy - py
+            norm = (dx * dx + dy * dy) ** 0.5
             if norm < 1e-6:
                 break
-            u = cfg.momentum * u + (1 - cfg.momentum) * disp / norm
-            u /= np.hypot(*u)
+            m = cfg.momentum
+            ux, uy = m * ux + (1 - m) * dx / norm, m * uy + (1 - m) * dy / norm
+            un = (ux * ux + uy * uy) ** 0.5
+            ux, uy = ux / un, uy / un
             if hidden:  # the hidden stretch is walked straight, unpainted
-                for t in np.arange(cfg.step, norm - 0.5 * cfg.step, cfg.step):
-                    pts.append(p + t * disp / norm)
+                t = step
+                while t < norm - 0.5 * step:
+                    pts.append(np.array([px + t * dx / norm, py + t * dy / norm]))
                     vis.append(False)
                     zs.append(np.nan)
-            xi, yi = int(round(c[0])), int(round(c[1]))
+                    t += step
+            xi, yi = int(cx + 0.5), int(cy + 0.5)
             if has_depth:
                 zc = float(self.last_depth)
                 predicted = z + k * slope
                 residuals.append(min(1.0, abs(zc - predicted) / cfg.dz_step))
                 new_z = 0.5 * predicted + 0.5 * zc
-                slope = float(np.clip(0.7 * slope + 0.3 * (new_z - z) / k, -max_slope, max_slope))
+                slope = min(max(0.7 * slope + 0.3 * (new_z - z) / k, -max_slope), max_slope)
                 z = new_z
             else:
                 residuals.append(0.0)
             if colour is not None:
                 colour = 0.9 * colour + 0.1 * img.lab[yi, xi]
-            p = c
-            pts.append(p.copy())
+            px, py = cx, cy
+            pts.append(np.array([px, py]))
             vis.append(True)
             zs.append(z if has_depth else np.nan)
         return pts, vis, zs, residuals
