@@ -39,6 +39,16 @@ def apply(T: np.ndarray, points: np.ndarray) -> np.ndarray:
     return points @ T[:3, :3].T + T[:3, 3]
 
 
+def project(K: np.ndarray, T_world_camera: np.ndarray, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """World points (N x 3) -> pixel coordinates (N x 2, x then y, unrounded) and depth along the
+    optical axis (N); points behind the camera get z <= 0 (their pixels mean nothing)."""
+    pc = apply(invert(T_world_camera), points)
+    z = pc[:, 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        uv = (pc @ K.T)[:, :2] / z[:, None]
+    return uv, z
+
+
 def invert(T: np.ndarray) -> np.ndarray:
     R, p = T[:3, :3], T[:3, 3]
     return transform(R.T, -R.T @ p)

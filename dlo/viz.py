@@ -59,8 +59,7 @@ def truth_overlay(rgb, depth, cable_ids, pixels_by_cable, top_layer) -> np.ndarr
     labelled with their id in white (others grey). Right: the depth image (black = no data)."""
     img = blend_labels(rgb, cable_ids.astype(np.int64))
     for cable, uv in pixels_by_cable.items():
-        for u, v in uv.astype(int):
-            img[max(v - 0, 0):v + 1, max(u - 0, 0):u + 1] = (255, 255, 255)
+        img[uv[:, 1].astype(int), uv[:, 0].astype(int)] = (255, 255, 255)
     for cable, uv in pixels_by_cable.items():
         if len(uv):
             mid = uv[len(uv) // 2]

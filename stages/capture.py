@@ -45,18 +45,14 @@ class CaptureConfig:
 def bin_floor_polygon(world: World, intr, T_world_camera: np.ndarray) -> list[list[float]]:
     """The bin's inner floor outline in the image, from the cell's calibration (not the truth).
     At floor height the polygon leaves out the inner wall faces, which perspective shows."""
-    from dlo.geometry import apply, invert
+    from dlo.geometry import project
 
     L, W, _ = world.bin.inner_size
     cx, cy = world.bin.centre
     corners = np.array([[cx + sx * L / 2, cy + sy * W / 2, world.bin.floor_z]
                         for sx, sy in ((-1, -1), (1, -1), (1, 1), (-1, 1))])
-    pc = apply(invert(T_world_camera), corners)
-    if np.any(pc[:, 2] <= 0):
-        return []
-    K = intr.matrix()
-    uv = (pc @ K.T)[:, :2] / pc[:, 2:3]
-    return uv.round(2).tolist()
+    uv, z = project(intr.matrix(), T_world_camera, corners)
+    return [] if np.any(z <= 0) else uv.round(2).tolist()
 
 
 @dataclasses.dataclass
@@ -97,11 +93,11 @@ def capture(world: World, camera: str, config: CaptureConfig, world_hash: str | 
         workspace=bin_floor_polygon(world, intr, T_reported), rgb=rgb, depth=depth,
     )
     C = len(world.cables)
-    points, owner = sample_centrelines(nodes) if C else (np.zeros((0, 3)), np.zeros(0, np.int32))
-    radius = np.array([c.radius for c in world.cables])
-    cover = covered_by(world, points, owner) if C else np.zeros((0, 0), bool)
-    vis, uv = visible_samples(points, owner, radius, intr.matrix(), T_true, depth_clean) if C else (None, None)
-    visible_fraction = np.array([vis[owner == i].mean() for i in range(C)]) if C else np.zeros(0)
+    points, owner = sample_centrelines(nodes)
+    radius = np.array([c.radius for c in world.cables], float)
+    cover = covered_by(world, points, owner)
+    vis, uv = visible_samples(points, owner, radius, intr.matrix(), T_true, depth_clean)
+    visible_fraction = np.array([vis[owner == i].mean() for i in range(C)])
     top = [i for i in range(C) if not cover[i].any()]
     truth = FrameTruth(
         frame_hash="",
@@ -112,9 +108,9 @@ def capture(world: World, camera: str, config: CaptureConfig, world_hash: str | 
         depth_true=depth_clean,
         visible_fraction=visible_fraction,
         covered_by=cover,
-        centreline=np.concatenate(nodes) if C else np.zeros((0, 3)),
-        centreline_cable=np.concatenate([np.full(len(n), i, np.int32) for i, n in enumerate(nodes)])
-        if C else np.zeros(0, np.int32),
+        centreline=np.concatenate([np.zeros((0, 3))] + nodes),
+        centreline_cable=np.concatenate([np.zeros(0, np.int32)]
+                                        + [np.full(len(n), i, np.int32) for i, n in enumerate(nodes)]),
     )
-    pixels = {i: uv[(owner == i) & vis] for i in range(C)} if C else {}
+    pixels = {i: uv[(owner == i) & vis] for i in range(C)}
     return Capture(frame, truth, pixels)

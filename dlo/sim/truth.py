@@ -4,14 +4,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from dlo.geometry import apply, invert, resample
+from dlo.geometry import project, resample
 from dlo.schema import World
 
 SAMPLE_SPACING = 0.005
 
 
 def sample_centrelines(nodes: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
-    pts, owner = [], []
+    pts, owner = [np.zeros((0, 3))], [np.zeros(0, np.int32)]
     for index, n in enumerate(nodes):
         s = resample(n, SAMPLE_SPACING)
         pts.append(s)
@@ -26,6 +26,8 @@ def covered_by(world: World, points: np.ndarray, owner: np.ndarray) -> np.ndarra
     C = len(world.cables)
     radius = np.array([c.radius for c in world.cables])
     out = np.zeros((C, C), bool)
+    if len(points) == 0:
+        return out
     tree = cKDTree(points[:, :2])
     pairs = tree.query_pairs(2 * radius.max() + 0.001, output_type="ndarray")
     a, b = pairs[:, 0], pairs[:, 1]
@@ -51,16 +53,15 @@ def visible_samples(
     step from one cable to a neighbour lying against it): visibility is decided by geometry alone,
     so it can be checked against the segmentation buffer.
     """
-    T_cam_world = invert(T_world_camera)
     cam_centre = T_world_camera[:3, 3]
     towards = cam_centre - points
     towards /= np.linalg.norm(towards, axis=1, keepdims=True)
     surface = points + towards * radius[owner][:, None]
-    pc = apply(T_cam_world, surface)
+    uv, z = project(K, T_world_camera, surface)
     H, W = depth_true.shape
-    z = pc[:, 2]
-    u = np.round(K[0, 0] * pc[:, 0] / z + K[0, 2]).astype(int)
-    v = np.round(K[1, 1] * pc[:, 1] / z + K[1, 2]).astype(int)
+    front = z > 0
+    u = np.where(front, np.round(uv[:, 0]), -1).astype(int)
+    v = np.where(front, np.round(uv[:, 1]), -1).astype(int)
     inside = (z > 0) & (u >= 0) & (u < W) & (v >= 0) & (v < H)
     vis = np.zeros(len(points), bool)
     idx = np.flatnonzero(inside)
