@@ -29,7 +29,7 @@ def segment_on_bins(bins: int, cables: int, seed: int, out: Path | None, segment
         cap = capture(world, "top", CaptureConfig(seed=s))
         f = cap.frame
         t0 = time.perf_counter()
-        seg = segment(f.rgb, f.depth, f.intrinsics.fx, segment_config, f.workspace)
+        seg = segment(f.rgb, f.depth, f.intrinsics, segment_config, f.workspace)
         dt = time.perf_counter() - t0
         r = score_against_labels(seg.masks, cap.truth.cable_ids, cap.truth.top_layer)
         sm = summary(r)
@@ -60,6 +60,7 @@ def segment_on_dataset(folder: Path, segment_config, limit: int | None,
     import cv2
 
     from dlo.errors import DloError, InputError
+    from dlo.geometry import Intrinsics
     from dlo.perception.evaluate import hungarian_iou
     from stages.segment import segment
 
@@ -82,7 +83,7 @@ def segment_on_dataset(folder: Path, segment_config, limit: int | None,
             truth.append(t > 127)
         t0 = time.perf_counter()
         try:
-            seg = segment(rgb, None, rgb.shape[1] / (2 * np.tan(np.radians(30))), segment_config)
+            seg = segment(rgb, None, Intrinsics.centred(rgb.shape[1], rgb.shape[0]), segment_config)
             masks = seg.masks
         except DloError as e:  # a scene the segmenter cannot handle scores zero, and says why
             progress(f"{path.name}: {e}")
@@ -108,11 +109,11 @@ def bench_segment(scenes_dir: Path, repeats: int, with_sam2: bool) -> Iterator[s
     from dlo.schema import Frame
     from stages.segment import segment
 
-    def timed(frame_rgb, depth, fx, cfg, workspace):
+    def timed(frame_rgb, depth, intrinsics, cfg, workspace):
         best = np.inf
         for _ in range(repeats):
             t0 = time.perf_counter()
-            segment(frame_rgb, depth, fx, cfg, workspace)
+            segment(frame_rgb, depth, intrinsics, cfg, workspace)
             best = min(best, time.perf_counter() - t0)
         return best
 
@@ -121,19 +122,22 @@ def bench_segment(scenes_dir: Path, repeats: int, with_sam2: bool) -> Iterator[s
     native_rgb = cv2.resize(paper.rgb, (1280, 960), interpolation=cv2.INTER_LINEAR)
     native_depth = cv2.resize(paper.depth, (1280, 960), interpolation=cv2.INTER_NEAREST)
     native_ws = (np.asarray(paper.workspace) * 2).tolist()
+    K = paper.intrinsics
+    native_k = dataclasses.replace(K, width=2 * K.width, height=2 * K.height, fx=2 * K.fx, fy=2 * K.fy,
+                                   cx=2 * K.cx + 0.5, cy=2 * K.cy + 0.5)
     backends = [("embedded", SegmentConfig())]
     if with_sam2:
         backends.append(("sam2 (cpu, hiera-tiny)", SegmentConfig(
             backend="sam2", sam2=Sam2Config(random_weights=True, device="cpu"))))
     yield "backend                 case                          s/frame (best of %d)" % repeats
     for name, cfg in backends:
-        rows = [("640x480, N=20, 31 cables", paper.rgb, paper.depth, paper.intrinsics.fx, paper.workspace, cfg),
-                ("1280x960, N=20, 31 cables", native_rgb, native_depth, 2 * paper.intrinsics.fx, native_ws, cfg)]
+        rows = [("640x480, N=20, 31 cables", paper.rgb, paper.depth, K, paper.workspace, cfg),
+                ("1280x960, N=20, 31 cables", native_rgb, native_depth, native_k, native_ws, cfg)]
         for n in (10, 40):
-            rows.append((f"640x480, N={n}, 31 cables", paper.rgb, paper.depth, paper.intrinsics.fx, paper.workspace,
+            rows.append((f"640x480, N={n}, 31 cables", paper.rgb, paper.depth, K, paper.workspace,
                          dataclasses.replace(cfg, n_prompts=n)))
         for scene, cables in (("small", 6), ("medium", 12)):
             f = frames[scene]
-            rows.append((f"640x480, N=20, {cables} cables", f.rgb, f.depth, f.intrinsics.fx, f.workspace, cfg))
-        for label, rgb, depth, fx, ws, c in rows:
-            yield f"{name:22s}  {label:28s}  {timed(rgb, depth, fx, c, ws):8.3f}"
+            rows.append((f"640x480, N=20, {cables} cables", f.rgb, f.depth, f.intrinsics, f.workspace, cfg))
+        for label, rgb, depth, intrinsics, ws, c in rows:
+            yield f"{name:22s}  {label:28s}  {timed(rgb, depth, intrinsics, c, ws):8.3f}"

@@ -137,6 +137,7 @@ def segment_cmd(
     import numpy as np
 
     from dlo import artifacts
+    from dlo.geometry import Intrinsics
     from dlo.params import SegmentConfig
     from dlo.schema import Frame
     from stages.segment import segment
@@ -152,7 +153,7 @@ def segment_cmd(
         raise InputError("give either --frame or --rgb")
     if frame is not None:
         f = artifacts.load(Frame, frame)
-        image, dep, focal, workspace = f.rgb, f.depth, f.intrinsics.fx, f.workspace
+        image, dep, intrinsics, workspace = f.rgb, f.depth, f.intrinsics, f.workspace
         inputs["frame"] = frame
     else:
         import cv2
@@ -172,14 +173,14 @@ def segment_cmd(
                 raw = _read_image(depth)
                 dep = raw.astype(np.float32) * depth_scale
                 dep[raw == 0] = np.nan
-        focal = fx or image.shape[1] / (2 * np.tan(np.radians(30)))
+        intrinsics = Intrinsics.centred(image.shape[1], image.shape[0], fx)
         workspace = []
         if dep is None and foreground != "auto":
             if not foreground.startswith("mask:"):
                 raise InputError(f"--foreground {foreground!r}: expected auto or mask:PATH")
             fg = _read_image(Path(foreground[5:]))
             fg = (fg if fg.ndim == 2 else fg[..., 0]) > 0
-    result = segment(image, dep, focal, cfg, workspace, fg)
+    result = segment(image, dep, intrinsics, cfg, workspace, fg)
     if frame is not None:
         result = dataclasses.replace(result, frame_hash=artifacts.content_hash(frame))
     path = artifacts.save(result, out, provenance("segment", cfg, inputs=inputs, t0=t0))

@@ -20,6 +20,13 @@ class Intrinsics:
     cy: float
     distortion: list[float] = dataclasses.field(default_factory=lambda: [0.0] * 5)
 
+    @classmethod
+    def centred(cls, width: int, height: int, fx: float | None = None) -> "Intrinsics":
+        """Square pixels, principal point at the image centre; without ``fx``, a 60 deg
+        horizontal field of view (a photo or a dataset that comes without calibration)."""
+        f = fx or width / (2 * np.tan(np.radians(30)))
+        return cls(width, height, f, f, (width - 1) / 2, (height - 1) / 2)
+
     def matrix(self) -> np.ndarray:
         return np.array([[self.fx, 0, self.cx], [0, self.fy, self.cy], [0, 0, 1.0]])
 

@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from dlo.errors import InputError
+from dlo.geometry import Intrinsics
 from dlo.params import SegmentConfig
 from dlo.schema import Segmentation
 
@@ -30,7 +33,7 @@ def check_image(rgb: np.ndarray, depth: np.ndarray | None) -> None:
             raise InputError("depth has no valid pixel (all NaN)")
 
 
-def segment(rgb: np.ndarray, depth: np.ndarray | None, fx: float, config: SegmentConfig,
+def segment(rgb: np.ndarray, depth: np.ndarray | None, intrinsics: Intrinsics, config: SegmentConfig,
             workspace: list[list[float]] | None = None, foreground: np.ndarray | None = None) -> Segmentation:
     """Masks of the cables of one image. ``foreground`` (RGB-only) replaces the automatic one."""
     from dlo.perception import prompts
@@ -50,6 +53,8 @@ def segment(rgb: np.ndarray, depth: np.ndarray | None, fx: float, config: Segmen
     (x0, y0, x1, y1) = _crop_box(workspace, W, H, config.crop_margin)
     full_hw = (H, W)
     rgb = rgb[y0:y1, x0:x1]
+    intrinsics = dataclasses.replace(intrinsics, width=x1 - x0, height=y1 - y0,
+                                     cx=intrinsics.cx - x0, cy=intrinsics.cy - y0)
     depth = depth[y0:y1, x0:x1] if depth is not None else None
     if foreground is not None:
         foreground = np.asarray(foreground)[y0:y1, x0:x1]
@@ -72,7 +77,7 @@ def segment(rgb: np.ndarray, depth: np.ndarray | None, fx: float, config: Segmen
         raw, raw_sc = sam.predict(layer.prompts)
         masks, scores = list(raw), [float(x) for x in raw_sc]
     else:
-        masks, scores = _embedded_masks(rgb, depth, fx, fg, layer.prompts, config)
+        masks, scores = _embedded_masks(rgb, depth, intrinsics, fg, layer.prompts, config)
     small = config.scaled_px(config.min_mask_area, full_hw[1], full_hw[0])
     result = _merge(masks, scores, layer, threshold, a_px, small, config, W, H)
     return _uncrop(result, (x0, y0), full_hw)
@@ -88,8 +93,6 @@ def _crop_box(workspace, W: int, H: int, margin: int) -> tuple[int, int, int, in
 
 
 def _uncrop(seg: Segmentation, offset: tuple[int, int], full_hw: tuple[int, int]) -> Segmentation:
-    import dataclasses
-
     x0, y0 = offset
     H, W = full_hw
     h, w = seg.top_layer.shape
@@ -103,10 +106,10 @@ def _uncrop(seg: Segmentation, offset: tuple[int, int], full_hw: tuple[int, int]
                                prompts=seg.prompts + [x0, y0])
 
 
-def _embedded_masks(rgb, depth, fx, fg, prompt_xy, config: SegmentConfig):
+def _embedded_masks(rgb, depth, intrinsics, fg, prompt_xy, config: SegmentConfig):
     from dlo.perception import embedded
 
-    img = embedded.prepare(rgb, depth, fx, fg, config.embedded)
+    img = embedded.prepare(rgb, depth, intrinsics, fg, config.embedded)
     masks, scores, walked = [], [], []
     for x, y in prompt_xy:
         # A prompt on the centre line of a cable already walked gets that walk's result: the walk

@@ -59,7 +59,7 @@ def test_segment_with_sam2_keeps_scores_in_order(sam, scenes):
 
     frame = artifacts.load(Frame, scenes / "small" / "top")
     cfg = SegmentConfig(backend="sam2", sam2=Sam2Config(random_weights=True, device="cpu"))
-    result = stage.segment(frame.rgb, frame.depth, frame.intrinsics.fx, cfg, frame.workspace)
+    result = stage.segment(frame.rgb, frame.depth, frame.intrinsics, cfg, frame.workspace)
     assert len(result.raw_scores) == len(result.prompts) == 20
     assert list(result.scores) == sorted(result.scores, reverse=True)
     assert result.backend == "sam2"

@@ -16,15 +16,34 @@ from tests.conftest import run_dlo
 def test_masks_match_the_truth_on_the_fixture_bins(scenes, name):
     frame = artifacts.load(Frame, scenes / name / "top")
     truth = artifacts.load(FrameTruth, scenes / name / "top.truth")
-    result = segment(frame.rgb, frame.depth, frame.intrinsics.fx, SegmentConfig(), frame.workspace)
+    result = segment(frame.rgb, frame.depth, frame.intrinsics, SegmentConfig(), frame.workspace)
     assert result.masks.shape[1:] == frame.rgb.shape[:2] and len(result.prompts) == 20
     rows = score_against_labels(result.masks, truth.cable_ids, truth.top_layer)
     s = summary(rows)
     # Regression floor at what the embedded segmenter achieves today (issue 3 asks for more).
-    assert s["top_layer_hit"] and s["top_layer_best_iou"] >= 0.7, rows
+    assert s["top_layer_hit"] and s["top_layer_best_iou"] >= 0.75, rows
     best = max((r for r in rows if r["top_layer"]), key=lambda r: r["iou"])
     assert best["purity"] >= 0.9, best
-    assert s["pure_fraction"] >= 0.5, rows
+    assert s["pure_fraction"] >= 0.9, rows
+
+
+def test_masks_are_as_wide_as_the_cables(scenes):
+    # A bug: the half-width came from each pixel's own depth, which beside a cable is the floor's,
+    # and the masks covered 80 % of the cables' width. Along the stretch a mask covers, it must
+    # take the cable's full width and little of its neighbours'.
+    frame = artifacts.load(Frame, scenes / "paper" / "top")
+    truth = artifacts.load(FrameTruth, scenes / "paper" / "top.truth")
+    result = segment(frame.rgb, frame.depth, frame.intrinsics, SegmentConfig(), frame.workspace)
+    width, purity = [], []
+    for m in result.masks:
+        ids = truth.cable_ids[m]
+        cable = truth.cable_ids == np.bincount(ids[ids >= 0]).argmax()
+        near = cv2.dilate(m.astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)
+        width.append((m & cable).sum() / (cable & near).sum())
+        purity.append((m & cable).sum() / m.sum())
+    # the bug's masks: 0.81 on average (0.78-0.85); now 0.88 (0.86-0.90)
+    assert np.mean(width) >= 0.85 and min(width) >= 0.8, width
+    assert min(purity) >= 0.93, purity
 
 
 def test_segment_command_is_reproducible_and_writes_an_overlay(tmp_path, scenes):

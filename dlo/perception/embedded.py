@@ -19,10 +19,16 @@ Colour cannot do it; geometry can. The segmenter walks along the cable from the 
 * **Colour continuity.** A step is refused where the colour differs from the cable's running mean
   by more than ``max_colour_delta`` (CIELAB): cables of different colours never merge, cables of
   one colour are left to the geometry.
-* **Mask.** Around every visible step the mask takes the pixels within half the cable's image
-  width (from the cable diameter, the depth and the focal length) whose depth lies in the band of
-  the cable's own surface at that point: the occluding cable's pixels (nearer) and the neighbours'
-  (farther) stay out.
+* **Range, not depth.** The walker reads depth as range (distance from the camera centre): the
+  range minimum across a cable lies on the ray through its axis, so runs around it are centred
+  on the cable's image; the depth minimum (its top) is off-centre away from the image centre.
+* **Mask.** The walked centre line, averaged over a few steps (each step's centre is a run middle
+  in whole pixels, good to ~0.45 px alone), is widened to the cable's image width at each step's
+  height, measured exactly from the sub-pixel line and stopping ``edge_margin`` short of the
+  edge; of those pixels it keeps the ones whose depth lies in the band of the cable's own
+  surface there: the occluding cable's pixels (nearer) and the neighbours' (farther) stay out.
+  The cables are 6-7 px wide in the top camera, so a mask a pixel too wide on one side is 15 %
+  impure: the placement is worth the care.
 
 Score: the visible fraction of the walked length times how well the surface heights agreed
 (1 = every step on a clean ridge), so Algorithm 1 keeps the clean top-layer cables first.
@@ -35,6 +41,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from dlo.config import field
+from dlo.geometry import Intrinsics
 
 
 @dataclass
@@ -52,6 +59,9 @@ class EmbeddedConfig:
     max_section: float = field(1.6, "widest accepted cross-section, in cable widths")
     valley: float = field(0.002, "a cross-section is cut where it dips this much between two tops, m")
     momentum: float = field(0.75, "weight of the previous direction in each new one (0..1)")
+    edge_margin: float = field(0.4, "the mask stops this far inside the cable's edge, px: its centre line is good "
+                               "to ~0.3 px, and a neighbour's pixel costs more purity than a missed edge pixel IoU")
+    smooth_steps: int = field(2, "the centre line is averaged over +-this many steps (0: as walked)")
     max_colour_delta: float = field(40.0, "largest CIELAB distance to the cable's running colour")
     width_px_rgb: float = field(0.0, "cable width in px when there is no depth (0: from the foreground)")
     connector_length: float = field(0.032, "dummy connector length along the cable, m (0: no connectors)")
@@ -64,12 +74,12 @@ class Image:
 
     rgb: np.ndarray
     lab: np.ndarray  # float32 H x W x 3
-    depth: np.ndarray | None  # cleaned (median), FAR where missing
-    raw_depth: np.ndarray | None  # as measured, NaN where missing
+    depth: np.ndarray | None  # range (distance from the camera centre), cleaned (median), FAR where missing
+    raw_depth: np.ndarray | None  # range as measured, NaN where missing
     foreground: np.ndarray  # bool
-    centre_field: np.ndarray  # lower = nearer the centre line: depth, or minus the distance transform
+    centre_field: np.ndarray  # lower = nearer the centre line: range, or minus the distance transform
     width_px: np.ndarray | float  # cable width in px (per pixel with depth)
-    fx: float
+    focal: np.ndarray | float  # px per metre at unit range: fx / cos(angle off the optical axis)
 
     def __post_init__(self):
         # float64 planes: scalar reads from them are plain Python floats (the walker's hot loop)
@@ -82,23 +92,36 @@ class Image:
             self.valley_depth = np.where(np.isfinite(raw), raw, self.depth)
 
 
-def prepare(rgb: np.ndarray, depth: np.ndarray | None, fx: float, foreground: np.ndarray,
+def prepare(rgb: np.ndarray, depth: np.ndarray | None, intrinsics: Intrinsics, foreground: np.ndarray,
             config: EmbeddedConfig) -> Image:
+    """``depth`` is along the optical axis (the frame's convention); the walker works on range.
+
+    Why range: the nearest point of a cable's cross-section *in range* lies on the ray through
+    its axis, so the run of pixels around the range minimum is centred on the cable's image.
+    The minimum along the optical axis is the cable's top, which off the image centre projects
+    outwards by f R tan(angle) / z — half a pixel at the bin's edge, 7 % of a cable's width.
+    """
     import cv2
 
     from dlo.perception.prompts import FAR, clean_depth
 
     lab = cv2.cvtColor(rgb, cv2.COLOR_RGB2LAB).astype(np.float32)
     if depth is not None:
+        H, W = depth.shape
+        xn = (np.arange(W) - intrinsics.cx) / intrinsics.fx
+        yn = (np.arange(H) - intrinsics.cy) / intrinsics.fy
+        ray = np.sqrt(1 + xn[None, :] ** 2 + yn[:, None] ** 2)
+        rng = depth * ray
         # A 3 x 3 median: enough against speckle, and it keeps the 1-2 px valley between two
         # cables lying side by side (a 5 x 5 median filled it and the walk drifted across).
-        d = clean_depth(depth, 3)
+        d = clean_depth(rng, 3)
         fg = foreground & (d < FAR / 2)
-        width = np.where(d < FAR / 2, config.cable_diameter * fx / np.maximum(d, 1e-3), 0.0)
-        return Image(rgb, lab, d, depth, fg, d, width, fx)
+        focal = intrinsics.fx * ray
+        width = np.where(d < FAR / 2, config.cable_diameter * focal / np.maximum(d, 1e-3), 0.0)
+        return Image(rgb, lab, d, rng, fg, d, width, focal)
     dt = cv2.distanceTransform(foreground.astype(np.uint8), cv2.DIST_L2, 5)
     width = config.width_px_rgb or float(2 * np.median(dt[dt > 0.5 * dt.max()]) if dt.max() > 0 else 5.0)
-    return Image(rgb, lab, None, None, foreground, -dt, width, fx)
+    return Image(rgb, lab, None, None, foreground, -dt, width, intrinsics.fx)
 
 
 @dataclass
@@ -141,6 +164,12 @@ class _Walker:
         self._valley_depth = img.valley_depth
         self._L, self._A, self._B = img.lab_channels
 
+    def focal_at(self, x: float, y: float) -> float:
+        f = self.img.focal
+        if isinstance(f, np.ndarray):
+            return float(f[min(max(int(y + 0.5), 0), self.H - 1), min(max(int(x + 0.5), 0), self.W - 1)])
+        return float(f)
+
     def width_at(self, x: int, y: int) -> float:
         w = self.img.width_px
         return float(w[y, x]) if isinstance(w, np.ndarray) else float(w)
@@ -168,7 +197,7 @@ class _Walker:
         if depth is None or not np.isfinite(z_ref) or z_ref <= 0:
             width = self.width_at(int(qx + 0.5), int(qy + 0.5))
         else:
-            width = self.cfg.cable_diameter * self.img.fx / z_ref
+            width = self.cfg.cable_diameter * self.focal_at(qx, qy) / z_ref
         half = int(max(2.0, 0.9 * width) + 0.999)
         check_colour = colour is not None
         if check_colour:
@@ -326,7 +355,7 @@ class _Walker:
         colour = None if colour0 is None else colour0.copy()
         pts, vis, zs, residuals = [], [], [], []
         self.stop = "max-steps"
-        max_slope = cfg.max_slope * step / img.fx * (z0 if has_depth else 1.0)
+        max_slope = cfg.max_slope * step / self.focal_at(px, py) * (z0 if has_depth else 1.0)
         tol_cap = cfg.dz_cap * cfg.cable_diameter
         k_max = max(cfg.max_gap, step)
         for _ in range(max_steps):
@@ -440,7 +469,36 @@ def walk(img: Image, prompt, cfg: EmbeddedConfig) -> Walk | None:
     res = bwd[3] + fwd[3]
     vis_arr = np.array(vis)
     score = float(vis_arr.mean() * (1 - 0.5 * (np.mean(res) if res else 1.0)))
-    return Walk(np.array(pts), vis_arr, np.array(zs, float), score, (stop_bwd, stop_fwd))
+    return Walk(_smooth_runs(np.array(pts), vis_arr, cfg.smooth_steps), vis_arr, np.array(zs, float), score,
+                (stop_bwd, stop_fwd))
+
+
+def _smooth_runs(pts: np.ndarray, visible: np.ndarray, half_window: int) -> np.ndarray:
+    """Moving average of the centre line over +-``half_window`` steps within each visible run.
+
+    Each step's centre is the middle of a run of whole pixels, good to about +-0.45 px (measured
+    against the rendered truth); the mask is only 6-7 px wide, so that jitter alone put a pixel
+    column of the neighbour into it. Over +-2 steps (+-6 px) a cable bends by a small fraction
+    of a pixel. The window shrinks at a run's ends so that ends stay where they were seen."""
+    out = pts.copy()
+    if half_window <= 0:
+        return out
+    n = len(pts)
+    k = 0
+    while k < n:
+        if not visible[k]:
+            k += 1
+            continue
+        e = k
+        while e + 1 < n and visible[e + 1]:
+            e += 1
+        run = pts[k:e + 1]
+        c = np.vstack([np.zeros((1, 2)), np.cumsum(run, 0)])
+        i = np.arange(len(run))
+        h = np.minimum(half_window, np.minimum(i, len(run) - 1 - i))
+        out[k:e + 1] = (c[i + h + 1] - c[i - h]) / (2 * h + 1)[:, None]
+        k = e + 1
+    return out
 
 
 def walk_mask(img: Image, wk: Walk, cfg: EmbeddedConfig) -> np.ndarray:
@@ -457,32 +515,58 @@ def walk_mask(img: Image, wk: Walk, cfg: EmbeddedConfig) -> np.ndarray:
     pad = int(np.ceil(np.max(width) if isinstance(width, np.ndarray) else width)) + 2
     x0, y0 = np.maximum(np.floor(pts.min(0)).astype(int) - pad, 0)
     x1, y1 = np.minimum(np.ceil(pts.max(0)).astype(int) + pad + 1, [W, H])
-    line = np.full((y1 - y0, x1 - x0), 255, np.uint8)
-    zmap = np.zeros((y1 - y0, x1 - x0), np.float32)
+    # The centre line rasterised, each pixel labelled with the step that drew it (1-based).
+    which = np.zeros((y1 - y0, x1 - x0), np.int32)
     for a in range(len(pts) - 1):
-        if not (vis[a] and vis[a + 1]):
-            continue
-        pa = (int(round(pts[a][0])) - x0, int(round(pts[a][1])) - y0)
-        pb = (int(round(pts[a + 1][0])) - x0, int(round(pts[a + 1][1])) - y0)
-        cv2.line(line, pa, pb, 0, 1)
-        if img.depth is not None:
-            cv2.line(zmap, pa, pb, float(wk.heights[a]), 7)
-    # Distance to the walked centre line: the mask is the cable's exact image width around it.
-    dist = cv2.distanceTransform(line, cv2.DIST_L2, 5)
-    if isinstance(width, np.ndarray):
-        half = 0.5 * width[y0:y1, x0:x1] - 0.25
+        if vis[a] and vis[a + 1]:
+            pa = (int(round(pts[a][0])) - x0, int(round(pts[a][1])) - y0)
+            pb = (int(round(pts[a + 1][0])) - x0, int(round(pts[a + 1][1])) - y0)
+            cv2.line(which, pa, pb, a + 1, 1)
+    if not which.any():
+        return out
+    # Distance to the walked centre line, exactly: the walk's points are sub-pixel and a mask
+    # 6-7 px wide must be placed to a fraction of a pixel (one pixel column too many on a side
+    # costs 15 % purity), while the distance to the rasterised line is off by up to half a
+    # pixel. The nearest line pixel names the step; the distance to that step's segment is
+    # measured from the sub-pixel points, and the step's height gives the width there.
+    coarse, nearest = cv2.distanceTransformWithLabels((which == 0).astype(np.uint8), cv2.DIST_L2, 5,
+                                                      labelType=cv2.DIST_LABEL_PIXEL)
+    ly, lx = np.nonzero(which)
+    step_of_label = np.zeros(len(ly) + 1, np.int64)
+    step_of_label[1:] = which[ly, lx] - 1  # labels number the line's pixels in scan order
+    has_depth = img.depth is not None
+    if has_depth:
+        z_path = wk.heights[vis & np.isfinite(wk.heights)]
+        reach = 0.5 * cfg.cable_diameter * np.max(img.focal[y0:y1, x0:x1]) / max(float(z_path.min()), 1e-3) + 1
     else:
-        half = 0.5 * width - 0.25
-    crop = dist <= half
-    if img.depth is not None:
-        # The band of the cable's own surface, on the measured depth; a pixel without depth
+        reach = 0.5 * width + 1
+    cy, cx = np.nonzero(coarse <= reach)
+    k = step_of_label[nearest[cy, cx]]
+    pa, pb = pts[k] - (x0, y0), pts[k + 1] - (x0, y0)
+    ab = pb - pa
+    q = np.column_stack([cx, cy]) - pa
+    t = np.clip(np.sum(q * ab, 1) / np.maximum(np.sum(ab * ab, 1), 1e-9), 0.0, 1.0)
+    dist = np.hypot(*(q - t[:, None] * ab).T)
+    if has_depth:
+        z = wk.heights[k]
+        half = 0.5 * cfg.cable_diameter * img.focal[cy + y0, cx + x0] / z
+    else:
+        half = 0.5 * width
+    inside = dist <= half - cfg.edge_margin
+    crop = np.zeros((y1 - y0, x1 - x0), bool)
+    if has_depth:
+        # The band of the cable's own surface, on the measured depth: a cable on top (nearer) and
+        # the neighbours (farther) stay out. Single pixels outside the band are sensor noise, not
+        # another cable, and are kept (an opening of the refused set); a pixel without depth
         # (dropped at the cable's edge) has no evidence against it and stays in.
         D = cfg.cable_diameter
-        d = img.raw_depth[y0:y1, x0:x1]
-        z = cv2.dilate(zmap, np.ones((9, 9), np.uint8))  # the path's height, spread over the width
-        crop &= ~((d < z - 0.3 * D) | (d > z + 0.7 * D))
+        d = img.raw_depth[cy + y0, cx + x0]
+        refused = np.zeros((y1 - y0, x1 - x0), np.uint8)
+        refused[cy, cx] = (d < z - 0.3 * D) | (d > z + 0.7 * D)
+        refused = cv2.morphologyEx(refused, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
+        crop[cy, cx] = inside & (refused[cy, cx] == 0)
     else:
-        crop &= img.foreground[y0:y1, x0:x1]
+        crop[cy, cx] = inside & img.foreground[cy + y0, cx + x0]
     out[y0:y1, x0:x1] = crop
     return out
 
@@ -520,7 +604,7 @@ def connector_masks(img: Image, wk: Walk, cfg: EmbeddedConfig, body: np.ndarray)
         xi, yi = int(round(e[0])), int(round(e[1]))
         if not (0 <= xi < W and 0 <= yi < H) or not np.isfinite(z):
             continue
-        px = img.fx / z
+        px = float(img.focal[yi, xi]) / z
         length, half_w = 1.3 * cfg.connector_length * px, 0.5 * cfg.connector_width * px
         r = int(np.ceil(length + half_w)) + 2
         x0, x1, y0, y1 = max(0, xi - r), min(W, xi + r + 1), max(0, yi - r), min(H, yi + r + 1)
