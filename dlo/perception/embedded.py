@@ -575,10 +575,13 @@ def connector_masks(img: Image, wk: Walk, cfg: EmbeddedConfig, body: np.ndarray)
     """The connector at each end of the walk, where there is one (depth only).
 
     Beyond an end, within the connector's footprint (its size from the config, scaled by the
-    depth), the pixels at the connector's height (its top is nearer than the cable's by up to half
-    a diameter) whose colour is not the cable's, connected to the end, are the connector. A cable
-    crossing there has the cable's colour and stays out; a candidate smaller than a third of the
-    footprint is no connector.
+    depth, with room for a walk that stopped a little short of it), the connector is the surface
+    of another colour than the cable's that starts at the end at about the cable's height and
+    continues without a depth jump: a box face is smooth, while the floor or a lower cable beside
+    it lies behind a jump. No fixed height band: a connector resting lower than the cable's end
+    (the cable rising off it) is tilted by up to a few centimetres. A cable crossing there has
+    the cable's colour and stays out; a candidate smaller than a third of the footprint, or
+    centred off the cable's axis, is no connector.
     """
     import cv2
 
@@ -594,6 +597,10 @@ def connector_masks(img: Image, wk: Walk, cfg: EmbeddedConfig, body: np.ndarray)
         return out
     cable_colour = img.lab[body].mean(0)
     for end, inner in ((vis[0], vis[min(3, len(vis) - 1)]), (vis[-1], vis[max(-4, -len(vis))])):
+        # An end reached by a jump across a hidden stretch and a step or two beyond it may be
+        # a glimpse of another cable: its direction is unknown, and so is whose connector is there.
+        if not wk.visible[min(end, inner):max(end, inner) + 1].all():
+            continue
         e = wk.points[end]
         u = e - wk.points[inner]
         if np.hypot(*u) < 1e-6:
@@ -605,7 +612,7 @@ def connector_masks(img: Image, wk: Walk, cfg: EmbeddedConfig, body: np.ndarray)
         if not (0 <= xi < W and 0 <= yi < H) or not np.isfinite(z):
             continue
         px = float(img.focal[yi, xi]) / z
-        length, half_w = 1.3 * cfg.connector_length * px, 0.5 * cfg.connector_width * px
+        length, half_w = 1.6 * cfg.connector_length * px, 0.5 * cfg.connector_width * px
         r = int(np.ceil(length + half_w)) + 2
         x0, x1, y0, y1 = max(0, xi - r), min(W, xi + r + 1), max(0, yi - r), min(H, yi + r + 1)
         gx, gy = np.meshgrid(np.arange(x0, x1) - e[0], np.arange(y0, y1) - e[1])
@@ -613,18 +620,40 @@ def connector_masks(img: Image, wk: Walk, cfg: EmbeddedConfig, body: np.ndarray)
         footprint = (along >= -1) & (along <= length) & (np.abs(across) <= 1.25 * half_w)
         d = img.depth[y0:y1, x0:x1]
         other_colour = np.linalg.norm(img.lab[y0:y1, x0:x1] - cable_colour, axis=2) > cfg.max_colour_delta
-        band = footprint & (d >= z - 1.2 * D) & (d <= z + 0.3 * D)
-        seed = band & other_colour & (along <= 0.35 * length)  # the connector starts at the end
-        cand = band & other_colour
-        k, labels = cv2.connectedComponents(cand.astype(np.uint8), connectivity=8)
+        smooth = _no_depth_jump(d, cfg.max_jump)
+        cand = footprint & other_colour & smooth
+        # The connector starts at the end, at about the cable's height: its top is nearer than
+        # the cable's by half their difference in height (4.5-6.5 mm here); another connector
+        # lying on top of it is nearer by a whole box height.
+        seed = cand & (along <= 0.4 * length) & (d >= z - 0.8 * D) & (d <= z + D)
+        k, labels = cv2.connectedComponents(cand.astype(np.uint8), connectivity=4)
         hit = np.unique(labels[seed & (labels > 0)])
         if len(hit) == 0:
             continue
         blob = np.isin(labels, hit)
-        if blob.sum() < (2 / 3) * length * half_w:  # a third of the footprint's area
+        # the ring of pixels on the connector's side of its outline (a jump, so not in cand)
+        ring = cv2.dilate(blob.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool) & ~blob
+        near_enough = (d <= d[blob].max() + cfg.max_jump) | ~np.isfinite(img.raw_depth[y0:y1, x0:x1])
+        blob |= ring & footprint & other_colour & near_enough
+        if blob.sum() < (2 / 3) * (length / 1.6 * 1.3) * half_w:  # a third of the connector's area
+            continue
+        # a connector sits on the cable's axis; a blob off to one side is a neighbour's
+        if abs(across[blob].mean()) > 0.5 * half_w:
             continue
         out[y0:y1, x0:x1] |= blob
     return out
+
+
+def _no_depth_jump(d: np.ndarray, jump: float) -> np.ndarray:
+    """Pixels whose 4 neighbours all lie within ``jump`` of them (and that have depth)."""
+    from dlo.perception.prompts import FAR
+
+    ok = d < FAR / 2
+    ok[1:] &= np.abs(d[1:] - d[:-1]) <= jump
+    ok[:-1] &= np.abs(d[:-1] - d[1:]) <= jump
+    ok[:, 1:] &= np.abs(d[:, 1:] - d[:, :-1]) <= jump
+    ok[:, :-1] &= np.abs(d[:, :-1] - d[:, 1:]) <= jump
+    return ok
 
 
 def segment_prompt(img: Image, prompt, cfg: EmbeddedConfig) -> tuple[np.ndarray, float, Walk | None]:
