@@ -85,6 +85,7 @@ class Image:
         # float64 planes: scalar reads from them are plain Python floats (the walker's hot loop)
         self.lab_channels = tuple(np.ascontiguousarray(self.lab[..., k], np.float64) for k in range(3))
         self.valley_depth = None
+        self.focal_max = float(np.max(self.focal))
         if self.depth is not None:
             self.depth = self.depth.astype(np.float64)
             # measured depth where there is some, else the cleaned one (for valleys, see recentre)
@@ -197,7 +198,7 @@ class _Walker:
         if depth is None or not np.isfinite(z_ref) or z_ref <= 0:
             width = self.width_at(int(qx + 0.5), int(qy + 0.5))
         else:
-            width = self.cfg.cable_diameter * self.focal_at(qx, qy) / z_ref
+            width = self.cfg.cable_diameter * self.focal / z_ref
         half = int(max(2.0, 0.9 * width) + 0.999)
         check_colour = colour is not None
         if check_colour:
@@ -355,7 +356,10 @@ class _Walker:
         colour = None if colour0 is None else colour0.copy()
         pts, vis, zs, residuals = [], [], [], []
         self.stop = "max-steps"
-        max_slope = cfg.max_slope * step / self.focal_at(px, py) * (z0 if has_depth else 1.0)
+        # the focal length at the walk's start serves the whole walk (it varies by ~3 % along a
+        # cable) and saves a lookup per cross-section
+        self.focal = self.focal_at(px, py)
+        max_slope = cfg.max_slope * step / self.focal * (z0 if has_depth else 1.0)
         tol_cap = cfg.dz_cap * cfg.cable_diameter
         k_max = max(cfg.max_gap, step)
         for _ in range(max_steps):
@@ -449,6 +453,7 @@ def walk(img: Image, prompt, cfg: EmbeddedConfig) -> Walk | None:
     if not w.inside(x, y):
         return None
     xi, yi = int(round(x)), int(round(y))
+    w.focal = w.focal_at(x, y)
     # Snap to the centre line across the cable's direction (a prompt may sit on an edge).
     z = float(img.depth[yi, xi]) if img.depth is not None else 0.0
     u = w.initial_direction((x, y), z)
@@ -512,16 +517,20 @@ def walk_mask(img: Image, wk: Walk, cfg: EmbeddedConfig) -> np.ndarray:
     if not vis.any():
         return out
     width = img.width_px
-    pad = int(np.ceil(np.max(width) if isinstance(width, np.ndarray) else width)) + 2
+    has_depth = img.depth is not None
+    if has_depth:
+        z_path = wk.heights[vis & np.isfinite(wk.heights)]
+        reach = 0.5 * cfg.cable_diameter * img.focal_max / max(float(z_path.min()), 1e-3) + 1
+    else:
+        reach = 0.5 * width + 1
+    pad = int(np.ceil(reach)) + 2
     x0, y0 = np.maximum(np.floor(pts.min(0)).astype(int) - pad, 0)
     x1, y1 = np.minimum(np.ceil(pts.max(0)).astype(int) + pad + 1, [W, H])
     # The centre line rasterised, each pixel labelled with the step that drew it (1-based).
     which = np.zeros((y1 - y0, x1 - x0), np.int32)
-    for a in range(len(pts) - 1):
-        if vis[a] and vis[a + 1]:
-            pa = (int(round(pts[a][0])) - x0, int(round(pts[a][1])) - y0)
-            pb = (int(round(pts[a + 1][0])) - x0, int(round(pts[a + 1][1])) - y0)
-            cv2.line(which, pa, pb, a + 1, 1)
+    pix = (np.round(pts).astype(int) - (x0, y0)).tolist()
+    for a in np.flatnonzero(vis[:-1] & vis[1:]).tolist():
+        cv2.line(which, pix[a], pix[a + 1], a + 1, 1)
     if not which.any():
         return out
     # Distance to the walked centre line, exactly: the walk's points are sub-pixel and a mask
@@ -534,12 +543,6 @@ def walk_mask(img: Image, wk: Walk, cfg: EmbeddedConfig) -> np.ndarray:
     ly, lx = np.nonzero(which)
     step_of_label = np.zeros(len(ly) + 1, np.int64)
     step_of_label[1:] = which[ly, lx] - 1  # labels number the line's pixels in scan order
-    has_depth = img.depth is not None
-    if has_depth:
-        z_path = wk.heights[vis & np.isfinite(wk.heights)]
-        reach = 0.5 * cfg.cable_diameter * np.max(img.focal[y0:y1, x0:x1]) / max(float(z_path.min()), 1e-3) + 1
-    else:
-        reach = 0.5 * width + 1
     cy, cx = np.nonzero(coarse <= reach)
     k = step_of_label[nearest[cy, cx]]
     pa, pb = pts[k] - (x0, y0), pts[k + 1] - (x0, y0)
@@ -613,13 +616,24 @@ def connector_masks(img: Image, wk: Walk, cfg: EmbeddedConfig, body: np.ndarray)
             continue
         px = float(img.focal[yi, xi]) / z
         length, half_w = 1.6 * cfg.connector_length * px, 0.5 * cfg.connector_width * px
+        # A connector sits on the axis: where nothing of another colour at the cable's height
+        # lies on the axis just beyond the end, there is none (and the footprint costs ~1 ms).
+        t = np.arange(1.0, 0.4 * length + 1)
+        ax = np.clip(np.round(e[0] + np.outer(t, u[0]) + np.array([-2, 0, 2]) * n[0]).astype(int), 0, W - 1)
+        ay = np.clip(np.round(e[1] + np.outer(t, u[1]) + np.array([-2, 0, 2]) * n[1]).astype(int), 0, H - 1)
+        da = img.depth[ay, ax]
+        dlab = img.lab[ay, ax] - cable_colour
+        if not ((np.einsum("ijk,ijk->ij", dlab, dlab) > cfg.max_colour_delta ** 2)
+                & (da >= z - 0.8 * D) & (da <= z + D)).any():
+            continue
         r = int(np.ceil(length + half_w)) + 2
         x0, x1, y0, y1 = max(0, xi - r), min(W, xi + r + 1), max(0, yi - r), min(H, yi + r + 1)
         gx, gy = np.meshgrid(np.arange(x0, x1) - e[0], np.arange(y0, y1) - e[1])
         along, across = gx * u[0] + gy * u[1], gx * n[0] + gy * n[1]
         footprint = (along >= -1) & (along <= length) & (np.abs(across) <= 1.25 * half_w)
         d = img.depth[y0:y1, x0:x1]
-        other_colour = np.linalg.norm(img.lab[y0:y1, x0:x1] - cable_colour, axis=2) > cfg.max_colour_delta
+        dlab = img.lab[y0:y1, x0:x1] - cable_colour
+        other_colour = np.einsum("ijk,ijk->ij", dlab, dlab) > cfg.max_colour_delta ** 2
         smooth = _no_depth_jump(d, cfg.max_jump)
         cand = footprint & other_colour & smooth
         # The connector starts at the end, at about the cable's height: its top is nearer than
