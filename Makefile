@@ -31,10 +31,12 @@ setup-sam2: $(VENV)/.sam2
 test: setup setup-sam2
 	$(VENV)/bin/python -m pytest -q
 
-# The main job on the simulated cell: a bin of cables, settled, seen by the top camera.
-run: $(OUT)/seg.png
+# The main job on the simulated cell: a bin of cables, settled, seen by the top camera, segmented,
+# and a grasp chosen; each stage scored against the simulator's truth.
+run: $(OUT)/grasp.png
 	@$(DLO) eval segment --seg $(OUT)/seg --truth $(OUT)/top.truth --out $(OUT)/seg.eval.json | tail -1
-	@echo "run: world $(OUT)/world.json, frame $(OUT)/top.json (truth overlay $(OUT)/top.png), segmentation $(OUT)/seg.json (overlay $(OUT)/seg.png)"
+	@$(DLO) eval select-grasp --grasp $(OUT)/grasp --truth $(OUT)/top.truth --out $(OUT)/grasp.eval.json
+	@echo "run: world $(OUT)/world.json, frame $(OUT)/top.json (truth overlay $(OUT)/top.png), segmentation $(OUT)/seg.json (overlay $(OUT)/seg.png), grasp $(OUT)/grasp.json (overlay $(OUT)/grasp.png)"
 
 $(OUT)/world.json: | setup
 	$(DLO) sim new-bin --cables $(CABLES) --seed $(SEED) --out $(OUT)
@@ -44,6 +46,9 @@ $(OUT)/top.json $(OUT)/top.truth.json $(OUT)/top.png &: $(OUT)/world.json
 
 $(OUT)/seg.json $(OUT)/seg.png &: $(OUT)/top.json
 	$(DLO) segment --frame $< --out $(OUT)/seg --overlay $(OUT)/seg.png
+
+$(OUT)/grasp.json $(OUT)/grasp.png &: $(OUT)/seg.json $(OUT)/top.json
+	$(DLO) select-grasp --seg $(OUT)/seg --frame $(OUT)/top --out $(OUT)/grasp --overlay $(OUT)/grasp.png
 
 bench: setup
 	$(DLO) bench sim --cables 6,12,31

@@ -141,3 +141,132 @@ def bench_segment(scenes_dir: Path, repeats: int, with_sam2: bool) -> Iterator[s
             rows.append((f"640x480, N=20, {cables} cables", f.rgb, f.depth, f.intrinsics, f.workspace, cfg))
         for label, rgb, depth, intrinsics, ws, c in rows:
             yield f"{name:22s}  {label:28s}  {timed(rgb, depth, intrinsics, c, ws):8.3f}"
+
+
+def select_grasp_on_bins(bins: int, cables: int, seed: int, frames: Path | None, out: Path | None,
+                         grasp_config, progress: Callable[[str], None]) -> Iterator[str]:
+    """Issue 4's acceptance run: segment + select-grasp on seeded bins, scored against the truth."""
+    from dlo import artifacts
+    from dlo.errors import ActionError
+    from dlo.params import SegmentConfig
+    from dlo.perception.evaluate import score_grasp
+    from dlo.schema import Frame, FrameTruth
+    from stages.capture import CaptureConfig, capture
+    from stages.new_bin import NewBinConfig, new_bin
+    from stages.segment import segment
+    from stages.select_grasp import select_grasp
+
+    rows = []
+    yield "bin  seed  mask  cable  top  on_cable  p_g_mm  shape_mean_mm  shape_max_mm  o_gz_err_deg  grasp_ms"
+    for b in range(bins):
+        s = seed + b
+        saved = None if frames is None else frames / f"bin{s}"
+        if saved is not None and (saved / "top.json").exists():
+            f, truth = artifacts.load(Frame, saved / "top"), artifacts.load(FrameTruth, saved / "top.truth")
+        else:
+            progress(f"bin {b + 1}/{bins} (seed {s}): settling {cables} cables")
+            cap = capture(new_bin(NewBinConfig(cables=cables, seed=s)), "top", CaptureConfig(seed=s))
+            f, truth = cap.frame, cap.truth
+        seg = segment(f.rgb, f.depth, f.intrinsics, SegmentConfig(), f.workspace)
+        t0 = time.perf_counter()
+        try:
+            g = select_grasp(seg, f, grasp_config)
+        except ActionError as e:
+            rows.append({"seed": s, "error": str(e)})
+            yield f"{b + 1:3d}  {s:4d}  no grasp: {e}"
+            continue
+        dt = time.perf_counter() - t0
+        r = {"seed": s, "mask": g.chosen.mask, "grasp_s": dt, **score_grasp(g, truth)}
+        rows.append(r)
+        yield (f"{b + 1:3d}  {s:4d}  {g.chosen.mask:4d}  {r['cable']:5d}  {str(r['top_layer'])[0]:>3s}  "
+               f"{str(r['on_cable']):>8s}  {r['grasp_distance_mm']:6.1f}  {r['shape_error_mean_mm']:13.1f}  "
+               f"{r['shape_error_max_mm']:12.1f}  {r['yaw_error_deg']:12.1f}  {1000 * dt:8.1f}")
+    scored = [r for r in rows if "error" not in r]
+    good = [r for r in scored if r["on_cable"] and r["top_layer"]]
+    summary = {"bins": bins, "grasps": len(scored), "on_intended_top_layer_cable": len(good),
+               "no_grasp": len(rows) - len(scored)}
+    for key in ("shape_error_mean_mm", "shape_error_max_mm", "yaw_error_deg", "grasp_s"):
+        v = np.array([r[key] for r in scored]) if scored else np.zeros(1)
+        summary[key] = {"median": float(np.median(v)), "p95": float(np.percentile(v, 95))}
+    yield (f"all  {len(good)}/{bins} grasps on the intended cable and in the top layer ({len(good) / bins:.0%}, "
+           f"target 98 %); shape error mean {summary['shape_error_mean_mm']['median']:.1f} mm median / "
+           f"{summary['shape_error_mean_mm']['p95']:.1f} p95, max {summary['shape_error_max_mm']['median']:.1f} / "
+           f"{summary['shape_error_max_mm']['p95']:.1f}; o_gz error {summary['yaw_error_deg']['median']:.1f} deg "
+           f"median / {summary['yaw_error_deg']['p95']:.1f} p95; {1000 * summary['grasp_s']['median']:.0f} ms per grasp")
+    if out is not None:
+        artifacts.write_bytes_atomic(out, json.dumps({"summary": summary, "bins": rows}, indent=1).encode())
+
+
+def bench_select_grasp(scenes_dir: Path, repeats: int) -> Iterator[str]:
+    """select-grasp's own time per frame on the fixture bins (best of ``repeats``)."""
+    from dlo import artifacts
+    from dlo.params import SegmentConfig, SelectGraspConfig
+    from dlo.schema import Frame
+    from stages.segment import segment
+    from stages.select_grasp import select_grasp
+
+    yield "scene    cables  masks  select-grasp s/frame (best of %d)" % repeats
+    for name, cables in (("small", 6), ("medium", 12), ("paper", 31)):
+        f = artifacts.load(Frame, scenes_dir / name / "top")
+        seg = segment(f.rgb, f.depth, f.intrinsics, SegmentConfig(), f.workspace)
+        best = np.inf
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            select_grasp(seg, f, SelectGraspConfig())
+            best = min(best, time.perf_counter() - t0)
+        yield f"{name:8s} {cables:6d}  {len(seg.masks):5d}  {best:8.3f}"
+
+
+def select_grasp_on_depth_images(folder: Path, out: Path, import_options: dict, segment_config, grasp_config,
+                                 read_depth: Callable, progress: Callable[[str], None]) -> Iterator[str]:
+    """Every depth image of a folder: import -> segment -> select-grasp, with the overlays side by
+    side (segmentation | grasp) in OUT/NAME.png for a person to judge; nothing to score against."""
+    import cv2
+
+    from dlo import artifacts
+    from dlo.artifacts import Provenance
+    from dlo.errors import DloError, InputError
+    from dlo.geometry import Intrinsics
+    from dlo.perception.grasp import finger_rectangles
+    from dlo.schema import Frame
+    from dlo.viz import background, grasp_overlay, save_png, segmentation_overlay
+    from stages.segment import segment
+    from stages.select_grasp import select_grasp
+
+    images = sorted((p for p in folder.iterdir() if p.suffix.lower() in (".png", ".npy")),
+                    key=lambda p: (len(p.stem), p.stem))
+    if not images:
+        raise InputError(f"{folder}: no .png or .npy depth images")
+    out.mkdir(parents=True, exist_ok=True)
+    h = import_options["camera_height"]
+    yield "image         size      masks  chosen  visible_m  p_g (x y z) m            o_gz_deg  seg_s  grasp_s"
+    done = 0
+    for path in images:
+        dep = read_depth(path, import_options["depth_scale"], import_options["depth_encoding"], h)
+        H, W = dep.shape
+        T = [[1.0, 0, 0, 0], [0, -1.0, 0, 0], [0, 0, -1.0, h], [0, 0, 0, 1.0]]
+        f = Frame(camera="imported", model="unknown", intrinsics=Intrinsics.centred(W, H, import_options["fx"]),
+                  T_world_camera=T, source="real", rgb=np.full((H, W, 3), 128, np.uint8), depth=dep)
+        t0 = time.perf_counter()
+        try:
+            seg = segment(f.rgb, f.depth, f.intrinsics, segment_config, f.workspace)
+            t1 = time.perf_counter()
+            g = select_grasp(seg, f, grasp_config)
+            t2 = time.perf_counter()
+        except DloError as e:
+            yield f"{path.name:12s}  {W}x{H}  failed: {e}"
+            continue
+        done += 1
+        gs = grasp_config.gripper
+        rects = finger_rectangles(np.asarray(g.chosen.position), g.chosen.yaw, grasp_config.jaw_opening,
+                                  gs.finger_width, gs.finger_thickness)
+        bg = background(f.rgb, f.depth)
+        save_png(out / f"{path.stem}.png", np.hstack([
+            segmentation_overlay(bg, seg.masks, seg.prompts, seg.top_layer),
+            grasp_overlay(bg, f.intrinsics, f.T_world_camera, g, rects)]))
+        prov = Provenance(stage="experiment depth-folder", config={"import": import_options})
+        artifacts.save(g, out / f"{path.stem}.grasp", prov)
+        p = g.chosen.position
+        yield (f"{path.name:12s}  {W}x{H}  {len(seg.masks):5d}  {g.chosen.mask:6d}  {g.length:9.2f}  "
+               f"({p[0]:6.3f} {p[1]:6.3f} {p[2]:5.3f})    {np.degrees(g.chosen.yaw):8.1f}  {t1 - t0:5.2f}  {t2 - t1:7.3f}")
+    yield f"all  {done}/{len(images)} images with a grasp; overlays in {out}"

@@ -29,11 +29,12 @@ app.add_typer(bench_app, name="bench")
 
 
 def _stage_configs() -> dict[str, type]:
-    from dlo.params import SegmentConfig
+    from dlo.params import SegmentConfig, SelectGraspConfig
     from stages.capture import CaptureConfig
     from stages.new_bin import NewBinConfig
 
-    return {"new-bin": NewBinConfig, "capture": CaptureConfig, "segment": SegmentConfig}
+    return {"new-bin": NewBinConfig, "capture": CaptureConfig, "segment": SegmentConfig,
+            "select-grasp": SelectGraspConfig}
 
 
 @sim_app.command("new-bin")
@@ -114,6 +115,39 @@ def _read_image(path: Path):
     return img
 
 
+def _read_depth(path: Path, scale: float, encoding: str = "distance", camera_height: float | None = None):
+    """Depth in metres along the optical axis, NaN = no data, from .npy (m) or an image.
+
+    Image encodings: ``distance`` — value x scale is the distance; ``near-bright`` — brighter is
+    nearer, value x scale is the height above a reference plane ``camera_height`` below the
+    camera: depth = camera_height - value x scale. In both, 0 and the type's largest value (255,
+    65535: a saturated pixel, or a frame drawn around a crop) are no data."""
+    import numpy as np
+
+    if path.suffix == ".npy":
+        try:
+            return np.load(path, allow_pickle=False).astype(np.float32)
+        except (OSError, ValueError) as e:
+            raise InputError(f"{path}: cannot read depth ({e})") from None
+    raw = _read_image(path)
+    if raw.ndim == 3:  # a grey image saved with colour channels
+        if not all(np.array_equal(raw[..., 0], raw[..., c]) for c in range(1, min(3, raw.shape[2]))):
+            raise InputError(f"{path}: a depth image must be single-channel (or grey), this one has colour")
+        raw = raw[..., 0]
+    value = raw.astype(np.float32) * scale
+    if encoding == "distance":
+        dep = value
+    elif encoding == "near-bright":
+        if camera_height is None:
+            raise InputError("--depth-encoding near-bright needs --camera-height")
+        dep = camera_height - value
+    else:
+        raise InputError(f"--depth-encoding {encoding!r}: expected distance or near-bright")
+    saturated = np.iinfo(raw.dtype).max if np.issubdtype(raw.dtype, np.integer) else np.inf
+    dep[(raw == 0) | (raw == saturated)] = np.nan
+    return dep
+
+
 @app.command("segment")
 def segment_cmd(
     out: Path = typer.Option(..., "--out", help="Segmentation artifact to write (OUT.json + OUT.npz)."),
@@ -162,17 +196,7 @@ def segment_cmd(
         if bgr.ndim != 3:
             raise InputError(f"{rgb}: not a colour image")
         image = np.ascontiguousarray(cv2.cvtColor(bgr[..., :3], cv2.COLOR_BGR2RGB))
-        dep = None
-        if depth is not None:
-            if depth.suffix == ".npy":
-                try:
-                    dep = np.load(depth, allow_pickle=False).astype(np.float32)
-                except (OSError, ValueError) as e:
-                    raise InputError(f"{depth}: cannot read depth ({e})") from None
-            else:
-                raw = _read_image(depth)
-                dep = raw.astype(np.float32) * depth_scale
-                dep[raw == 0] = np.nan
+        dep = None if depth is None else _read_depth(depth, depth_scale)
         intrinsics = Intrinsics.centred(image.shape[1], image.shape[0], fx)
         workspace = []
         if dep is None and foreground != "auto":
@@ -185,9 +209,9 @@ def segment_cmd(
         result = dataclasses.replace(result, frame_hash=artifacts.content_hash(frame))
     path = artifacts.save(result, out, provenance("segment", cfg, inputs=inputs, t0=t0))
     if overlay is not None:
-        from dlo.viz import save_png, segmentation_overlay
+        from dlo.viz import background, save_png, segmentation_overlay
 
-        save_png(overlay, segmentation_overlay(image, result.masks, result.prompts, result.top_layer))
+        save_png(overlay, segmentation_overlay(background(image, dep), result.masks, result.prompts, result.top_layer))
     say(f"segment: {len(result.prompts)} prompts -> {len(result.masks)} masks "
         f"({time.perf_counter() - t0:.2f} s) -> {path}" + (f", overlay {overlay}" if overlay else ""))
 
@@ -265,6 +289,192 @@ def experiment_segment(
         print(line, flush=True)
 
 
+frame_app = typer.Typer(help="Frames from files (a photo, a recorded depth image).", no_args_is_help=True)
+app.add_typer(frame_app, name="frame")
+
+
+@frame_app.command("import")
+def frame_import_cmd(
+    out: Path = typer.Option(..., "--out", help="Frame artifact to write (OUT.json + OUT.npz)."),
+    depth: Path = typer.Option(None, "--depth", help="Depth: .npy (m) or an image (see --depth-encoding)."),
+    rgb: Path = typer.Option(None, "--rgb", help="RGB image (PNG/JPEG); without it, a uniform grey image."),
+    depth_scale: float = typer.Option(0.001, "--depth-scale", help="Metres per depth image unit."),
+    depth_encoding: str = typer.Option("distance", "--depth-encoding",
+                                       help="distance (value = distance) or near-bright (value = height)."),
+    camera_height: float = typer.Option(None, "--camera-height", help="near-bright: the camera's distance to "
+                                        "the plane the heights are measured from, m; also the camera's height "
+                                        "in the world frame (camera looking straight down)."),
+    fx: float = typer.Option(None, "--fx", help="Focal length in px (default: a 60 deg field of view)."),
+    camera: str = typer.Option("imported", "--camera", help="Camera name recorded in the frame."),
+) -> None:
+    """Make a frame artifact from image files, so that every stage runs on recorded data.
+
+    Without calibration the camera looks straight down from --camera-height (default 1 m) over the
+    world origin, principal point at the image centre, square pixels."""
+    import numpy as np
+
+    from dlo import artifacts
+    from dlo.geometry import Intrinsics
+    from dlo.schema import Frame
+
+    t0 = time.perf_counter()
+    if depth is None and rgb is None:
+        raise InputError("give --depth, --rgb or both")
+    dep = None if depth is None else _read_depth(depth, depth_scale, depth_encoding, camera_height)
+    image = None
+    if rgb is not None:
+        import cv2
+
+        bgr = _read_image(rgb)
+        if bgr.ndim != 3:
+            raise InputError(f"{rgb}: not a colour image")
+        image = np.ascontiguousarray(cv2.cvtColor(bgr[..., :3], cv2.COLOR_BGR2RGB))
+    if dep is not None and image is not None and dep.shape != image.shape[:2]:
+        raise InputError(f"depth is {dep.shape[1]}x{dep.shape[0]} but the RGB image is "
+                         f"{image.shape[1]}x{image.shape[0]}")
+    if dep is not None and not np.isfinite(dep).any():
+        raise InputError(f"{depth}: no valid depth pixel")
+    H, W = (dep if dep is not None else image).shape[:2]
+    if image is None:
+        image = np.full((H, W, 3), 128, np.uint8)  # no colour: the segmenter's colour tests pass
+    h = camera_height or 1.0
+    T = np.array([[1.0, 0, 0, 0], [0, -1.0, 0, 0], [0, 0, -1.0, h], [0, 0, 0, 1.0]])  # looking down
+    frame = Frame(camera=camera, model="unknown", intrinsics=Intrinsics.centred(W, H, fx), T_world_camera=T.tolist(),
+                  source="real", rgb=image,
+                  depth=dep.astype(np.float32) if dep is not None else np.full((H, W), np.nan, np.float32))
+    inputs = {k: v for k, v in (("depth", depth), ("rgb", rgb)) if v is not None}
+    cfg = {"depth_scale": depth_scale, "depth_encoding": depth_encoding, "camera_height": camera_height, "fx": fx}
+    prov = artifacts.Provenance(stage="frame import", config=cfg, config_hash=artifacts.config_hash(cfg),
+                                inputs={k: artifacts.sha256_bytes(Path(v).read_bytes()) for k, v in inputs.items()},
+                                wall_s=round(time.perf_counter() - t0, 3))
+    path = artifacts.save(frame, out, prov)
+    say(f"frame import: {W}x{H}, fx {frame.intrinsics.fx:.0f} px -> {path}")
+
+
+@app.command("select-grasp")
+def select_grasp_cmd(
+    seg: Path = typer.Option(..., "--seg", help="Segmentation artifact."),
+    frame: Path = typer.Option(..., "--frame", help="The frame it was made from (depth, intrinsics, pose)."),
+    out: Path = typer.Option(..., "--out", help="Grasp artifact to write (OUT.json + OUT.npz)."),
+    overlay: Path = typer.Option(None, "--overlay", help="Also write a PNG: skeleton, S, p_g, jaw footprint."),
+    r: float = typer.Option(None, "--r", help="Grasp position along the shape (0.5 bin picking, 0.9 full run)."),
+    config: Path = ConfigOpt,
+    set_: list[str] = SetOpt,
+) -> None:
+    """The most accessible cable's 3D shape and a top-down grasp on it (exit 1: no grasp fits)."""
+    import dataclasses
+
+    import numpy as np
+
+    from dlo import artifacts
+    from dlo.params import SelectGraspConfig
+    from dlo.schema import Frame, Segmentation
+    from stages.select_grasp import select_grasp
+
+    cfg = config_for(SelectGraspConfig, config, set_, r=r)
+    if not 0.0 <= cfg.r <= 1.0:
+        raise InputError(f"R must lie in [0, 1], got {cfg.r}")
+    t0 = time.perf_counter()
+    s = artifacts.load(Segmentation, seg)
+    f = artifacts.load(Frame, frame)
+    frame_hash = artifacts.content_hash(frame)
+    if s.frame_hash is not None and s.frame_hash != frame_hash:
+        raise InputError(f"{seg} was made from another frame than {frame}")
+    result = dataclasses.replace(select_grasp(s, f, cfg), frame_hash=frame_hash,
+                                 segmentation_hash=artifacts.content_hash(seg))
+    path = artifacts.save(result, out, provenance("select-grasp", cfg, inputs={"seg": seg, "frame": frame}, t0=t0))
+    if overlay is not None:
+        from dlo.perception.grasp import finger_rectangles
+        from dlo.viz import background, grasp_overlay, save_png
+
+        g = cfg.gripper
+        rects = finger_rectangles(np.asarray(result.chosen.position), result.chosen.yaw, cfg.jaw_opening,
+                                  g.finger_width, g.finger_thickness)
+        save_png(overlay, grasp_overlay(background(f.rgb, f.depth), f.intrinsics, f.T_world_camera, result, rects))
+    c = result.chosen
+    say(f"select-grasp: mask {c.mask} ({result.length:.2f} m visible), p_g ({c.position[0]:.3f}, "
+        f"{c.position[1]:.3f}, {c.position[2]:.3f}) m, o_gz {np.degrees(c.yaw):.1f} deg, "
+        f"{len(result.alternatives)} alternatives -> {path}" + (f", overlay {overlay}" if overlay else ""))
+
+
+@eval_app.command("select-grasp")
+def eval_select_grasp_cmd(
+    grasp: Path = typer.Option(..., "--grasp", help="Grasp artifact."),
+    truth: Path = typer.Option(..., "--truth", help="Truth of the frame it was made from (simulation)."),
+    out: Path = typer.Option(None, "--out", help="Also write the scores as JSON."),
+) -> None:
+    """Score a grasp: p_g's distance to the intended cable's axis, top layer, shape and o_gz errors."""
+    import json
+
+    from dlo import artifacts
+    from dlo.perception.evaluate import score_grasp
+    from dlo.schema import FrameTruth, Grasp
+
+    g = artifacts.load(Grasp, grasp)
+    t = artifacts.load(FrameTruth, truth)
+    if g.frame_hash is not None and t.frame_hash != g.frame_hash:
+        raise InputError(f"{truth} is the truth of another frame than the grasp's")
+    r = score_grasp(g, t)
+    if r["cable"] < 0:
+        print("the chosen skeleton lies on no cable")
+    else:
+        print(f"cable {r['cable']} (top layer {r['top_layer']}): p_g {r['grasp_distance_mm']:.1f} mm from its axis "
+              f"(on the cable: {r['on_cable']}), shape error mean {r['shape_error_mean_mm']:.1f} / max "
+              f"{r['shape_error_max_mm']:.1f} mm, o_gz error {r['yaw_error_deg']:.1f} deg")
+    if out is not None:
+        artifacts.write_bytes_atomic(out, json.dumps(r, indent=1).encode())
+
+
+@experiment_app.command("select-grasp")
+def experiment_select_grasp(
+    bins: int = typer.Option(20, "--bins"),
+    cables: int = typer.Option(31, "--cables"),
+    seed: int = typer.Option(100, "--seed", help="Seed of the first bin; bin i uses seed + i."),
+    frames: Path = typer.Option(None, "--frames", help="Reuse saved bins: a folder of binSEED/top{,.truth} "
+                                "(as `experiment segment --out` writes) instead of simulating."),
+    out: Path = typer.Option(None, "--out", help="Write the per-bin table and summary as JSON."),
+    config: Path = ConfigOpt,
+    set_: list[str] = SetOpt,
+) -> None:
+    """Segment + select-grasp on seeded bins, each grasp scored against the truth."""
+    from cli.experiments import select_grasp_on_bins
+    from dlo.params import SelectGraspConfig
+
+    if bins < 1 or cables < 1:
+        raise InputError("--bins and --cables must be at least 1")
+    cfg = config_for(SelectGraspConfig, config, set_)
+    for line in select_grasp_on_bins(bins, cables, seed, frames, out, cfg, say):
+        print(line, flush=True)
+
+
+@experiment_app.command("depth-folder")
+def experiment_depth_folder(
+    folder: Path = typer.Option(..., "--folder", help="Folder of depth images (.png or .npy)."),
+    out: Path = typer.Option(..., "--out", help="Folder for the overlays (segmentation | grasp) and grasps."),
+    depth_scale: float = typer.Option(0.001, "--depth-scale", help="Metres per depth image unit."),
+    depth_encoding: str = typer.Option("distance", "--depth-encoding", help="distance or near-bright."),
+    camera_height: float = typer.Option(1.0, "--camera-height", help="The camera's height over the world's "
+                                        "z = 0 plane, looking down, m (near-bright: heights are measured from it)."),
+    fx: float = typer.Option(None, "--fx", help="Focal length in px (default: a 60 deg field of view)."),
+    cable_diameter: float = typer.Option(None, "--cable-diameter", help="Diameter of the cables, m "
+                                         "(segment's and select-grasp's)."),
+    config: Path = ConfigOpt,
+    set_: list[str] = SetOpt,
+) -> None:
+    """Segment + select-grasp on recorded depth images without labels (e.g. the wire-harness bins):
+    the overlays are for a person to judge. --config/--set apply to select-grasp."""
+    from cli.experiments import select_grasp_on_depth_images
+    from dlo.params import SegmentConfig, SelectGraspConfig
+
+    if not folder.is_dir():
+        raise InputError(f"{folder}: no such folder")
+    seg_cfg = config_for(SegmentConfig, None, [f"embedded.cable_diameter={cable_diameter}"] if cable_diameter else [])
+    grasp_cfg = config_for(SelectGraspConfig, config, set_, cable_diameter=cable_diameter)
+    options = {"depth_scale": depth_scale, "depth_encoding": depth_encoding, "camera_height": camera_height, "fx": fx}
+    for line in select_grasp_on_depth_images(folder, out, options, seg_cfg, grasp_cfg, _read_depth, say):
+        print(line, flush=True)
+
+
 @artifact_app.command("hash")
 def artifact_hash(paths: list[Path] = typer.Argument(..., help="Artifacts (.json, .npz or stem).")) -> None:
     """Content hash of each artifact: equal for two runs of the same command, whenever they ran."""
@@ -330,6 +540,18 @@ def bench_segment_cmd(
             say("bench segment: sam2 extra not installed, timing the embedded backend only")
             sam2 = False
     for line in bench_segment(scenes, repeats, sam2):
+        print(line, flush=True)
+
+
+@bench_app.command("select-grasp")
+def bench_select_grasp_cmd(
+    scenes: Path = typer.Option(Path("fixtures/scenes"), "--scenes", help="Folder with the fixture scenes."),
+    repeats: int = typer.Option(5, "--repeats"),
+) -> None:
+    """Time select-grasp per frame on the fixture bins (their segmentations made first, not timed)."""
+    from cli.experiments import bench_select_grasp
+
+    for line in bench_select_grasp(scenes, repeats):
         print(line, flush=True)
 
 

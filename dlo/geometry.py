@@ -107,6 +107,21 @@ def arc_length(S: np.ndarray) -> np.ndarray:
     return np.concatenate([[0.0], np.cumsum(seg)])
 
 
+def smooth(S: np.ndarray, half_window: int) -> np.ndarray:
+    """Moving average of an ordered polyline over +-half_window vertices. Beyond the ends the
+    polyline is continued by point reflection through them, so the ends stay where they are
+    and their neighbours are smoothed like the rest (a straight line is left unchanged)."""
+    S = np.asarray(S, dtype=float)
+    n = len(S)
+    h = min(half_window, n - 1)
+    if h <= 0 or n < 3:
+        return S.copy()
+    padded = np.vstack([2 * S[0] - S[h:0:-1], S, 2 * S[-1] - S[-2:-h - 2:-1]])
+    c = np.vstack([np.zeros((1, S.shape[1])), np.cumsum(padded, 0)])
+    w = 2 * h + 1
+    return (c[w:] - c[:-w]) / w
+
+
 def resample(S: np.ndarray, spacing: float) -> np.ndarray:
     """The polyline resampled at uniform arc-length spacing (both ends kept)."""
     s = arc_length(S)

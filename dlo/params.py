@@ -11,6 +11,7 @@ from dataclasses import dataclass
 from dlo.config import field
 from dlo.perception.embedded import EmbeddedConfig
 from dlo.perception.sam2_backend import Sam2Config
+from dlo.world import BIN_CABLE_DIAMETER, FULL_RUN_CABLE_DIAMETER, GripperSpec
 
 
 @dataclass
@@ -48,9 +49,26 @@ class SegmentConfig:
 
 @dataclass
 class SelectGraspConfig:
-    r: float = field(0.5, "grasp position as a fraction of the skeleton length", "Fig. 3 (full run 0.9, Sec. IV-C)")
+    r: float = field(
+        0.5, "grasp position as a fraction of the visible length, measured from the shape's lower end "
+        "(so that at 0.9 the grasp is near the higher, freer end and most of the cable hangs beyond it "
+        "for the handover and the clips)", "Fig. 3 (full run 0.9, Sec. IV-C)")
     median_filter: int = field(15, "depth-hole filling median filter size, px", "authors' implementation")
     prune: int = field(20, "skeleton ends pruned by min(prune, n/4) points", "authors' implementation")
+    spur: float = field(10.0, "skeleton branches shorter than this (px) that end freely are spurs, pruned")
+    spacing: float = field(0.005, "point spacing of the shape S, m")
+    cable_diameter: float = field(BIN_CABLE_DIAMETER, "diameter of the cables, m: the axis lies a radius "
+                                  "below the seen surface; depth jumps of half of it are outliers")
+    r_step: float = field(0.05, "alternative grasp positions on a cable: R +- k r_step ...")
+    r_range: tuple[float, float] = field((0.05, 0.95), "... within this fraction of the length")
+    jaw_opening: float = field(0.040, "finger opening while descending, m (the 2F-85 opens up to 0.085)")
+    height_clearance: float = field(
+        0.004, "a finger footprint is blocked where something is higher than the target's top by this, m "
+        "(above the depth noise)")
+    blocked_fraction: float = field(0.05, "... on this share of the footprint's pixels or more")
+    wall_clearance: float = field(0.010, "the fingers keep this far from the bin's walls, m")
+    alternatives: int = field(8, "ranked alternative grasps kept for retries")
+    gripper: GripperSpec = field(GripperSpec(), "finger geometry (the handling robot's gripper)")
 
 
 @dataclass
@@ -91,6 +109,7 @@ def full_run() -> PaperParams:
     p = PaperParams()
     return dataclasses.replace(
         p,
-        segment=dataclasses.replace(p.segment, t_merge=0.30, a_threshold=4000),
-        select_grasp=dataclasses.replace(p.select_grasp, r=0.9),
+        segment=dataclasses.replace(p.segment, t_merge=0.30, a_threshold=4000, embedded=dataclasses.replace(
+            p.segment.embedded, cable_diameter=FULL_RUN_CABLE_DIAMETER)),
+        select_grasp=dataclasses.replace(p.select_grasp, r=0.9, cable_diameter=FULL_RUN_CABLE_DIAMETER),
     )

@@ -64,7 +64,7 @@ class Frame(Artifact):
     """One RGB-D image: RGB uint8 H x W x 3, depth float32 metres along the optical axis, NaN = no data."""
 
     KIND = "frame"
-    VERSION = (1, 0)
+    VERSION = (1, 1)  # 1.1: workspace_floor
 
     camera: str
     model: str
@@ -75,6 +75,9 @@ class Frame(Artifact):
     # Where the work is in the image: a polygon (x y pixels) around the bin's floor, projected
     # from the cell's calibration; empty = the whole image (a photo, a dataset).
     workspace: list[list[float]] = dataclasses.field(default_factory=list)
+    # The same outline in the world frame (x y z per corner, the walls rise vertically from it):
+    # what keeps a gripper's fingers off the walls. Empty = unknown (no wall check).
+    workspace_floor: list[list[float]] = dataclasses.field(default_factory=list)
     stamp: float = 0.0
     rgb: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 0, 3), np.uint8))
     depth: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 0), np.float32))
@@ -121,3 +124,35 @@ class Segmentation(Artifact):
     prompts: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 2)))  # N x 2, x then y
     raw_scores: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
     top_layer: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 0), bool))
+
+
+@dataclass
+class GraspPose:
+    """A top-down grasp on a cable: position on its axis and the rotation about the world z."""
+
+    mask: int  # index of the segmentation mask (the cable) it lies on
+    r: float  # fraction of the shape's length from its start (the lower end)
+    position: list[float]  # p_g, world, m: a point of the cable's axis
+    yaw: float  # o_gz, rad in (-pi/2, pi/2]: the tangent's direction in the XY plane (o_gx = o_gy = 0)
+
+
+@dataclass
+class Grasp(Artifact):
+    """The chosen cable, its 3D shape S and the grasp on it (paper, Sec. III-A, end).
+
+    The gripper frame ``T_world_grasp``: origin p_g, x along the cable's tangent projected on the
+    XY plane (o_gz), z pointing down (the approach), y the direction the jaws close along."""
+
+    KIND = "grasp"
+    VERSION = (1, 0)
+
+    frame_hash: str | None
+    segmentation_hash: str | None
+    chosen: GraspPose
+    T_world_grasp: list[list[float]]
+    jaw_opening: float  # m, the opening the fingers descend with
+    length: float  # m, the chosen cable's visible length (arc length of S)
+    alternatives: list[GraspPose] = dataclasses.field(default_factory=list)  # ranked, for retries
+    rejected: dict[str, int] = dataclasses.field(default_factory=dict)  # candidate grasps refused, by reason
+    shape: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 3)))  # S: N x 3, uniform spacing
+    skeleton: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 2)))  # its pixels, x y

@@ -54,6 +54,20 @@ def depth_to_rgb(depth: np.ndarray) -> np.ndarray:
     return img
 
 
+def background(rgb: np.ndarray, depth: np.ndarray | None) -> np.ndarray:
+    """What to draw an overlay on: the RGB image, or the depth where the RGB carries nothing (a
+    depth-only frame's uniform grey)."""
+    if depth is not None and depth.size and rgb.size and (rgb == rgb.flat[0]).all():
+        valid = np.isfinite(depth)
+        if not valid.any():
+            return rgb
+        lo, hi = np.percentile(depth[valid], [1, 99])
+        grey = np.clip((hi - depth) / max(hi - lo, 1e-6), 0, 1) * 200 + 30  # brighter = nearer
+        grey = np.where(valid, grey, 0).astype(np.uint8)
+        return np.repeat(grey[..., None], 3, axis=2)
+    return rgb
+
+
 def truth_overlay(rgb, depth, cable_ids, pixels_by_cable, top_layer) -> np.ndarray:
     """Left: RGB with each cable's mask coloured and its visible centreline drawn, top-layer cables
     labelled with their id in white (others grey). Right: the depth image (black = no data)."""
@@ -82,4 +96,31 @@ def segmentation_overlay(rgb, masks, prompts, top_layer) -> np.ndarray:
         if len(xs):
             i = len(xs) // 2
             put_label(img, str(k), (xs[i] + 4, ys[i]))
+    return img
+
+
+def grasp_overlay(rgb, intrinsics, T_world_camera, grasp, finger_rects) -> np.ndarray:
+    """The chosen cable: its skeleton (yellow), its shape S projected (cyan), p_g (red), the jaw
+    footprint (magenta rectangles); the alternatives' positions as small orange crosses."""
+    from dlo.geometry import project
+
+    img = rgb.copy()
+    K = intrinsics.matrix()
+    T = np.asarray(T_world_camera, float)
+    for x, y in np.round(grasp.skeleton).astype(int):
+        if 0 <= y < img.shape[0] and 0 <= x < img.shape[1]:
+            img[y, x] = (255, 230, 0)
+    uv, _ = project(K, T, np.asarray(grasp.shape, float))
+    cv2.polylines(img, [np.round(uv).astype(np.int32)], False, (0, 230, 255), 2, cv2.LINE_AA)
+    for alt in grasp.alternatives:
+        (u, v), = project(K, T, np.array([alt.position]))[0]
+        cv2.drawMarker(img, (int(round(u)), int(round(v))), (255, 140, 0), cv2.MARKER_CROSS, 7, 1)
+    z = grasp.chosen.position[2]
+    for rect in finger_rects:
+        ruv, _ = project(K, T, np.column_stack([rect, np.full(len(rect), z)]))
+        cv2.polylines(img, [np.round(ruv).astype(np.int32)], True, (255, 60, 255), 2, cv2.LINE_AA)
+    (u, v), = project(K, T, np.array([grasp.chosen.position]))[0]
+    cv2.circle(img, (int(round(u)), int(round(v))), 5, (255, 0, 0), -1)
+    put_label(img, f"mask {grasp.chosen.mask}  R {grasp.chosen.r:.2f}  o_gz {np.degrees(grasp.chosen.yaw):.0f} deg",
+              (8, 16))
     return img

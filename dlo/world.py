@@ -21,6 +21,12 @@ def _T(R=None, p=None) -> list[list[float]]:
     return transform(R, p).round(12).tolist()
 
 
+# The paper's cables (Sec. IV-A bin picking, Sec. IV-C full run): the physical cables in the
+# simulated cell and what the perception stages assume by default.
+BIN_CABLE_DIAMETER = 0.011
+FULL_RUN_CABLE_DIAMETER = 0.0095
+
+
 @dataclass
 class CableSpec:
     """One cable's physical parameters. Defaults: the paper's bin-picking cables (Sec. IV-A)."""
@@ -31,7 +37,7 @@ class CableSpec:
         "typical high-voltage harness branch and spans the bin's long side, so cables lie curved "
         "and cross each other as in Fig. 3",
     )
-    diameter: float = field(0.011, "cable diameter, m", "Sec. IV-A")
+    diameter: float = field(BIN_CABLE_DIAMETER, "cable diameter, m", "Sec. IV-A")
     mass: float = field(0.13, "total mass including both connectors, kg", "Sec. IV-A")
     connector_mass: float = field(0.012, "mass of each dummy connector, kg (part of `mass`)")
     connector_size: tuple[float, float, float] = field(
@@ -100,14 +106,15 @@ class CameraSpec:
 class GripperSpec:
     """Two-finger gripper with the Robotiq 2F-85's geometry."""
 
-    model: str = "robotiq_2f85"
-    stroke: float = 0.085
-    finger_width: float = 0.022
-    finger_thickness: float = 0.012
-    finger_length: float = 0.045
-    body_size: tuple[float, float, float] = (0.085, 0.065, 0.10)
-    force_limit: float = 60.0
-    vitac_finger: bool = False
+    model: str = field("robotiq_2f85", "gripper model")
+    stroke: float = field(0.085, "largest jaw opening, m")
+    finger_width: float = field(0.022, "finger pad width, along the grasped cable, m")
+    finger_thickness: float = field(0.012, "finger thickness, across the cable (from the pad outwards), m")
+    finger_length: float = field(0.045, "finger length below the gripper body, m")
+    body_size: tuple[float, float, float] = field((0.085, 0.065, 0.10), "gripper body box: across the jaws, "
+                                                  "along them, height, m")
+    force_limit: float = field(60.0, "grip force limit, N")
+    vitac_finger: bool = field(False, "one finger carries a ViTac (GelSight Mini-class) sensor")
 
 
 @dataclass

@@ -42,16 +42,20 @@ class CaptureConfig:
         )
 
 
+def bin_floor(world: World) -> np.ndarray:
+    """The bin's inner floor outline in the world (4 x 3, counter-clockwise seen from above)."""
+    L, W, _ = world.bin.inner_size
+    cx, cy = world.bin.centre
+    return np.array([[cx + sx * L / 2, cy + sy * W / 2, world.bin.floor_z]
+                     for sx, sy in ((-1, -1), (1, -1), (1, 1), (-1, 1))])
+
+
 def bin_floor_polygon(world: World, intr, T_world_camera: np.ndarray) -> list[list[float]]:
     """The bin's inner floor outline in the image, from the cell's calibration (not the truth).
     At floor height the polygon leaves out the inner wall faces, which perspective shows."""
     from dlo.geometry import project
 
-    L, W, _ = world.bin.inner_size
-    cx, cy = world.bin.centre
-    corners = np.array([[cx + sx * L / 2, cy + sy * W / 2, world.bin.floor_z]
-                        for sx, sy in ((-1, -1), (1, -1), (1, 1), (-1, 1))])
-    uv, z = project(intr.matrix(), T_world_camera, corners)
+    uv, z = project(intr.matrix(), T_world_camera, bin_floor(world))
     return [] if np.any(z <= 0) else uv.round(2).tolist()
 
 
@@ -90,7 +94,8 @@ def capture(world: World, camera: str, config: CaptureConfig, world_hash: str | 
     frame = Frame(
         camera=cam.name, model=cam.model, intrinsics=intr, T_world_camera=T_reported.round(12).tolist(),
         source="sim", world_hash=world_hash, stamp=float(world.settle.get("sim_time", 0.0)),
-        workspace=bin_floor_polygon(world, intr, T_reported), rgb=rgb, depth=depth,
+        workspace=bin_floor_polygon(world, intr, T_reported), workspace_floor=bin_floor(world).round(6).tolist(),
+        rgb=rgb, depth=depth,
     )
     C = len(world.cables)
     points, owner = sample_centrelines(nodes)

@@ -91,7 +91,7 @@ def test_capture_writes_frame_truth_and_overlay(tmp_path, scenes):
     assert r.returncode == 0, r.stderr
     assert r.stdout == ""  # stdout is kept for data; messages go to stderr
     doc = json.loads((tmp_path / "f.json").read_text())
-    assert doc["schema"] == "dlo.frame/1.0" and doc["arrays"]["depth"]["dtype"] == "<f4"
+    assert doc["schema"] == "dlo.frame/1.1" and doc["arrays"]["depth"]["dtype"] == "<f4"
     assert doc["provenance"]["inputs"]["world"]
     assert (tmp_path / "o.png").read_bytes()[:4] == b"\x89PNG"
 

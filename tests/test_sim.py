@@ -215,3 +215,26 @@ def test_wrist_ft_sensor_carries_the_gripper():
         below = [j for j in range(ft + 1, p.getNumJoints(body, **kw))]
         mass = sum(p.getDynamicsInfo(body, j, **kw)[0] for j in [ft] + below)
     assert np.linalg.norm(force) == pytest.approx(mass * 9.81, rel=0.05)
+
+
+def test_a_cable_beside_another_does_not_cover_it():
+    # A bug: any sample of another cable within r_i + r_j + 1 mm in XY and higher by any amount
+    # counted as covering, so two cables lying side by side, one a millimetre higher, hid each
+    # other's top-layer status, and bins had no uncovered cable at all.
+    from types import SimpleNamespace
+
+    from dlo.sim.truth import covered_by
+    from dlo.world import CableSpec
+
+    world = SimpleNamespace(cables=[CableSpec(), CableSpec(), CableSpec()])
+    r = CableSpec().radius
+    x = np.linspace(-0.1, 0.1, 41)
+    lying = np.column_stack([x, np.zeros_like(x), np.full_like(x, r)])
+    beside = np.column_stack([x, np.full_like(x, 2 * r), np.full_like(x, r + 0.001)])  # touching, 1 mm higher
+    across = np.column_stack([np.zeros_like(x), x, np.full_like(x, 3 * r)])  # lies across both
+    points = np.vstack([lying, beside, across])
+    owner = np.repeat([0, 1, 2], len(x))
+    cover = covered_by(world, points, owner)
+    assert not cover[0, 1] and not cover[1, 0], "side by side is not on top"
+    assert cover[0, 2] and cover[1, 2], "the crossing cable covers both"
+    assert not cover[2].any()

@@ -42,11 +42,12 @@ import numpy as np
 
 from dlo.config import field
 from dlo.geometry import Intrinsics
+from dlo.world import BIN_CABLE_DIAMETER
 
 
 @dataclass
 class EmbeddedConfig:
-    cable_diameter: float = field(0.011, "diameter of the cables in the bin, m (sets the mask width)")
+    cable_diameter: float = field(BIN_CABLE_DIAMETER, "diameter of the cables in the bin, m (sets the mask width)")
     step: float = field(3.0, "walking step, px")
     max_shift: float = field(1.5, "largest sideways correction per step, px (bounds the turn per step)")
     dz_step: float = field(0.003, "largest deviation of the cable's top surface from its predicted height per step, m")

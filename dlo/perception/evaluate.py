@@ -52,3 +52,43 @@ def hungarian_iou(masks: np.ndarray, truth_masks: np.ndarray) -> tuple[np.ndarra
     per_cable = np.zeros(len(truth_masks))
     per_cable[rows] = iou[rows, cols]
     return per_cable, float(per_cable.mean())
+
+
+def _distance_to_polyline(points: np.ndarray, line: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Distance from each point to a polyline, and the index of the nearest segment."""
+    a, b = line[:-1], line[1:]
+    ab = b - a
+    q = points[:, None, :] - a[None]
+    t = np.clip(np.sum(q * ab[None], 2) / np.maximum(np.sum(ab * ab, 1), 1e-12)[None], 0, 1)
+    d = np.linalg.norm(q - t[..., None] * ab[None], axis=2)
+    k = d.argmin(1)
+    return d[np.arange(len(points)), k], k
+
+
+def score_grasp(grasp, truth, pixels_cable: np.ndarray | None = None) -> dict:
+    """A grasp against the simulator's truth: the intended cable (the one under most of the
+    chosen skeleton's pixels), p_g's distance to its true axis, whether it is a top-layer cable,
+    the shape error of S (distance of each point to the true axis, mean and max) and the o_gz
+    error against the true tangent at the nearest axis point (degrees, modulo half a turn)."""
+    px = np.round(grasp.skeleton).astype(int)
+    H, W = truth.cable_ids.shape
+    px = px[(px[:, 0] >= 0) & (px[:, 0] < W) & (px[:, 1] >= 0) & (px[:, 1] < H)]
+    ids = truth.cable_ids[px[:, 1], px[:, 0]]
+    ids = ids[ids >= 0]
+    if len(ids) == 0:
+        return {"cable": -1, "on_cable": False, "top_layer": False}
+    cable = int(np.bincount(ids).argmax())
+    axis = truth.centreline_of(cable)
+    radius = truth.cable_radius[cable]
+    p = np.asarray(grasp.chosen.position, float)[None]
+    d_grasp, k = _distance_to_polyline(p, axis)
+    d_shape, _ = _distance_to_polyline(np.asarray(grasp.shape, float), axis)
+    t = axis[min(k[0] + 1, len(axis) - 1)] - axis[k[0]]
+    true_yaw = np.arctan2(t[1], t[0])
+    err = abs((grasp.chosen.yaw - true_yaw + np.pi / 2) % np.pi - np.pi / 2)
+    return {
+        "cable": cable, "grasp_distance_mm": float(d_grasp[0] * 1000),
+        "on_cable": bool(d_grasp[0] <= radius + 0.003), "top_layer": cable in truth.top_layer,
+        "shape_error_mean_mm": float(d_shape.mean() * 1000), "shape_error_max_mm": float(d_shape.max() * 1000),
+        "yaw_error_deg": float(np.degrees(err)), "length_m": float(grasp.length),
+    }

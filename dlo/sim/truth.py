@@ -20,7 +20,10 @@ def sample_centrelines(nodes: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]
 
 
 def covered_by(world: World, points: np.ndarray, owner: np.ndarray) -> np.ndarray:
-    """C x C: [i, j] when some part of cable j lies above cable i within their radii (3D, z up)."""
+    """C x C: [i, j] when some part of cable j lies on cable i: higher, with their footprints
+    seen from above overlapping by a fifth of their width or more (axes closer than
+    0.8 (r_i + r_j) in XY). Two cables touching side by side (axes r_i + r_j apart) do not cover
+    each other whatever their heights; one resting in the groove between two others covers both."""
     from scipy.spatial import cKDTree
 
     C = len(world.cables)
@@ -29,10 +32,12 @@ def covered_by(world: World, points: np.ndarray, owner: np.ndarray) -> np.ndarra
     if len(points) == 0:
         return out
     tree = cKDTree(points[:, :2])
-    pairs = tree.query_pairs(2 * radius.max() + 0.001, output_type="ndarray")
+    pairs = tree.query_pairs(2 * radius.max(), output_type="ndarray")
+    if len(pairs) == 0:
+        return out
     a, b = pairs[:, 0], pairs[:, 1]
     i, j = owner[a], owner[b]
-    close = np.linalg.norm(points[a, :2] - points[b, :2], axis=1) <= radius[i] + radius[j] + 0.001
+    close = np.linalg.norm(points[a, :2] - points[b, :2], axis=1) < 0.8 * (radius[i] + radius[j])
     keep = (i != j) & close
     a, b, i, j = a[keep], b[keep], i[keep], j[keep]
     b_above = points[b, 2] > points[a, 2]
