@@ -380,7 +380,7 @@ def select_grasp_cmd(
     frame_hash = artifacts.content_hash(frame)
     if s.frame_hash is not None and s.frame_hash != frame_hash:
         raise InputError(f"{seg} was made from another frame than {frame}")
-    result = dataclasses.replace(select_grasp(s, f, cfg), frame_hash=frame_hash,
+    result = dataclasses.replace(select_grasp(s, f, cfg), frame_hash=frame_hash, world_hash=f.world_hash,
                                  segmentation_hash=artifacts.content_hash(seg))
     path = artifacts.save(result, out, provenance("select-grasp", cfg, inputs={"seg": seg, "frame": frame}, t0=t0))
     if overlay is not None:
@@ -395,6 +395,39 @@ def select_grasp_cmd(
     say(f"select-grasp: mask {c.mask} ({result.length:.2f} m visible), p_g ({c.position[0]:.3f}, "
         f"{c.position[1]:.3f}, {c.position[2]:.3f}) m, o_gz {np.degrees(c.yaw):.1f} deg, "
         f"{len(result.alternatives)} alternatives -> {path}" + (f", overlay {overlay}" if overlay else ""))
+
+
+@app.command("pick")
+def pick_cmd(
+    world: Path = typer.Option(..., "--world", help="World artifact (the simulated cell)."),
+    grasp: Path = typer.Option(..., "--grasp", help="Grasp artifact, selected on a frame of this world."),
+    out: Path = typer.Option(..., "--out", help="The new world to write (OUT.json + OUT.npz)."),
+    log: Path = typer.Option(..., "--log", help="The pick log to write: every transition and its sensor values."),
+    end: str = typer.Option(None, "--end", help="place (on the table; default) or hold (for the handover)."),
+    config: Path = ConfigOpt,
+    set_: list[str] = SetOpt,
+) -> None:
+    """Pick the grasped cable out of the bin (exit 1: unreachable, outside the bin, ...)."""
+    from dlo import artifacts
+    from dlo.params import PickConfig
+    from dlo.schema import Grasp, World
+    from stages.pick import pick
+
+    cfg = config_for(PickConfig, config, set_, end=end)
+    t0 = time.perf_counter()
+    w = artifacts.load(World, world)
+    g = artifacts.load(Grasp, grasp)
+    world_hash = artifacts.content_hash(world)
+    if g.world_hash is not None and g.world_hash != world_hash:
+        raise InputError(f"{grasp} was selected on a frame of another world than {world}")
+    new_world, result = pick(w, g, cfg, world_hash, artifacts.content_hash(grasp))
+    prov = provenance("pick", cfg, inputs={"world": world, "grasp": grasp}, seed=cfg.seed, t0=t0)
+    artifacts.save(result, log, prov)
+    path = artifacts.save(new_world, out, prov)
+    loads = [t.load for t in result.transitions if t.load is not None]
+    say(f"pick: {result.outcome} after {len(result.transitions)} transitions"
+        + (f", loads {', '.join(f'{x:.2f}' for x in loads)} N (T_Fz {result.threshold:.2f} N)" if loads else "")
+        + f", {result.sim_steps} steps ({time.perf_counter() - t0:.1f} s) -> {path}, log {log}")
 
 
 @eval_app.command("select-grasp")

@@ -74,7 +74,29 @@ class SelectGraspConfig:
 @dataclass
 class PickConfig:
     eta_fz: float = field(1.175, "entanglement safety factor: T_Fz = m_DLO g eta_Fz", "Eq. 1, Fig. 3")
+    cable_mass: float = field(0.13, "m_DLO: the mass of one cable, kg (a property of the product)", "Sec. IV-A")
     max_grasp_attempts: int = field(2, "a bin is done when no grasp pose is found after this many", "Sec. IV-A")
+    end: str = field("place", "after isolating the cable: place it on the table (experiment) or hold it (pipeline)")
+    approach_clearance: float = field(0.12, "the approach pose: TCP this far above the bin's rim, m")
+    grasp_depth: float = field(0.002, "the TCP goes this far below p_g (the cable's axis) to close, m")
+    fingertip_clearance: float = field(0.003, "the fingertips stay this far above the bin's floor, m")
+    lift: float = field(0.15, "straight lift after closing, m")
+    measure_height: float = field(0.85, "the static measurement pose: TCP this high above the bin's centre, m "
+                                  "(a whole cable hangs free of the pile below it)")
+    settle_time: float = field(0.6, "wait at the measurement pose before measuring, s (the swing dies down)")
+    ft_samples: int = field(60, "F/T samples averaged per measurement (one per physics step)")
+    closed_fraction: float = field(0.3, "jaws closed to less than this fraction of the cable diameter: nothing grasped")
+    cable_diameter: float = field(BIN_CABLE_DIAMETER, "diameter of the cables, m (for the closed-jaw test)")
+    dropped_fraction: float = field(0.5, "a load below this fraction of m_DLO g at the measurement pose: dropped")
+    max_disentangle: int = field(3, "pendular motions tried before giving up on an entanglement")
+    pendulum_amplitude: float = field(0.12, "pendular motion: horizontal swing of the TCP, m", "Fig. 4")
+    pendulum_period: float = field(0.9, "... its period, s")
+    pendulum_cycles: int = field(2, "... its number of cycles")
+    place_offset: tuple[float, float] = field((0.50, 0.0), "the table position: XY from the bin's centre, m")
+    place_height: float = field(0.30, "TCP height when releasing on the table, m")
+    joint_speed: float = field(1.2, "fastest joint speed of the trajectories, rad/s")
+    linear_speed: float = field(0.25, "TCP speed of straight lines (descend, lift), m/s")
+    seed: int = field(0, "seed of the F/T sensor noise")
 
 
 @dataclass

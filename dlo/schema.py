@@ -23,7 +23,7 @@ class World(Artifact):
     """The cell and, in simulation, the state of every body (arrays are per cable segment)."""
 
     KIND = "world"
-    VERSION = (1, 0)
+    VERSION = (1, 1)
 
     backend: str
     seed: int
@@ -35,6 +35,8 @@ class World(Artifact):
     clips: list[ClipSpec]
     sim: SimParams
     robot_q: dict[str, list[float]] = dataclasses.field(default_factory=dict)
+    # jaw opening per robot, m (1.1): a gripper closed on a cable stays closed across stages
+    gripper_opening: dict[str, float] = dataclasses.field(default_factory=dict)
     settle: dict[str, float] = dataclasses.field(default_factory=dict)
     seg_cable: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0, np.int32))
     seg_pos: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 3)))
@@ -154,5 +156,34 @@ class Grasp(Artifact):
     length: float  # m, the chosen cable's visible length (arc length of S)
     alternatives: list[GraspPose] = dataclasses.field(default_factory=list)  # ranked, for retries
     rejected: dict[str, int] = dataclasses.field(default_factory=dict)  # candidate grasps refused, by reason
+    world_hash: str | None = None  # the world the frame was captured from (simulation)
     shape: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 3)))  # S: N x 3, uniform spacing
     skeleton: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 2)))  # its pixels, x y
+
+
+@dataclass
+class Transition:
+    """One step of the pick state machine and the sensor values it was taken on."""
+
+    state: str
+    t: float  # simulated (or wall) time since the pick began, s
+    tcp: list[float]  # TCP position, world, m
+    opening: float  # jaw opening, m
+    load: float | None = None  # F_z load at the measurement pose beyond the tare, N
+    note: str = ""
+
+
+@dataclass
+class PickLog(Artifact):
+    """What the handling robot did and sensed during one pick (paper, Fig. 4)."""
+
+    KIND = "pick_log"
+    VERSION = (1, 0)
+
+    world_hash: str
+    grasp_hash: str | None
+    outcome: str  # placed | held | nothing-grasped | dropped | entangled
+    threshold: float  # T_Fz, N
+    transitions: list[Transition] = dataclasses.field(default_factory=list)
+    disentangle_attempts: int = 0
+    sim_steps: int = 0

@@ -151,6 +151,14 @@ class SimCell:
             )
             if spec.ft_sensor:
                 p.enableJointForceTorqueSensor(body, self.joint_index(spec.name, "ft_sensor_joint"), True, **kw)
+            if spec.gripper is not None:
+                # the jaws as saved (open by default), held there by their motors
+                half = self.world.gripper_opening.get(spec.name, spec.gripper.stroke) / 2
+                fingers = self.finger_joints(spec.name)
+                for j in fingers:
+                    p.resetJointState(body, j, half, **kw)
+                p.setJointMotorControlArray(body, fingers, p.POSITION_CONTROL, targetPositions=[half] * 2,
+                                            forces=[spec.gripper.force_limit] * 2, **kw)
 
     def joint_index(self, robot: str, name: str) -> int:
         body = self.robot_ids[robot]
@@ -158,6 +166,15 @@ class SimCell:
             if self.p.getJointInfo(body, j, **self._kw)[1].decode() == name:
                 return j
         raise KeyError(f"{robot} has no joint {name}")
+
+    def finger_joints(self, robot: str) -> list[int]:
+        return [self.joint_index(robot, "left_finger_joint"), self.joint_index(robot, "right_finger_joint")]
+
+    def gripper_opening(self) -> dict[str, float]:
+        p, kw = self.p, self._kw
+        return {spec.name: float(sum(p.getJointState(self.robot_ids[spec.name], j, **kw)[0]
+                                     for j in self.finger_joints(spec.name)))
+                for spec in self.world.robots if spec.gripper is not None}
 
     def arm_joints(self, robot: str) -> list[int]:
         """Revolute joints of the arm (the fingers are prismatic), in URDF order."""
@@ -330,7 +347,7 @@ class SimCell:
         )
         return dataclasses.replace(
             self.world, seg_cable=seg_cable, seg_pos=pos, seg_quat=quat, seg_linvel=lin, seg_angvel=ang,
-            robot_q=self.robot_q(), **changes,
+            robot_q=self.robot_q(), gripper_opening=self.gripper_opening(), **changes,
         )
 
     def body_to_cable(self) -> dict[int, int]:

@@ -1,0 +1,150 @@
+"""The handling robot in the simulated cell: joint trajectories, the gripper, the wrist F/T sensor.
+
+* **Arm.** Joint-space trajectories (a smooth cosine profile between waypoints, the slowest
+  joint at ``joint_speed``) tracked by pybullet's position motors, one target per physics step;
+  Cartesian straight lines (descend, lift) are IK waypoints every few millimetres.
+* **Gripper.** Two prismatic fingers driven closed with the gripper's force limit and speed;
+  the jaw opening is read from the finger joints. Closing stops when the fingers stop moving
+  (on the cable) or meet. Nothing glues the cable to the fingers: a grasp holds by friction
+  (finger pads mu = 1.0), so a poor one slips and a cable can drop.
+* **F/T sensor.** pybullet's joint reaction wrench across the sensor joint (between the flange
+  and the sensor), in the sensor's frame, plus white noise of the Bota SensONE class
+  (``FT_NOISE``: 0.05 N, 0.002 N m per sample); a measurement averages ``samples`` physics steps.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+FT_NOISE = (0.05, 0.002)  # N, N m: one standard deviation per sample
+FINGER_FRICTION = 1.0
+
+
+class SimArm:
+    def __init__(self, cell, robot: str, kinematics, rng: np.random.Generator,
+                 joint_speed: float = 1.2, linear_speed: float = 0.25):
+        self.cell, self.p, self.kw = cell, cell.p, cell._kw
+        self.name = robot
+        self.body = cell.robot_ids[robot]
+        self.joints = cell.arm_joints(robot)
+        self.spec = cell.world.robot(robot)
+        self.fingers = [cell.joint_index(robot, "left_finger_joint"), cell.joint_index(robot, "right_finger_joint")]
+        self.ft_joint = cell.joint_index(robot, "ft_sensor_joint")
+        self.kin = kinematics
+        self.rng = rng
+        self.joint_speed, self.linear_speed = joint_speed, linear_speed
+        self.steps = 0
+        for link in self.fingers:
+            self.p.changeDynamics(self.body, link, lateralFriction=FINGER_FRICTION, **self.kw)
+        self.finger_target = self.opening() / 2
+
+    # -- reading --------------------------------------------------------------------------------
+
+    def q(self) -> np.ndarray:
+        return np.array([self.p.getJointState(self.body, j, **self.kw)[0] for j in self.joints])
+
+    def opening(self) -> float:
+        return float(sum(self.p.getJointState(self.body, j, **self.kw)[0] for j in self.fingers))
+
+    def tcp(self) -> np.ndarray:
+        return self.kin.fk(self.q())
+
+    def wrench(self, samples: int = 60) -> np.ndarray:
+        """Mean wrench over ``samples`` steps (the arm holding still), sensor frame, with noise."""
+        acc = np.zeros(6)
+        for _ in range(samples):
+            self._step()
+            acc += np.array(self.p.getJointState(self.body, self.ft_joint, **self.kw)[2])
+        noise = np.concatenate([self.rng.normal(0, FT_NOISE[0], 3), self.rng.normal(0, FT_NOISE[1], 3)])
+        return acc / samples + noise / np.sqrt(samples)
+
+    # -- acting ---------------------------------------------------------------------------------
+
+    def _step(self) -> None:
+        self.p.setJointMotorControlArray(self.body, self.fingers, self.p.POSITION_CONTROL,
+                                         targetPositions=[self.finger_target] * 2,
+                                         forces=[self.spec.gripper.force_limit] * 2,
+                                         positionGains=[0.05, 0.05], **self.kw)
+        self.cell.step()
+        self.steps += 1
+
+    def _command(self, q) -> None:
+        self.q_cmd = np.asarray(q, float)
+        self.p.setJointMotorControlArray(self.body, self.joints, self.p.POSITION_CONTROL, targetPositions=list(q),
+                                         forces=[800.0] * len(self.joints), positionGains=[0.3] * len(self.joints),
+                                         **self.kw)
+
+    def follow(self, waypoints: list[np.ndarray], speed: float | None = None) -> None:
+        """Track joint waypoints in turn, each leg with a cosine time profile."""
+        dt = self.cell.world.sim.timestep
+        speed = speed or self.joint_speed
+        q = self.q()
+        for target in waypoints:
+            target = np.asarray(target, float)
+            span = float(np.max(np.abs(target - q)))
+            n = max(2, int(np.ceil(span / speed / dt)))
+            for k in range(1, n + 1):
+                s = 0.5 - 0.5 * np.cos(np.pi * k / n)
+                self._command(q + s * (target - q))
+                self._step()
+            q = target
+        for _ in range(24):  # let the motors catch up with the last target
+            self._step()
+
+    def move_to(self, q) -> None:
+        self.follow([np.asarray(q, float)])
+
+    def line_to(self, T_target, q_solution: list[np.ndarray]) -> None:
+        """Straight TCP line along precomputed IK waypoints (see ``line_waypoints``)."""
+        dt = self.cell.world.sim.timestep
+        start = self.tcp()[:3, 3]
+        length = float(np.linalg.norm(np.asarray(T_target)[:3, 3] - start))
+        steps = max(2, int(np.ceil(length / self.linear_speed / dt)))
+        per_leg = max(1, steps // max(len(q_solution), 1))
+        q = self.q()
+        for target in q_solution:
+            for k in range(1, per_leg + 1):
+                self._command(q + k / per_leg * (target - q))
+                self._step()
+            q = target
+        for _ in range(24):
+            self._step()
+
+    def line_waypoints(self, T_target, spacing: float = 0.005) -> list[np.ndarray] | None:
+        """IK along the straight line from the present TCP to ``T_target`` (same orientation as
+        the target all along); None when some point of it has no solution."""
+        T0 = self.tcp()
+        p0, p1 = T0[:3, 3], np.asarray(T_target)[:3, 3]
+        n = max(1, int(np.ceil(np.linalg.norm(p1 - p0) / spacing)))
+        q = self.q()
+        out = []
+        for k in range(1, n + 1):
+            T = np.array(T_target, float)
+            T[:3, 3] = p0 + k / n * (p1 - p0)
+            r = self.kin.ik(T, q, restarts=0)
+            if r.q is None:
+                return None
+            q = r.q
+            out.append(q)
+        return out
+
+    def grip(self, opening: float, max_time: float = 1.5) -> float:
+        """Drive the jaws towards ``opening`` (m) under the force limit; returns the opening
+        reached: where the fingers stopped on something, or the target."""
+        dt = self.cell.world.sim.timestep
+        self.finger_target = max(0.0, min(opening, self.spec.gripper.stroke)) / 2
+        self._command(getattr(self, "q_cmd", self.q()))
+        last, still = self.opening(), 0
+        for _ in range(int(max_time / dt)):
+            self._step()
+            now = self.opening()
+            still = still + 1 if abs(now - last) < 2e-5 else 0
+            last = now
+            if still >= 12 or abs(now - 2 * self.finger_target) < 2e-4:
+                break
+        return self.opening()
+
+    def hold(self, seconds: float) -> None:
+        self._command(getattr(self, "q_cmd", self.q()))
+        for _ in range(int(seconds / self.cell.world.sim.timestep)):
+            self._step()

@@ -1,0 +1,158 @@
+"""pick: the bin-picking state machine on the simulated UR10e (paper, Sec. III-A and Fig. 4).
+
+approach (above p_g, rotated by o_gz) -> descend -> close. Jaws fully closed: nothing was
+grasped -> retreat home. Otherwise lift, move to the static measurement pose, let the swing die
+down and measure the load F_z on the wrist sensor beyond its tare (taken at the approach pose):
+above T_Fz = m_DLO g eta_Fz the cable drags something (entanglement) -> pendular motion,
+measure again (up to ``max_disentangle`` times); below half of m_DLO g nothing is held
+(dropped). Isolated -> place it on the table (the experiment) or hold it (the pipeline).
+Every transition is logged with the sensor values it was taken on.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from dlo.errors import ActionError
+from dlo.params import PickConfig
+from dlo.schema import Grasp, PickLog, Transition, World
+
+G = 9.81
+
+
+def _inside_bin(world: World, xy) -> bool:
+    L, W, _ = world.bin.inner_size
+    cx, cy = world.bin.centre
+    return abs(xy[0] - cx) <= L / 2 and abs(xy[1] - cy) <= W / 2
+
+
+def pick(world: World, grasp: Grasp, config: PickConfig, world_hash: str, grasp_hash: str | None = None,
+         robot: str = "ur10e") -> tuple[World, PickLog]:
+    from dlo.planning.kinematics import Arm, top_down_tcp
+    from dlo.sim import assets
+    from dlo.sim.cell import SimCell
+    from dlo.sim.robot import SimArm
+
+    if config.end not in ("place", "hold"):
+        raise ActionError(f"pick end {config.end!r}: expected place or hold")
+    spec = world.robot(robot)
+    if spec.gripper is None or spec.ft_sensor is None:
+        raise ActionError(f"robot {robot!r} has no gripper and wrist F/T sensor to pick with")
+    p_g = np.asarray(grasp.chosen.position, float)
+    yaw = grasp.chosen.yaw
+    if not _inside_bin(world, p_g):
+        raise ActionError(f"the grasp ({p_g[0]:.3f}, {p_g[1]:.3f}) m lies outside the bin")
+    kin = Arm(assets.ur10e_urdf(spec.gripper), spec.T_world_base, 6)
+    q0 = np.asarray(world.robot_q.get(robot, spec.home), float)
+    rim = world.bin.rim_z
+    poses = {
+        "approach": top_down_tcp(np.r_[p_g[:2], rim + config.approach_clearance], yaw),
+        "measure": top_down_tcp(np.r_[world.bin.centre, config.measure_height], 0.0),
+        "place": top_down_tcp(np.r_[np.add(world.bin.centre, config.place_offset), config.place_height], 0.0),
+    }
+    q = {}
+    for name, T in poses.items():
+        r = kin.ik(T, q0 if name == "approach" else q["approach"])
+        if r.q is None:
+            raise ActionError(f"the {name} pose is out of the {robot}'s reach "
+                              f"(IK: {1000 * r.position_error:.0f} mm off after {r.restarts} restarts)")
+        q[name] = r.q
+    # the fingertips stop short of the floor: a cable lying on it is gripped by its upper half
+    lowest = world.bin.floor_z + assets.TCP_ABOVE_TIPS + config.fingertip_clearance
+    down = top_down_tcp(np.r_[p_g[:2], max(p_g[2] - config.grasp_depth, lowest)], yaw)
+    threshold = config.cable_mass * G * config.eta_fz
+    log: list[Transition] = []
+    outcome = ""
+    attempts = 0
+    with SimCell(world) as cell:
+        arm = SimArm(cell, robot, kin, np.random.default_rng(config.seed), config.joint_speed, config.linear_speed)
+        dt = world.sim.timestep
+
+        def note(state: str, load: float | None = None, text: str = "") -> None:
+            log.append(Transition(state, round(arm.steps * dt, 4), [round(float(v), 5) for v in arm.tcp()[:3, 3]],
+                                  round(arm.opening(), 5), None if load is None else round(float(load), 4), text))
+
+        note("start")
+        arm.grip(spec.gripper.stroke)
+        arm.move_to(q["approach"])
+        arm.grip(grasp.jaw_opening)
+        tare = arm.wrench(config.ft_samples)[2]
+        note("approach", text=f"tare F_z {tare:.3f} N")
+        line = arm.line_waypoints(down)
+        if line is None:
+            raise ActionError("the descent to the grasp leaves the arm's reach")
+        arm.line_to(down, line)
+        note("descend")
+        opening = arm.grip(0.0)
+        closed = opening < config.closed_fraction * config.cable_diameter
+        note("close", text=f"jaws at {1000 * opening:.1f} mm" + (": fully closed, nothing grasped" if closed else ""))
+        if closed:
+            arm.grip(grasp.jaw_opening)
+            arm.move_to(q["approach"])
+            arm.move_to(q0)
+            note("home")
+            outcome = "nothing-grasped"
+        else:
+            up = top_down_tcp(p_g + [0, 0, config.lift], yaw)
+            arm.line_to(up, arm.line_waypoints(up) or [q["approach"]])
+            note("lift")
+            while True:
+                arm.move_to(q["measure"])
+                arm.hold(config.settle_time)
+                load = tare - arm.wrench(config.ft_samples)[2]
+                note("measure", load, f"T_Fz {threshold:.3f} N")
+                if load < config.dropped_fraction * config.cable_mass * G:
+                    outcome = "dropped"
+                    break
+                if load <= threshold:
+                    outcome = "isolated"
+                    break
+                if attempts >= config.max_disentangle:
+                    outcome = "entangled"
+                    break
+                attempts += 1
+                _pendulum(arm, kin, poses["measure"], q["measure"], config)
+                note("disentangle", text=f"pendular motion {attempts}")
+            if outcome in ("isolated", "entangled") and config.end == "place":
+                arm.move_to(q["place"])
+                arm.grip(spec.gripper.stroke)
+                arm.hold(0.5)
+                note("place")
+                arm.move_to(q0)
+                note("home")
+                outcome = "placed" if outcome == "isolated" else "entangled"
+            elif outcome == "isolated":
+                outcome = "held"
+                note("hold")
+            else:
+                arm.grip(spec.gripper.stroke)
+                arm.move_to(q0)
+                note("home")
+        new_world = cell.to_world()
+        steps = arm.steps
+    return new_world, PickLog(world_hash=world_hash, grasp_hash=grasp_hash, outcome=outcome, threshold=threshold,
+                              transitions=log, disentangle_attempts=attempts, sim_steps=steps)
+
+
+def _pendulum(arm, kin, T_measure: np.ndarray, q_measure: np.ndarray, config: PickConfig) -> None:
+    """Swing the TCP sideways (a pendulum's path, sinusoidal in time) about the measurement pose:
+    the hanging cable swings, and a cable hooked on it is shaken off."""
+    n = max(8, int(round(config.pendulum_period / 0.05)))
+    waypoints = []
+    q = q_measure
+    for k in range(1, n * config.pendulum_cycles + 1):
+        T = np.array(T_measure, float)
+        T[0, 3] += config.pendulum_amplitude * np.sin(2 * np.pi * k / n)
+        r = kin.ik(T, q, restarts=0)
+        if r.q is None:
+            break
+        q = r.q
+        waypoints.append(q)
+    dt = arm.cell.world.sim.timestep
+    per = max(1, int(round(config.pendulum_period / n / dt)))
+    prev = arm.q()
+    for target in waypoints:
+        for k in range(1, per + 1):
+            arm._command(prev + k / per * (target - prev))
+            arm._step()
+        prev = target

@@ -1,0 +1,125 @@
+"""pick on the simulated UR10e: the kinematics agree with the simulation, the state machine's
+sensor readings agree with the truth, the outcome is reproducible, bad input changes nothing."""
+
+import numpy as np
+import pytest
+
+from dlo import artifacts
+from dlo.planning.kinematics import Arm, top_down_tcp
+from dlo.schema import Grasp, GraspPose, PickLog, World
+from dlo.sim import assets
+from dlo.sim.cable import world_centrelines
+from stages.select_grasp import grasp_frame
+from tests.conftest import run_dlo
+
+G = 9.81
+
+
+def test_pinocchio_and_pybullet_agree_on_the_tcp(scenes):
+    from dlo.sim.cell import SimCell
+
+    world = artifacts.load(World, scenes / "small" / "world")
+    spec = world.robot("ur10e")
+    arm = Arm(assets.ur10e_urdf(spec.gripper), spec.T_world_base, 6)
+    rng = np.random.default_rng(3)
+    with SimCell(world) as cell:
+        body, tcp = cell.robot_ids["ur10e"], cell.joint_index("ur10e", "tcp_joint")
+        for _ in range(5):
+            q = rng.uniform(-np.pi, np.pi, 6)
+            for j, v in zip(cell.arm_joints("ur10e"), q):
+                cell.p.resetJointState(body, j, v, physicsClientId=cell.client)
+            state = cell.p.getLinkState(body, tcp, computeForwardKinematics=True, physicsClientId=cell.client)
+            assert np.allclose(state[4], arm.fk(q)[:3, 3], atol=1e-6)
+    target = top_down_tcp([0.05, -0.05, 0.2], 0.4)
+    r = arm.ik(target, spec.home)
+    assert r.q is not None and np.allclose(arm.fk(r.q), target, atol=1e-3)
+
+
+def _cables_out_of_bin(world: World) -> list[int]:
+    rim = world.bin.rim_z
+    L, W, _ = world.bin.inner_size
+    cx, cy = world.bin.centre
+    out = []
+    for i, nodes in enumerate(world_centrelines(world)):
+        inside = (np.abs(nodes[:, 0] - cx) <= L / 2) & (np.abs(nodes[:, 1] - cy) <= W / 2) & (nodes[:, 2] < rim)
+        if inside.mean() < 0.5:
+            out.append(i)
+    return out
+
+
+@pytest.fixture(scope="module")
+def small_grasp(tmp_path_factory, scenes):
+    d = tmp_path_factory.mktemp("pick")
+    assert run_dlo("segment", "--frame", scenes / "small" / "top.json", "--out", d / "seg").returncode == 0
+    r = run_dlo("select-grasp", "--seg", d / "seg", "--frame", scenes / "small" / "top.json", "--out", d / "grasp")
+    assert r.returncode == 0, r.stderr
+    return d
+
+
+def test_a_pick_lifts_the_cable_and_the_wrist_sensor_weighs_what_it_lifted(small_grasp, scenes):
+    d = small_grasp
+    for run in ("a", "b"):
+        r = run_dlo("pick", "--world", scenes / "small" / "world.json", "--grasp", d / "grasp",
+                    "--out", d / run / "world", "--log", d / run / "log")
+        assert r.returncode == 0, r.stderr
+    assert artifacts.content_hash(d / "a" / "world") == artifacts.content_hash(d / "b" / "world"), "deterministic"
+    log = artifacts.load(PickLog, d / "a" / "log")
+    states = [t.state for t in log.transitions]
+    assert states[:6] == ["start", "approach", "descend", "close", "lift", "measure"]
+    assert log.outcome in ("placed", "entangled") and states[-2:] == ["place", "home"]
+    assert log.threshold == pytest.approx(0.13 * G * 1.175)
+    lifted = _cables_out_of_bin(artifacts.load(World, d / "a" / "world"))
+    assert lifted, "the grasped cable left the bin"
+    last_load = [t.load for t in log.transitions if t.load is not None][-1]
+    # the sensor's load at the last measurement is the weight of what was carried out of the bin
+    assert abs(last_load - len(lifted) * 0.13 * G) < 0.45, (last_load, lifted)
+    assert (log.outcome == "entangled") == (len(lifted) > 1)
+
+
+def test_closing_on_nothing_aborts_and_leaves_the_bin_as_it_was(tmp_path, scenes):
+    world = artifacts.load(World, scenes / "small" / "world")
+    nodes = np.vstack(world_centrelines(world))
+    cx, cy = world.bin.centre
+    L, W, _ = world.bin.inner_size
+    free = max(((x, y) for x in np.linspace(cx - L / 2 + 0.06, cx + L / 2 - 0.06, 12)
+                for y in np.linspace(cy - W / 2 + 0.06, cy + W / 2 - 0.06, 8)),
+               key=lambda xy: np.min(np.hypot(nodes[:, 0] - xy[0], nodes[:, 1] - xy[1])))
+    p = [float(free[0]), float(free[1]), world.bin.floor_z + 0.0055]
+    pose = GraspPose(mask=0, r=0.5, position=p, yaw=0.0)
+    grasp = Grasp(frame_hash=None, segmentation_hash=None, chosen=pose, T_world_grasp=grasp_frame(np.array(p), 0.0).tolist(),
+                  jaw_opening=0.04, length=0.3, shape=np.array([p, p]))
+    artifacts.save(grasp, tmp_path / "grasp", artifacts.Provenance(stage="test"))
+    r = run_dlo("pick", "--world", scenes / "small" / "world.json", "--grasp", tmp_path / "grasp",
+                "--out", tmp_path / "world", "--log", tmp_path / "log")
+    assert r.returncode == 0, r.stderr
+    log = artifacts.load(PickLog, tmp_path / "log")
+    assert log.outcome == "nothing-grasped" and [t.state for t in log.transitions][-1] == "home"
+    after = artifacts.load(World, tmp_path / "world")
+    assert not _cables_out_of_bin(after)
+
+
+def test_bad_grasps_are_refused_and_write_nothing(tmp_path, small_grasp, scenes):
+    import dataclasses
+
+    g = artifacts.load(Grasp, small_grasp / "grasp")
+    outside = dataclasses.replace(g, chosen=GraspPose(0, 0.5, [0.6, 0.0, 0.05], 0.0), world_hash=None)
+    artifacts.save(outside, tmp_path / "outside", artifacts.Provenance(stage="test"))
+    r = run_dlo("pick", "--world", scenes / "small" / "world.json", "--grasp", tmp_path / "outside",
+                "--out", tmp_path / "w1", "--log", tmp_path / "l1")
+    assert r.returncode == 1 and "outside the bin" in r.stderr and not (tmp_path / "w1.json").exists()
+    r = run_dlo("pick", "--world", scenes / "medium" / "world.json", "--grasp", small_grasp / "grasp",
+                "--out", tmp_path / "w2", "--log", tmp_path / "l2")
+    assert r.returncode == 2 and "another world" in r.stderr and not (tmp_path / "w2.json").exists()
+    world = artifacts.load(World, scenes / "small" / "world")
+    def moved_away(spec):  # the UR's base 3 m off: the bin is out of its 1.3 m reach
+        T = np.array(spec.T_world_base)
+        T[0, 3] += 3.0
+        return dataclasses.replace(spec, T_world_base=T.tolist()) if spec.name == "ur10e" else spec
+
+    moved = dataclasses.replace(world, robots=[moved_away(s) for s in world.robots])
+    artifacts.save(moved, tmp_path / "far", artifacts.Provenance(stage="test"))
+    unbound = dataclasses.replace(g, world_hash=None)
+    artifacts.save(unbound, tmp_path / "unbound", artifacts.Provenance(stage="test"))
+    r = run_dlo("pick", "--world", tmp_path / "far.json", "--grasp", tmp_path / "unbound",
+                "--out", tmp_path / "w3", "--log", tmp_path / "l3")
+    assert r.returncode == 1 and "out of the ur10e's reach" in r.stderr and not (tmp_path / "w3.json").exists()
