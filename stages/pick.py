@@ -148,11 +148,4 @@ def _pendulum(arm, kin, T_measure: np.ndarray, q_measure: np.ndarray, config: Pi
             break
         q = r.q
         waypoints.append(q)
-    dt = arm.cell.world.sim.timestep
-    per = max(1, int(round(config.pendulum_period / n / dt)))
-    prev = arm.q()
-    for target in waypoints:
-        for k in range(1, per + 1):
-            arm._command(prev + k / per * (target - prev))
-            arm._step()
-        prev = target
+    arm.track(waypoints, max(1, int(round(config.pendulum_period / n / arm.cell.world.sim.timestep))))

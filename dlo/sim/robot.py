@@ -100,15 +100,18 @@ class SimArm:
         start = self.tcp()[:3, 3]
         length = float(np.linalg.norm(np.asarray(T_target)[:3, 3] - start))
         steps = max(2, int(np.ceil(length / self.linear_speed / dt)))
-        per_leg = max(1, steps // max(len(q_solution), 1))
-        q = self.q()
-        for target in q_solution:
-            for k in range(1, per_leg + 1):
-                self._command(q + k / per_leg * (target - q))
-                self._step()
-            q = target
+        self.track(q_solution, max(1, steps // max(len(q_solution), 1)))
         for _ in range(24):
             self._step()
+
+    def track(self, waypoints: list[np.ndarray], steps_per_leg: int) -> None:
+        """Dense joint waypoints, linearly interpolated, a fixed number of physics steps each."""
+        q = self.q()
+        for target in waypoints:
+            for k in range(1, steps_per_leg + 1):
+                self._command(q + k / steps_per_leg * (target - q))
+                self._step()
+            q = target
 
     def line_waypoints(self, T_target, spacing: float = 0.005) -> list[np.ndarray] | None:
         """IK along the straight line from the present TCP to ``T_target`` (same orientation as
