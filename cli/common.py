@@ -47,3 +47,14 @@ def provenance(stage: str, config, inputs: dict[str, Path] | None = None, seed: 
 def say(message: str) -> None:
     """Progress and summaries go to stderr, so stdout stays clean for pipelines."""
     print(message, file=sys.stderr, flush=True)
+
+
+def progress_bar(done: int, total: int, text: str) -> None:
+    """One line on stderr: redrawn in place on a terminal, a line per update in a log."""
+    width = 24
+    filled = int(round(width * done / total)) if total else width
+    line = f"[{'#' * filled}{'.' * (width - filled)}] {done}/{total} {text}"
+    if sys.stderr.isatty():
+        print("\r" + line[:120].ljust(120), end="" if done < total else "\n", file=sys.stderr, flush=True)
+    else:
+        print(line, file=sys.stderr, flush=True)

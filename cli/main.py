@@ -403,6 +403,8 @@ def pick_cmd(
     grasp: Path = typer.Option(..., "--grasp", help="Grasp artifact, selected on a frame of this world."),
     out: Path = typer.Option(..., "--out", help="The new world to write (OUT.json + OUT.npz)."),
     log: Path = typer.Option(..., "--log", help="The pick log to write: every transition and its sensor values."),
+    truth: Path = typer.Option(None, "--truth", help="Also write what only the simulator knows: the cables "
+                               "lifted at each measurement, those placed."),
     end: str = typer.Option(None, "--end", help="place (on the table; default) or hold (for the handover)."),
     config: Path = ConfigOpt,
     set_: list[str] = SetOpt,
@@ -420,9 +422,11 @@ def pick_cmd(
     world_hash = artifacts.content_hash(world)
     if g.world_hash is not None and g.world_hash != world_hash:
         raise InputError(f"{grasp} was selected on a frame of another world than {world}")
-    new_world, result = pick(w, g, cfg, world_hash, artifacts.content_hash(grasp))
+    new_world, result, pick_truth = pick(w, g, cfg, world_hash, artifacts.content_hash(grasp))
     prov = provenance("pick", cfg, inputs={"world": world, "grasp": grasp}, seed=cfg.seed, t0=t0)
     artifacts.save(result, log, prov)
+    if truth is not None:
+        artifacts.save(pick_truth, truth, prov)
     path = artifacts.save(new_world, out, prov)
     loads = [t.load for t in result.transitions if t.load is not None]
     say(f"pick: {result.outcome} after {len(result.transitions)} transitions"
@@ -477,6 +481,29 @@ def experiment_select_grasp(
         raise InputError("--bins and --cables must be at least 1")
     cfg = config_for(SelectGraspConfig, config, set_)
     for line in select_grasp_on_bins(bins, cables, seed, frames, out, cfg, say):
+        print(line, flush=True)
+
+
+@experiment_app.command("bin-picking")
+def experiment_bin_picking(
+    bins: int = typer.Option(5, "--bins"),
+    cables: int = typer.Option(31, "--cables"),
+    seed: int = typer.Option(1, "--seed", help="Seed of the first bin; bin i uses seed + i."),
+    out: Path = typer.Option(None, "--out", help="Folder for every pick's world, grasp, log and truth, and "
+                             "table1.json / table1.md."),
+    config: Path = ConfigOpt,
+    set_: list[str] = SetOpt,
+) -> None:
+    """The paper's bin-picking experiment (Table I): pick every cable out of seeded bins."""
+    from cli.common import progress_bar
+    from cli.experiments import bin_picking
+    from dlo.params import PickConfig
+
+    if bins < 1 or cables < 1:
+        raise InputError("--bins and --cables must be at least 1")
+    cfg = config_for(PickConfig, config, set_)
+    print("bin  DLOs  successful  errors  entanglements  rate[%]")
+    for line in bin_picking(bins, cables, seed, out, cfg, say, progress_bar):
         print(line, flush=True)
 
 

@@ -94,7 +94,8 @@ class PickConfig:
     pendulum_cycles: int = field(2, "... its number of cycles")
     place_offset: tuple[float, float] = field((0.50, 0.0), "the table position: XY from the bin's centre, m")
     place_height: float = field(0.30, "TCP height when releasing on the table, m")
-    joint_speed: float = field(1.2, "fastest joint speed of the trajectories, rad/s")
+    joint_speed: float = field(2.0, "fastest joint speed of the trajectories, rad/s (the UR10e's base and "
+                               "shoulder: 2.09)")
     linear_speed: float = field(0.25, "TCP speed of straight lines (descend, lift), m/s")
     seed: int = field(0, "seed of the F/T sensor noise")
 

@@ -37,6 +37,8 @@ class World(Artifact):
     robot_q: dict[str, list[float]] = dataclasses.field(default_factory=dict)
     # jaw opening per robot, m (1.1): a gripper closed on a cable stays closed across stages
     gripper_opening: dict[str, float] = dataclasses.field(default_factory=dict)
+    # cables taken out of the cell (1.1): placed on the table by a pick; no longer simulated
+    removed: list[int] = dataclasses.field(default_factory=list)
     settle: dict[str, float] = dataclasses.field(default_factory=dict)
     seg_cable: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0, np.int32))
     seg_pos: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 3)))
@@ -187,3 +189,17 @@ class PickLog(Artifact):
     transitions: list[Transition] = dataclasses.field(default_factory=list)
     disentangle_attempts: int = 0
     sim_steps: int = 0
+
+
+@dataclass
+class PickTruth(Artifact):
+    """What only the simulator knows about a pick: at each measurement, which cables hung
+    entirely in the air (their whole weight on the gripper) and which were raised off the pile
+    at all (some of them still resting in the bin: dragged along), and which ended on the table."""
+
+    KIND = "pick_truth"
+    VERSION = (1, 0)
+
+    airborne: list[list[int]] = dataclasses.field(default_factory=list)  # per "measure" transition
+    raised: list[list[int]] = dataclasses.field(default_factory=list)  # per "measure" transition
+    placed: list[int] = dataclasses.field(default_factory=list)

@@ -157,6 +157,10 @@ class SimParams:
     spring_omega_dt: float = field(
         0.5, "cable segments' rotational inertia is raised until the bending springs' omega * dt is this"
     )
+    contact_breaking: float = field(
+        0.005, "pybullet's contact breaking threshold, m: its 0.02 default keeps contacts between 11 mm cables "
+        "2 cm apart, and a step of a 31-cable bin took 22 ms instead of 15"
+    )
 
 
 # UR10e joint angles with the arm upright over its base ("candle"): clear of the bin, the cameras and the Pandas.

@@ -15,9 +15,10 @@ import numpy as np
 
 from dlo.errors import ActionError
 from dlo.params import PickConfig
-from dlo.schema import Grasp, PickLog, Transition, World
+from dlo.schema import Grasp, PickLog, PickTruth, Transition, World
 
 G = 9.81
+RAISED = 0.05  # truth: a cable with a node this far above the rim was lifted off the pile
 
 
 def _inside_bin(world: World, xy) -> bool:
@@ -27,7 +28,7 @@ def _inside_bin(world: World, xy) -> bool:
 
 
 def pick(world: World, grasp: Grasp, config: PickConfig, world_hash: str, grasp_hash: str | None = None,
-         robot: str = "ur10e") -> tuple[World, PickLog]:
+         robot: str = "ur10e") -> tuple[World, PickLog, PickTruth]:
     from dlo.planning.kinematics import Arm, top_down_tcp
     from dlo.sim import assets
     from dlo.sim.cell import SimCell
@@ -62,6 +63,9 @@ def pick(world: World, grasp: Grasp, config: PickConfig, world_hash: str, grasp_
     down = top_down_tcp(np.r_[p_g[:2], max(p_g[2] - config.grasp_depth, lowest)], yaw)
     threshold = config.cable_mass * G * config.eta_fz
     log: list[Transition] = []
+    airborne: list[list[int]] = []
+    raised: list[list[int]] = []
+    placed: list[int] = []
     outcome = ""
     attempts = 0
     with SimCell(world) as cell:
@@ -101,6 +105,8 @@ def pick(world: World, grasp: Grasp, config: PickConfig, world_hash: str, grasp_
                 arm.hold(config.settle_time)
                 load = tare - arm.wrench(config.ft_samples)[2]
                 note("measure", load, f"T_Fz {threshold:.3f} N")
+                airborne.append(cell.cables_raised(rim, entirely=True))
+                raised.append(cell.cables_raised(rim + RAISED, entirely=False))
                 if load < config.dropped_fraction * config.cable_mass * G:
                     outcome = "dropped"
                     break
@@ -118,6 +124,7 @@ def pick(world: World, grasp: Grasp, config: PickConfig, world_hash: str, grasp_
                 arm.grip(spec.gripper.stroke)
                 arm.hold(0.5)
                 note("place")
+                placed = cell.cables_out_of_bin()  # on the table: they leave the simulation
                 arm.move_to(q0)
                 note("home")
                 outcome = "placed" if outcome == "isolated" else "entangled"
@@ -128,10 +135,11 @@ def pick(world: World, grasp: Grasp, config: PickConfig, world_hash: str, grasp_
                 arm.grip(spec.gripper.stroke)
                 arm.move_to(q0)
                 note("home")
-        new_world = cell.to_world()
+        new_world = cell.to_world(removed=placed)
         steps = arm.steps
     return new_world, PickLog(world_hash=world_hash, grasp_hash=grasp_hash, outcome=outcome, threshold=threshold,
-                              transitions=log, disentangle_attempts=attempts, sim_steps=steps)
+                              transitions=log, disentangle_attempts=attempts, sim_steps=steps), \
+        PickTruth(airborne=airborne, raised=raised, placed=placed)
 
 
 def _pendulum(arm, kin, T_measure: np.ndarray, q_measure: np.ndarray, config: PickConfig) -> None:

@@ -50,6 +50,14 @@ def select_grasp(seg: Segmentation, frame: Frame, config: SelectGraspConfig) -> 
                           opening=config.jaw_opening, finger_width=g.finger_width,
                           finger_thickness=g.finger_thickness, height_clearance=config.height_clearance,
                           blocked_fraction=config.blocked_fraction, wall_clearance=config.wall_clearance)
+    if frame.workspace_floor:
+        # a "cable" lying at the floor's own height is the floor (a nearly empty bin's top layer
+        # reaches down to it, and a walk along the floor can pass for a cable)
+        floor = float(np.mean([c[2] for c in frame.workspace_floor]))
+        for k in [k for k, sh in shapes.items() if np.median(sh.points[:, 2]) < floor + 0.5 * config.cable_diameter]:
+            del shapes[k]
+        if not shapes:
+            raise ActionError("every mask lies on the bin's floor: no cable left to grasp")
     order = sorted(shapes, key=lambda k: -shapes[k].length)  # the longest visible cable first
     radius = config.cable_diameter / 2
     passed: list[list[GraspPose]] = []

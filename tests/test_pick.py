@@ -6,7 +6,7 @@ import pytest
 
 from dlo import artifacts
 from dlo.planning.kinematics import Arm, top_down_tcp
-from dlo.schema import Grasp, GraspPose, PickLog, World
+from dlo.schema import Grasp, GraspPose, PickLog, PickTruth, World
 from dlo.sim import assets
 from dlo.sim.cable import world_centrelines
 from stages.select_grasp import grasp_frame
@@ -60,7 +60,7 @@ def test_a_pick_lifts_the_cable_and_the_wrist_sensor_weighs_what_it_lifted(small
     d = small_grasp
     for run in ("a", "b"):
         r = run_dlo("pick", "--world", scenes / "small" / "world.json", "--grasp", d / "grasp",
-                    "--out", d / run / "world", "--log", d / run / "log")
+                    "--out", d / run / "world", "--log", d / run / "log", "--truth", d / run / "truth")
         assert r.returncode == 0, r.stderr
     assert artifacts.content_hash(d / "a" / "world") == artifacts.content_hash(d / "b" / "world"), "deterministic"
     log = artifacts.load(PickLog, d / "a" / "log")
@@ -68,12 +68,17 @@ def test_a_pick_lifts_the_cable_and_the_wrist_sensor_weighs_what_it_lifted(small
     assert states[:6] == ["start", "approach", "descend", "close", "lift", "measure"]
     assert log.outcome in ("placed", "entangled") and states[-2:] == ["place", "home"]
     assert log.threshold == pytest.approx(0.13 * G * 1.175)
-    lifted = _cables_out_of_bin(artifacts.load(World, d / "a" / "world"))
-    assert lifted, "the grasped cable left the bin"
-    last_load = [t.load for t in log.transitions if t.load is not None][-1]
-    # the sensor's load at the last measurement is the weight of what was carried out of the bin
-    assert abs(last_load - len(lifted) * 0.13 * G) < 0.45, (last_load, lifted)
-    assert (log.outcome == "entangled") == (len(lifted) > 1)
+    truth = artifacts.load(PickTruth, d / "a" / "truth")
+    loads = [t.load for t in log.transitions if t.load is not None]
+    assert len(loads) == len(truth.airborne) and truth.raised[0], "the grasped cable left the bin"
+    mg = 0.13 * G
+    for load, air, raised in zip(loads, truth.airborne, truth.raised):
+        # the sensor weighs what hangs from the gripper: every airborne cable, part of a dragged one
+        assert len(air) * mg - 0.45 < load < len(raised) * mg + 0.45, (loads, truth)
+        if air == raised:
+            assert abs(load - len(air) * mg) < 0.45, (loads, truth)
+    assert (log.outcome == "entangled") == (loads[-1] > log.threshold)
+    assert set(truth.placed) <= set(_cables_out_of_bin(artifacts.load(World, d / "a" / "world")))
 
 
 def test_closing_on_nothing_aborts_and_leaves_the_bin_as_it_was(tmp_path, scenes):
@@ -123,3 +128,35 @@ def test_bad_grasps_are_refused_and_write_nothing(tmp_path, small_grasp, scenes)
     r = run_dlo("pick", "--world", tmp_path / "far.json", "--grasp", tmp_path / "unbound",
                 "--out", tmp_path / "w3", "--log", tmp_path / "l3")
     assert r.returncode == 1 and "out of the ur10e's reach" in r.stderr and not (tmp_path / "w3.json").exists()
+
+
+def test_bin_picking_experiment_empties_a_small_bin_reproducibly_and_each_pick_reruns(tmp_path):
+    import json
+
+    tables = []
+    for run in ("a", "b"):
+        r = run_dlo("experiment", "bin-picking", "--bins", "1", "--cables", "6", "--seed", "1",
+                    "--out", tmp_path / run, timeout=170)
+        assert r.returncode == 0, r.stderr
+        assert "successful picks" in r.stdout
+        doc = json.loads((tmp_path / run / "table1.json").read_text())
+        for row in doc["bins"]:
+            row.pop("wall_s")
+        tables.append(doc)
+    assert tables[0] == tables[1], "the same seed gives the same table"
+    row = tables[0]["bins"][0]
+    assert row["successful_picks"] + row["errors"] == row["attempts"]
+    picks = tables[0]["picks"]
+    assert sum(len(p["placed"]) for p in picks) + row["left_in_bin"] == 6
+    assert row["successful_picks"] >= 3  # measured: 4 of 5 (one pick lifted two entangled cables)
+    for p in picks:  # the wrist sensor tells an entanglement the truth confirms
+        assert p["detected"] == p["entangled"], p
+    # a saved pick re-runs alone from its world and grasp, to the same new world
+    first = picks[0]["attempt"]
+    d = tmp_path / "a" / "bin1"
+    r = run_dlo("pick", "--world", d / f"pick{first:02d}.world.json", "--grasp", d / f"pick{first:02d}.grasp",
+                "--set", f"seed={1000 + first}", "--out", tmp_path / "rerun", "--log", tmp_path / "rerun.log")
+    assert r.returncode == 0, r.stderr
+    again = artifacts.load(World, tmp_path / "rerun")
+    saved = artifacts.load(World, d / f"pick{first + 1:02d}.world")
+    assert np.array_equal(again.seg_pos, saved.seg_pos) and again.removed == saved.removed

@@ -59,6 +59,7 @@ class SimCell:
             numSolverIterations=world.sim.solver_iterations,
             deterministicOverlappingPairs=1,
             erp=world.sim.constraint_erp,
+            contactBreakingThreshold=world.sim.contact_breaking,
             **self._kw,
         )
         p.setGravity(0, 0, -9.81, **self._kw)
@@ -256,6 +257,8 @@ class SimCell:
         if len(w.seg_cable) != len(w.seg_pos) or len(w.seg_quat) != len(w.seg_pos):
             raise InputError("world state arrays disagree in length")
         for index, spec in enumerate(w.cables):
+            if index in w.removed:
+                continue  # taken out of the cell (placed on the table): its last state stays on record
             rows = np.flatnonzero(w.seg_cable == index)
             geom = segment_geometry(spec, w.sim)
             if len(rows) != len(geom):
@@ -340,15 +343,54 @@ class SimCell:
             for name, body in self.robot_ids.items()
         }
 
-    def to_world(self, **changes) -> World:
+    def to_world(self, removed: list[int] | None = None, **changes) -> World:
+        """The world as it is now; ``removed`` cables leave the physics from then on (their last
+        state is kept, and they are no longer built)."""
         pos, quat, lin, ang = self.read_bodies()
-        seg_cable = np.concatenate(
+        built = np.concatenate(
             [np.full(len(c.body_ids), c.index, np.int32) for c in self.cables] or [np.zeros(0, np.int32)]
         )
+        w = self.world
+        # every cable's rows in cable order: the built ones as they are now, the others as saved
+        seg_cable, P, Q, L, A = [], [], [], [], []
+        for index in range(len(w.cables)):
+            now = built == index
+            if now.any():
+                rows = (pos[now], quat[now], lin[now], ang[now])
+            else:
+                old = w.seg_cable == index
+                rows = (w.seg_pos[old], w.seg_quat[old], np.zeros_like(w.seg_pos[old]), np.zeros_like(w.seg_pos[old]))
+            seg_cable.append(np.full(len(rows[0]), index, np.int32))
+            for acc, r in zip((P, Q, L, A), rows):
+                acc.append(r)
+
+        def cat(parts, width):
+            return np.concatenate(parts) if parts else np.zeros((0, width))
+
         return dataclasses.replace(
-            self.world, seg_cable=seg_cable, seg_pos=pos, seg_quat=quat, seg_linvel=lin, seg_angvel=ang,
-            robot_q=self.robot_q(), gripper_opening=self.gripper_opening(), **changes,
+            w, seg_cable=np.concatenate(seg_cable) if seg_cable else np.zeros(0, np.int32), seg_pos=cat(P, 3),
+            seg_quat=cat(Q, 4), seg_linvel=cat(L, 3), seg_angvel=cat(A, 3),
+            robot_q=self.robot_q(), gripper_opening=self.gripper_opening(),
+            removed=sorted(set(w.removed) | set(removed or [])), **changes,
         )
+
+    def cables_raised(self, above: float, entirely: bool) -> list[int]:
+        """Cables (built ones) with every node (``entirely``) or some node above height ``above``."""
+        test = np.all if entirely else np.any
+        return [c.index for c, nodes in zip(self.cables, self.cable_nodes()) if test(nodes[:, 2] > above)]
+
+    def cables_out_of_bin(self) -> list[int]:
+        """Cables (built ones) with less than half of their centreline inside the bin (below
+        its rim, within its walls): on the table, or hanging from a gripper."""
+        w = self.world
+        L, W, _ = w.bin.inner_size
+        cx, cy = w.bin.centre
+        out = []
+        for cable, nodes in zip(self.cables, self.cable_nodes()):
+            inside = (np.abs(nodes[:, 0] - cx) <= L / 2) & (np.abs(nodes[:, 1] - cy) <= W / 2) & (nodes[:, 2] < w.bin.rim_z)
+            if inside.mean() < 0.5:
+                out.append(cable.index)
+        return out
 
     def body_to_cable(self) -> dict[int, int]:
         return {b: c.index for c in self.cables for b in c.body_ids}
