@@ -282,6 +282,8 @@ def _classify(log, truth) -> str:
     """A pick's result as the paper counts it (Sec. IV-A), from the robot's log and the truth."""
     if log.outcome == "nothing-grasped":
         return "missed"  # jaws closed on nothing
+    if log.outcome == "blocked":
+        return "arm blocked"
     if log.outcome == "dropped" or not truth.placed:
         return "dropped"
     if len(truth.placed) > 1:

@@ -94,6 +94,7 @@ class PickConfig:
     pendulum_cycles: int = field(2, "... its number of cycles")
     place_offset: tuple[float, float] = field((0.50, 0.0), "the table position: XY from the bin's centre, m")
     place_height: float = field(0.30, "TCP height when releasing on the table, m")
+    reach_tolerance: float = field(0.01, "a move that ends farther than this from its pose was blocked, m")
     joint_speed: float = field(2.0, "fastest joint speed of the trajectories, rad/s (the UR10e's base and "
                                "shoulder: 2.09)")
     linear_speed: float = field(0.25, "TCP speed of straight lines (descend, lift), m/s")

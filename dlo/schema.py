@@ -184,7 +184,7 @@ class PickLog(Artifact):
 
     world_hash: str
     grasp_hash: str | None
-    outcome: str  # placed | held | nothing-grasped | dropped | entangled
+    outcome: str  # placed | held | nothing-grasped | dropped | entangled | blocked (the arm fell short of a pose)
     threshold: float  # T_Fz, N
     transitions: list[Transition] = dataclasses.field(default_factory=list)
     disentangle_attempts: int = 0

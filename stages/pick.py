@@ -52,8 +52,11 @@ def pick(world: World, grasp: Grasp, config: PickConfig, world_hash: str, grasp_
         "place": top_down_tcp(np.r_[np.add(world.bin.centre, config.place_offset), config.place_height], 0.0),
     }
     q = {}
-    for name, T in poses.items():
-        r = kin.ik(T, q0 if name == "approach" else q["approach"])
+    # the measurement pose high over the bin is the hub of every move: from home straight into
+    # the approach, the forearm swept through the bin's wall in one bin of five
+    for name in ("measure", "approach", "place"):
+        T = poses[name]
+        r = kin.ik(T, q0 if name == "measure" else q["measure"])
         if r.q is None:
             raise ActionError(f"the {name} pose is out of the {robot}'s reach "
                               f"(IK: {1000 * r.position_error:.0f} mm off after {r.restarts} restarts)")
@@ -76,23 +79,38 @@ def pick(world: World, grasp: Grasp, config: PickConfig, world_hash: str, grasp_
             log.append(Transition(state, round(arm.steps * dt, 4), [round(float(v), 5) for v in arm.tcp()[:3, 3]],
                                   round(arm.opening(), 5), None if load is None else round(float(load), 4), text))
 
+        def blocked(target: str, T) -> bool:
+            error = float(np.linalg.norm(arm.tcp()[:3, 3] - np.asarray(T)[:3, 3]))
+            if error > config.reach_tolerance:
+                note("blocked", text=f"{1000 * error:.0f} mm short of the {target} pose")
+                return True
+            return False
+
         note("start")
         arm.grip(spec.gripper.stroke)
+        arm.move_to(q["measure"])
         arm.move_to(q["approach"])
         arm.grip(grasp.jaw_opening)
         tare = arm.wrench(config.ft_samples)[2]
         note("approach", text=f"tare F_z {tare:.3f} N")
-        line = arm.line_waypoints(down)
-        if line is None:
-            raise ActionError("the descent to the grasp leaves the arm's reach")
-        arm.line_to(down, line)
-        note("descend")
+        line = None if blocked("approach", poses["approach"]) else arm.line_waypoints(down)
+        if line is not None:
+            arm.line_to(down, line)
+            note("descend")
+        if line is None or blocked("grasp", down):
+            arm.move_to(q["approach"])
+            arm.move_to(q["measure"])
+            arm.move_to(q0)
+            note("home")
+            return cell.to_world(), PickLog(world_hash=world_hash, grasp_hash=grasp_hash, outcome="blocked",
+                                            threshold=threshold, transitions=log, sim_steps=arm.steps), PickTruth()
         opening = arm.grip(0.0)
         closed = opening < config.closed_fraction * config.cable_diameter
         note("close", text=f"jaws at {1000 * opening:.1f} mm" + (": fully closed, nothing grasped" if closed else ""))
         if closed:
             arm.grip(grasp.jaw_opening)
             arm.move_to(q["approach"])
+            arm.move_to(q["measure"])
             arm.move_to(q0)
             note("home")
             outcome = "nothing-grasped"
