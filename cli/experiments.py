@@ -356,7 +356,8 @@ def bin_picking(bins: int, cables: int, seed: int, out: Path | None, pick_config
                     break
                 continue
             no_grasp = 0
-            # where a pick closed on nothing, the next one takes the best alternative elsewhere
+            # where a pick closed on nothing or the arm was blocked, the next one takes the best
+            # alternative elsewhere
             grasp = _avoiding(grasp, missed)
             if grasp is None:
                 attempts += 1
@@ -375,7 +376,7 @@ def bin_picking(bins: int, cables: int, seed: int, out: Path | None, pick_config
                 continue
             attempts += 1
             result = _classify(log, truth)
-            if result == "missed":
+            if result in ("missed", "arm blocked"):
                 missed.append(np.asarray(grasp.chosen.position))
             counts[result] = counts.get(result, 0) + 1
             successes += result == "success"

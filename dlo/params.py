@@ -67,6 +67,8 @@ class SelectGraspConfig:
         "(above the depth noise)")
     blocked_fraction: float = field(0.05, "... on this share of the footprint's pixels or more")
     wall_clearance: float = field(0.010, "the fingers keep this far from the bin's walls, m")
+    wrist_margin: float = field(0.020, "the gripper body keeps this much more: the wrist above it is wider "
+                                "(a grasp 45 mm from a wall stopped the descent 14 cm short)")
     alternatives: int = field(8, "ranked alternative grasps kept for retries")
     gripper: GripperSpec = field(GripperSpec(), "finger geometry (the handling robot's gripper)")
 

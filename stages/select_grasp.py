@@ -49,7 +49,8 @@ def select_grasp(seg: Segmentation, frame: Frame, config: SelectGraspConfig) -> 
     fingers = FingerCheck(frame.depth, frame.intrinsics, frame.T_world_camera, frame.workspace_floor,
                           opening=config.jaw_opening, finger_width=g.finger_width,
                           finger_thickness=g.finger_thickness, height_clearance=config.height_clearance,
-                          blocked_fraction=config.blocked_fraction, wall_clearance=config.wall_clearance)
+                          blocked_fraction=config.blocked_fraction, wall_clearance=config.wall_clearance,
+                          body_size=g.body_size[:2], wrist_margin=config.wrist_margin)
     if frame.workspace_floor:
         # a "cable" lying at the floor's own height is the floor (a nearly empty bin's top layer
         # reaches down to it, and a walk along the floor can pass for a cable)

@@ -95,7 +95,7 @@ class FingerCheck:
 
     def __init__(self, depth: np.ndarray, intrinsics: Intrinsics, T_world_camera, floor: list[list[float]],
                  *, opening: float, finger_width: float, finger_thickness: float, height_clearance: float,
-                 blocked_fraction: float, wall_clearance: float):
+                 blocked_fraction: float, wall_clearance: float, body_size=(0.085, 0.065), wrist_margin: float = 0.02):
         self.depth = depth
         self.K = intrinsics
         self.T = np.asarray(T_world_camera, float)
@@ -103,6 +103,7 @@ class FingerCheck:
         self.opening, self.width, self.thickness = opening, finger_width, finger_thickness
         self.height_clearance, self.blocked_fraction = height_clearance, blocked_fraction
         self.wall_clearance = wall_clearance
+        self.body_size, self.wrist_margin = body_size, wrist_margin
 
     def rectangles(self, position: np.ndarray, yaw: float) -> list[np.ndarray]:
         return finger_rectangles(position, yaw, self.opening, self.width, self.thickness)
@@ -112,8 +113,14 @@ class FingerCheck:
         import cv2
 
         rects = self.rectangles(position, yaw)
-        if self.floor is not None and not all(_inside_convex(r, self.floor, self.wall_clearance) for r in rects):
-            return "bin wall"
+        if self.floor is not None:
+            if not all(_inside_convex(r, self.floor, self.wall_clearance) for r in rects):
+                return "bin wall"
+            # the gripper's body and the wrist above it come down into the bin too
+            # (two half-bodies side by side: across the jaws body_size[0], along them body_size[1])
+            hull = np.vstack(finger_rectangles(position, yaw, 0.0, self.body_size[1], self.body_size[0] / 2))
+            if not _inside_convex(hull, self.floor, self.wall_clearance + self.wrist_margin):
+                return "bin wall (gripper body)"
         H, W = self.depth.shape
         for rect in rects:
             corners = np.column_stack([rect, np.full(4, top_z)])
