@@ -226,10 +226,9 @@ def select_grasp_on_depth_images(folder: Path, out: Path, import_options: dict, 
     from dlo import artifacts
     from dlo.artifacts import Provenance
     from dlo.errors import DloError, InputError
-    from dlo.geometry import Intrinsics
     from dlo.perception.grasp import finger_rectangles
-    from dlo.schema import Frame
     from dlo.viz import background, grasp_overlay, save_png, segmentation_overlay
+    from stages.frame_import import frame_from_images
     from stages.segment import segment
     from stages.select_grasp import select_grasp
 
@@ -244,9 +243,11 @@ def select_grasp_on_depth_images(folder: Path, out: Path, import_options: dict, 
     for path in images:
         dep = read_depth(path, import_options["depth_scale"], import_options["depth_encoding"], h)
         H, W = dep.shape
-        T = [[1.0, 0, 0, 0], [0, -1.0, 0, 0], [0, 0, -1.0, h], [0, 0, 0, 1.0]]
-        f = Frame(camera="imported", model="unknown", intrinsics=Intrinsics.centred(W, H, import_options["fx"]),
-                  T_world_camera=T, source="real", rgb=np.full((H, W, 3), 128, np.uint8), depth=dep)
+        try:
+            f = frame_from_images(None, dep, import_options["fx"], h)
+        except InputError as e:
+            yield f"{path.name:12s}  {W}x{H}  failed: {e}"
+            continue
         t0 = time.perf_counter()
         try:
             seg = segment(f.rgb, f.depth, f.intrinsics, segment_config, f.workspace)

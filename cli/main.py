@@ -314,12 +314,9 @@ def frame_import_cmd(
     import numpy as np
 
     from dlo import artifacts
-    from dlo.geometry import Intrinsics
-    from dlo.schema import Frame
+    from stages.frame_import import frame_from_images
 
     t0 = time.perf_counter()
-    if depth is None and rgb is None:
-        raise InputError("give --depth, --rgb or both")
     dep = None if depth is None else _read_depth(depth, depth_scale, depth_encoding, camera_height)
     image = None
     if rgb is not None:
@@ -329,19 +326,8 @@ def frame_import_cmd(
         if bgr.ndim != 3:
             raise InputError(f"{rgb}: not a colour image")
         image = np.ascontiguousarray(cv2.cvtColor(bgr[..., :3], cv2.COLOR_BGR2RGB))
-    if dep is not None and image is not None and dep.shape != image.shape[:2]:
-        raise InputError(f"depth is {dep.shape[1]}x{dep.shape[0]} but the RGB image is "
-                         f"{image.shape[1]}x{image.shape[0]}")
-    if dep is not None and not np.isfinite(dep).any():
-        raise InputError(f"{depth}: no valid depth pixel")
-    H, W = (dep if dep is not None else image).shape[:2]
-    if image is None:
-        image = np.full((H, W, 3), 128, np.uint8)  # no colour: the segmenter's colour tests pass
-    h = camera_height or 1.0
-    T = np.array([[1.0, 0, 0, 0], [0, -1.0, 0, 0], [0, 0, -1.0, h], [0, 0, 0, 1.0]])  # looking down
-    frame = Frame(camera=camera, model="unknown", intrinsics=Intrinsics.centred(W, H, fx), T_world_camera=T.tolist(),
-                  source="real", rgb=image,
-                  depth=dep.astype(np.float32) if dep is not None else np.full((H, W), np.nan, np.float32))
+    frame = frame_from_images(image, dep, fx, camera_height, camera)
+    W, H = frame.intrinsics.width, frame.intrinsics.height
     inputs = {k: v for k, v in (("depth", depth), ("rgb", rgb)) if v is not None}
     cfg = {"depth_scale": depth_scale, "depth_encoding": depth_encoding, "camera_height": camera_height, "fx": fx}
     prov = artifacts.Provenance(stage="frame import", config=cfg, config_hash=artifacts.config_hash(cfg),

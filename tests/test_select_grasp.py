@@ -12,6 +12,7 @@ from dlo.params import SegmentConfig, SelectGraspConfig
 from dlo.perception.evaluate import score_grasp
 from dlo.perception.skeleton import longest_path, path_length
 from dlo.schema import Frame, FrameTruth, Grasp, Segmentation
+from stages.frame_import import looking_down
 from stages.segment import segment
 from stages.select_grasp import select_grasp
 from tests.conftest import run_dlo
@@ -41,7 +42,7 @@ def frame_with(cables, floor_height=0.0, size=(240, 320), workspace_floor=()):
         d = np.where(on, z_axis - np.sqrt(np.clip((D / 2) ** 2 - across ** 2, 0, None)), np.inf)
         nearer = d < depth
         depth[nearer], owner[nearer] = d[nearer], k
-    T = [[1.0, 0, 0, 0], [0, -1.0, 0, 0], [0, 0, -1.0, CAM_HEIGHT], [0, 0, 0, 1.0]]
+    T = looking_down(CAM_HEIGHT).tolist()
     frame = Frame(camera="test", model="test", intrinsics=K, T_world_camera=T, source="real",
                   workspace_floor=[list(p) for p in workspace_floor],
                   rgb=np.full((H, W, 3), 128, np.uint8), depth=depth.astype(np.float32))
@@ -167,3 +168,19 @@ def test_select_grasp_command_writes_a_grasp_an_overlay_and_is_scored(tmp_path, 
     r = run_dlo("select-grasp", "--seg", tmp_path / "seg", "--frame", scenes / "paper" / "top.json",
                 "--out", tmp_path / "c" / "grasp")
     assert r.returncode == 2 and "another frame" in r.stderr and not (tmp_path / "c").exists()
+
+
+def test_frame_import_decodes_near_bright_depth_and_refuses_an_empty_one(tmp_path):
+    img = np.zeros((40, 60), np.uint8)
+    img[10:20, 5:50] = 30  # a cable 30 mm above the reference plane
+    img[0, :] = 255  # a frame drawn around the crop: saturated, no data
+    cv2.imwrite(str(tmp_path / "d.png"), np.dstack([img] * 3))  # saved grey as colour, like the dataset's
+    r = run_dlo("frame", "import", "--depth", tmp_path / "d.png", "--depth-encoding", "near-bright",
+                "--camera-height", "1.0", "--fx", "600", "--out", tmp_path / "f")
+    assert r.returncode == 0, r.stderr
+    f = artifacts.load(Frame, tmp_path / "f")
+    assert np.allclose(f.depth[15, 20], 0.970) and np.isnan(f.depth[0]).all() and np.isnan(f.depth[30, 30])
+    assert f.intrinsics.fx == 600 and np.allclose(np.asarray(f.T_world_camera)[:3, 3], [0, 0, 1.0])
+    cv2.imwrite(str(tmp_path / "empty.png"), np.zeros((40, 60), np.uint8))
+    r = run_dlo("frame", "import", "--depth", tmp_path / "empty.png", "--out", tmp_path / "g")
+    assert r.returncode == 2 and "no valid pixel" in r.stderr and not (tmp_path / "g.json").exists()
