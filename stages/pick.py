@@ -86,6 +86,12 @@ def pick(world: World, grasp: Grasp, config: PickConfig, world_hash: str, grasp_
                 return True
             return False
 
+        def retreat() -> None:
+            arm.move_to(q["approach"])
+            arm.move_to(q["measure"])
+            arm.move_to(q0)
+            note("home")
+
         note("start")
         arm.grip(spec.gripper.stroke)
         arm.move_to(q["measure"])
@@ -97,22 +103,19 @@ def pick(world: World, grasp: Grasp, config: PickConfig, world_hash: str, grasp_
         if line is not None:
             arm.line_to(down, line)
             note("descend")
+        closed = False
         if line is None or blocked("grasp", down):
-            arm.move_to(q["approach"])
-            arm.move_to(q["measure"])
-            arm.move_to(q0)
-            note("home")
-            return cell.to_world(), PickLog(world_hash=world_hash, grasp_hash=grasp_hash, outcome="blocked",
-                                            threshold=threshold, transitions=log, sim_steps=arm.steps), PickTruth()
-        opening = arm.grip(0.0)
-        closed = opening < config.closed_fraction * config.cable_diameter
-        note("close", text=f"jaws at {1000 * opening:.1f} mm" + (": fully closed, nothing grasped" if closed else ""))
-        if closed:
+            retreat()
+            outcome = "blocked"
+        else:
+            opening = arm.grip(0.0)
+            closed = opening < config.closed_fraction * config.cable_diameter
+            note("close", text=f"jaws at {1000 * opening:.1f} mm" + (": fully closed, nothing grasped" if closed else ""))
+        if outcome == "blocked":
+            pass
+        elif closed:
             arm.grip(grasp.jaw_opening)
-            arm.move_to(q["approach"])
-            arm.move_to(q["measure"])
-            arm.move_to(q0)
-            note("home")
+            retreat()
             outcome = "nothing-grasped"
         else:
             up = top_down_tcp(p_g + [0, 0, config.lift], yaw)

@@ -167,3 +167,21 @@ def test_bin_picking_experiment_empties_a_small_bin_reproducibly_and_each_pick_r
     again = artifacts.load(World, tmp_path / "rerun")
     saved = artifacts.load(World, d / f"pick{first + 1:02d}.world")
     assert np.array_equal(again.seg_pos, saved.seg_pos) and again.removed == saved.removed
+
+
+def test_a_descent_the_wall_stops_ends_blocked_not_in_a_grasp_on_air(tmp_path, scenes):
+    # 30 mm from the wall the wrist meets the rim long before the fingers reach the cable level
+    world = artifacts.load(World, scenes / "small" / "world")
+    cx, cy = world.bin.centre
+    p = [cx, cy + world.bin.inner_size[1] / 2 - 0.03, world.bin.floor_z + 0.02]
+    grasp = Grasp(frame_hash=None, segmentation_hash=None, chosen=GraspPose(0, 0.5, p, 0.0),
+                  T_world_grasp=grasp_frame(np.array(p), 0.0).tolist(), jaw_opening=0.04, length=0.3,
+                  shape=np.array([p, p]))
+    artifacts.save(grasp, tmp_path / "grasp", artifacts.Provenance(stage="test"))
+    r = run_dlo("pick", "--world", scenes / "small" / "world.json", "--grasp", tmp_path / "grasp",
+                "--out", tmp_path / "world", "--log", tmp_path / "log")
+    assert r.returncode == 0, r.stderr
+    log = artifacts.load(PickLog, tmp_path / "log")
+    states = [t.state for t in log.transitions]
+    assert log.outcome == "blocked" and "close" not in states and states[-1] == "home"
+    assert "short of the grasp pose" in next(t.note for t in log.transitions if t.state == "blocked")
