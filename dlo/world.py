@@ -76,6 +76,13 @@ class BinSpec:
     def rim_z(self) -> float:
         return self.wall + self.inner_size[2]
 
+    def inside(self, points) -> np.ndarray:
+        """Which points (N x 2 or N x 3, world) lie within the inner walls (and, with z, below the rim)."""
+        P = np.atleast_2d(np.asarray(points, float))
+        L, W, _ = self.inner_size
+        ok = (np.abs(P[:, 0] - self.centre[0]) <= L / 2) & (np.abs(P[:, 1] - self.centre[1]) <= W / 2)
+        return ok & (P[:, 2] < self.rim_z) if P.shape[1] > 2 else ok
+
 
 @dataclass
 class SensorNoise:

@@ -21,12 +21,6 @@ G = 9.81
 RAISED = 0.05  # truth: a cable with a node this far above the rim was lifted off the pile
 
 
-def _inside_bin(world: World, xy) -> bool:
-    L, W, _ = world.bin.inner_size
-    cx, cy = world.bin.centre
-    return abs(xy[0] - cx) <= L / 2 and abs(xy[1] - cy) <= W / 2
-
-
 def pick(world: World, grasp: Grasp, config: PickConfig, world_hash: str, grasp_hash: str | None = None,
          robot: str = "ur10e") -> tuple[World, PickLog, PickTruth]:
     from dlo.planning.kinematics import Arm, top_down_tcp
@@ -41,7 +35,7 @@ def pick(world: World, grasp: Grasp, config: PickConfig, world_hash: str, grasp_
         raise ActionError(f"robot {robot!r} has no gripper and wrist F/T sensor to pick with")
     p_g = np.asarray(grasp.chosen.position, float)
     yaw = grasp.chosen.yaw
-    if not _inside_bin(world, p_g):
+    if not world.bin.inside(p_g[:2])[0]:
         raise ActionError(f"the grasp ({p_g[0]:.3f}, {p_g[1]:.3f}) m lies outside the bin")
     kin = Arm(assets.ur10e_urdf(spec.gripper), spec.T_world_base, 6)
     q0 = np.asarray(world.robot_q.get(robot, spec.home), float)

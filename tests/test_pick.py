@@ -36,15 +36,7 @@ def test_pinocchio_and_pybullet_agree_on_the_tcp(scenes):
 
 
 def _cables_out_of_bin(world: World) -> list[int]:
-    rim = world.bin.rim_z
-    L, W, _ = world.bin.inner_size
-    cx, cy = world.bin.centre
-    out = []
-    for i, nodes in enumerate(world_centrelines(world)):
-        inside = (np.abs(nodes[:, 0] - cx) <= L / 2) & (np.abs(nodes[:, 1] - cy) <= W / 2) & (nodes[:, 2] < rim)
-        if inside.mean() < 0.5:
-            out.append(i)
-    return out
+    return [i for i, nodes in enumerate(world_centrelines(world)) if world.bin.inside(nodes).mean() < 0.5]
 
 
 @pytest.fixture(scope="module")

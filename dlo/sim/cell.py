@@ -382,15 +382,8 @@ class SimCell:
     def cables_out_of_bin(self) -> list[int]:
         """Cables (built ones) with less than half of their centreline inside the bin (below
         its rim, within its walls): on the table, or hanging from a gripper."""
-        w = self.world
-        L, W, _ = w.bin.inner_size
-        cx, cy = w.bin.centre
-        out = []
-        for cable, nodes in zip(self.cables, self.cable_nodes()):
-            inside = (np.abs(nodes[:, 0] - cx) <= L / 2) & (np.abs(nodes[:, 1] - cy) <= W / 2) & (nodes[:, 2] < w.bin.rim_z)
-            if inside.mean() < 0.5:
-                out.append(cable.index)
-        return out
+        return [c.index for c, nodes in zip(self.cables, self.cable_nodes())
+                if self.world.bin.inside(nodes).mean() < 0.5]
 
     def body_to_cable(self) -> dict[int, int]:
         return {b: c.index for c in self.cables for b in c.body_ids}
