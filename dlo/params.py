@@ -138,4 +138,5 @@ def full_run() -> PaperParams:
         segment=dataclasses.replace(p.segment, t_merge=0.30, a_threshold=4000, embedded=dataclasses.replace(
             p.segment.embedded, cable_diameter=FULL_RUN_CABLE_DIAMETER)),
         select_grasp=dataclasses.replace(p.select_grasp, r=0.9, cable_diameter=FULL_RUN_CABLE_DIAMETER),
+        pick=dataclasses.replace(p.pick, cable_diameter=FULL_RUN_CABLE_DIAMETER, cable_mass=0.10),
     )
