@@ -15,7 +15,7 @@ import numpy as np
 
 from dlo.artifacts import Artifact
 from dlo.geometry import Intrinsics
-from dlo.world import BinSpec, BoardSpec, CableSpec, CameraSpec, ClipSpec, RobotSpec, SimParams
+from dlo.world import BinSpec, BoardSpec, CableSpec, CameraSpec, ClipSpec, RobotSpec, SimParams, TactileSpec
 
 
 @dataclass
@@ -23,7 +23,7 @@ class World(Artifact):
     """The cell and, in simulation, the state of every body (arrays are per cable segment)."""
 
     KIND = "world"
-    VERSION = (1, 1)
+    VERSION = (1, 2)
 
     backend: str
     seed: int
@@ -37,6 +37,10 @@ class World(Artifact):
     robot_q: dict[str, list[float]] = dataclasses.field(default_factory=dict)
     # jaw opening per robot, m (1.1): a gripper closed on a cable stays closed across stages
     gripper_opening: dict[str, float] = dataclasses.field(default_factory=dict)
+    # the opening each gripper's jaws are driven to, m (1.2): 0 while squeezing a cable under the
+    # force limit. Without it a rebuilt gripper would hold its fingers where they are, touching
+    # the cable with no force, and the cable would slip out.
+    gripper_command: dict[str, float] = dataclasses.field(default_factory=dict)
     # cables taken out of the cell (1.1): placed on the table by a pick; no longer simulated
     removed: list[int] = dataclasses.field(default_factory=list)
     settle: dict[str, float] = dataclasses.field(default_factory=dict)
@@ -203,3 +207,63 @@ class PickTruth(Artifact):
     airborne: list[list[int]] = dataclasses.field(default_factory=list)  # per "measure" transition
     raised: list[list[int]] = dataclasses.field(default_factory=list)  # per "measure" transition
     placed: list[int] = dataclasses.field(default_factory=list)
+
+
+@dataclass
+class TactileFrame(Artifact):
+    """One ViTac image of a gripper's finger, its no-contact reference, and the gripper's pose
+    from proprioception at the same instant (paper, Sec. III-B)."""
+
+    KIND = "tactile_frame"
+    VERSION = (1, 0)
+
+    robot: str
+    sensor: TactileSpec
+    opening: float  # jaw opening, m, from the finger joints
+    T_world_tcp: list[list[float]]  # from the joint encoders through the kinematic model
+    T_tcp_gel: list[list[float]]  # the gel frame (dlo/sim/tactile.py) in the TCP frame
+    source: str  # "sim", "real" or "bag"
+    world_hash: str | None = None
+    stamp: float = 0.0
+    image: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 0, 3), np.uint8))
+    reference: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 0, 3), np.uint8))
+
+
+@dataclass
+class TactileTruth(Artifact):
+    """What only the simulator knows about a tactile frame."""
+
+    KIND = "tactile_truth"
+    VERSION = (1, 0)
+
+    frame_hash: str
+    T_world_tcp_true: list[list[float]]
+    contact_centre: list[float] | None  # gel frame x y, m: centroid of the imprint; None without contact
+    axis_point: list[float] | None  # the held cable's axis point nearest the grasp centre, world, m
+    height: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 0), np.float32))  # imprint, m
+
+
+@dataclass
+class HeldShape(Artifact):
+    """The 3D shape of a held cable seen by the inclined camera (paper, Sec. III-B, Algorithm 2):
+    written by reconstruct (the visual estimate S~) and by correct (S, translated by the tactile
+    correction)."""
+
+    KIND = "held_shape"
+    VERSION = (1, 0)
+
+    frame_hash: str | None
+    robot: str  # the robot whose gripper holds it
+    diameter: float  # m
+    clusters: int  # DBSCAN clusters (unoccluded segments) the shape was built from
+    corrected: bool = False
+    correction: list[float] | None = None  # p_c - p~_c, m (correct only)
+    grasp_centre: list[float] | None = None  # p_c: the grasp centre from touch and proprioception, world
+    matched: list[float] | None = None  # p~_c: its counterpart on S~
+    matched_on: str = ""  # "interpolated" (Algorithm 2) or "observed" (no gap in reach, see correct)
+    tactile_hash: str | None = None
+    points: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 3)))  # N x 3, uniform spacing
+    observed: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0, bool))  # per point; False: bridged
+    raw: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 3)))  # S^: the lifted points
+    raw_cluster: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0, np.int32))  # DBSCAN label, -1 noise
+    mask: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 0), bool))  # the held cable's pixels

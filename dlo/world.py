@@ -110,6 +110,20 @@ class CameraSpec:
 
 
 @dataclass
+class TactileSpec:
+    """A vision-based tactile sensor of the GelSight Mini's size: a camera looking through a
+    gel pad that forms the finger's inner face. Its sensing area (18.6 x 14.3 mm) is what the
+    paper's success gap comes from: 0.93 cm is half its long side (Sec. IV-B)."""
+
+    model: str = field("gelsight_mini", "sensor model")
+    sensing_area: tuple[float, float] = field(
+        (0.0186, 0.0143), "gel area the camera sees, m: along the finger's width (the grasped cable's "
+        "direction), along its length (towards the tip)")
+    resolution: tuple[int, int] = field((320, 240), "tactile image width, height, px")
+    centre_below_tcp: float = field(0.0, "the sensing area's centre lies this far below the TCP along the finger, m")
+
+
+@dataclass
 class GripperSpec:
     """Two-finger gripper with the Robotiq 2F-85's geometry."""
 
@@ -121,7 +135,8 @@ class GripperSpec:
     body_size: tuple[float, float, float] = field((0.085, 0.065, 0.10), "gripper body box: across the jaws, "
                                                   "along them, height, m")
     force_limit: float = field(60.0, "grip force limit, N")
-    vitac_finger: bool = field(False, "one finger carries a ViTac (GelSight Mini-class) sensor")
+    vitac_finger: bool = field(False, "the left finger's pad is a ViTac sensor, described by `vitac`")
+    vitac: TactileSpec = field(TactileSpec(), "the ViTac sensor (when `vitac_finger`)")
 
 
 @dataclass
@@ -193,11 +208,13 @@ def default_cell(bin_spec: BinSpec) -> tuple[list[RobotSpec], list[CameraSpec], 
         near=0.3, far=1.5,
         noise=SensorNoise(depth_sigma0=0.0003, depth_sigma_z2=0.0015),
     )
-    # RealSense D435 (colour-aligned depth, 640 x 480, 69 x 42 deg), inclined over the handover area.
+    # RealSense D435 (colour-aligned depth, 640 x 480, 69 x 42 deg), inclined over the handover area
+    # from the side away from the robots' bases: the UR10e's arm reaches in from the left of its
+    # image, above the cable, instead of in front of it.
     handover_target = np.array([bx + 0.80, by - 0.60, 0.40])
     inclined = CameraSpec(
         "inclined", "realsense_d435", Intrinsics(640, 480, 615.0, 615.0, 319.5, 239.5),
-        look_at([bx + 0.30, by - 0.60, 1.05], handover_target).round(12).tolist(),
+        look_at(handover_target + [0.0, -0.60, 0.55], handover_target).round(12).tolist(),
         near=0.2, far=3.0,
         noise=SensorNoise(depth_sigma0=0.0005, depth_sigma_z2=0.0040, edge_dropout=0.6, random_dropout=0.01),
     )

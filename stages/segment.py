@@ -36,17 +36,11 @@ def check_image(rgb: np.ndarray, depth: np.ndarray | None) -> None:
 def segment(rgb: np.ndarray, depth: np.ndarray | None, intrinsics: Intrinsics, config: SegmentConfig,
             workspace: list[list[float]] | None = None, foreground: np.ndarray | None = None) -> Segmentation:
     """Masks of the cables of one image. ``foreground`` (RGB-only) replaces the automatic one."""
-    from dlo.perception import prompts
+    from dlo.perception import prompts, segmenter
 
     check_image(rgb, depth)
     H, W = rgb.shape[:2]
-    if config.backend not in ("embedded", "sam2"):
-        raise InputError(f"unknown segmenter backend {config.backend!r} (embedded or sam2)")
-    sam = None
-    if config.backend == "sam2":  # built first: a missing checkpoint fails before any work
-        from dlo.perception.sam2_backend import Sam2Segmenter
-
-        sam = Sam2Segmenter(config.sam2)
+    sam = segmenter.load_sam2(config)  # first: a missing checkpoint fails before any work
     a_px = config.a_threshold_px(W, H)
     # Work on the workspace's bounding box (plus a margin for cables that rise out of it): the
     # bin is a third of the top camera's image, so everything image-sized costs a third.
@@ -71,13 +65,7 @@ def segment(rgb: np.ndarray, depth: np.ndarray | None, intrinsics: Intrinsics, c
             raise InputError("the foreground mask is empty")
         top, threshold = (fg & roi if roi is not None else fg), None
     layer = prompts.prompts_from_mask(top, config.n_prompts, threshold)
-    if sam is not None:
-        # SAM2 segments the RGB image; depth serves the prompts only (paper, Sec. III-A)
-        sam.set_image(rgb)
-        raw, raw_sc = sam.predict(layer.prompts)
-        masks, scores = list(raw), [float(x) for x in raw_sc]
-    else:
-        masks, scores = _embedded_masks(rgb, depth, intrinsics, fg, layer.prompts, config)
+    masks, scores = segmenter.masks_for_prompts(rgb, depth, intrinsics, fg, layer.prompts, config, sam)
     small = config.scaled_px(config.min_mask_area, full_hw[1], full_hw[0])
     result = _merge(masks, scores, layer, threshold, a_px, small, config, W, H)
     return _uncrop(result, (x0, y0), full_hw)
@@ -104,28 +92,6 @@ def _uncrop(seg: Segmentation, offset: tuple[int, int], full_hw: tuple[int, int]
 
     return dataclasses.replace(seg, width=W, height=H, masks=pad(seg.masks), top_layer=pad(seg.top_layer),
                                prompts=seg.prompts + [x0, y0])
-
-
-def _embedded_masks(rgb, depth, intrinsics, fg, prompt_xy, config: SegmentConfig):
-    from dlo.perception import embedded
-
-    img = embedded.prepare(rgb, depth, intrinsics, fg, config.embedded)
-    masks, scores, walked = [], [], []
-    for x, y in prompt_xy:
-        # A prompt on the centre line of a cable already walked gets that walk's result: the walk
-        # from there retraces the same cable, and each walk costs ~5-10 ms.
-        same = next((k for k, path in walked if path is not None
-                     and np.min(np.hypot(path[:, 0] - x, path[:, 1] - y)) <= config.reuse_radius), None)
-        if same is not None:
-            masks.append(masks[same])
-            scores.append(scores[same])
-            walked.append((len(masks) - 1, None))
-            continue
-        mask, score, wk = embedded.segment_prompt(img, (x, y), config.embedded)
-        masks.append(mask)
-        scores.append(score)
-        walked.append((len(masks) - 1, None if wk is None else wk.points[wk.visible]))
-    return masks, scores
 
 
 def _merge(masks, scores, layer, threshold, a_px, small: int, config: SegmentConfig, W: int, H: int) -> Segmentation:

@@ -69,6 +69,7 @@ class SimCell:
         self.robot_ids: dict[str, int] = {}
         self.static_ids: dict[str, int] = {}
         self._shape_cache: dict[tuple, tuple[int, int]] = {}
+        self.gripper_command: dict[str, float] = {}
         self._build_static()
         self._build_robots()
         if len(world.seg_pos):
@@ -154,11 +155,13 @@ class SimCell:
                 p.enableJointForceTorqueSensor(body, self.joint_index(spec.name, "ft_sensor_joint"), True, **kw)
             if spec.gripper is not None:
                 # the jaws as saved (open by default), held there by their motors
-                half = self.world.gripper_opening.get(spec.name, spec.gripper.stroke) / 2
+                opening = self.world.gripper_opening.get(spec.name, spec.gripper.stroke)
+                command = self.world.gripper_command.get(spec.name, opening)
+                self.gripper_command[spec.name] = command
                 fingers = self.finger_joints(spec.name)
                 for j in fingers:
-                    p.resetJointState(body, j, half, **kw)
-                p.setJointMotorControlArray(body, fingers, p.POSITION_CONTROL, targetPositions=[half] * 2,
+                    p.resetJointState(body, j, opening / 2, **kw)
+                p.setJointMotorControlArray(body, fingers, p.POSITION_CONTROL, targetPositions=[command / 2] * 2,
                                             forces=[spec.gripper.force_limit] * 2, **kw)
 
     def joint_index(self, robot: str, name: str) -> int:
@@ -371,6 +374,7 @@ class SimCell:
             w, seg_cable=np.concatenate(seg_cable) if seg_cable else np.zeros(0, np.int32), seg_pos=cat(P, 3),
             seg_quat=cat(Q, 4), seg_linvel=cat(L, 3), seg_angvel=cat(A, 3),
             robot_q=self.robot_q(), gripper_opening=self.gripper_opening(),
+            gripper_command=dict(self.gripper_command),
             removed=sorted(set(w.removed) | set(removed or [])), **changes,
         )
 

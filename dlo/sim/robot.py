@@ -18,6 +18,11 @@ import numpy as np
 
 FT_NOISE = (0.05, 0.002)  # N, N m: one standard deviation per sample
 FINGER_FRICTION = 1.0
+# Torsional friction of a pad's contact, m (torque per newton of grip): a flat pad touches a
+# cable along a line as long as the pad is wide, which resists twisting by mu F l / 4 (22 mm pad,
+# mu 1: 5.5 mm). pybullet's point contacts have none, and a held cable pivoted about the pinch
+# until its short end pointed up.
+FINGER_SPINNING_FRICTION = 0.0055
 
 
 class SimArm:
@@ -35,8 +40,9 @@ class SimArm:
         self.joint_speed, self.linear_speed = joint_speed, linear_speed
         self.steps = 0
         for link in self.fingers:
-            self.p.changeDynamics(self.body, link, lateralFriction=FINGER_FRICTION, **self.kw)
-        self.finger_target = self.opening() / 2
+            self.p.changeDynamics(self.body, link, lateralFriction=FINGER_FRICTION,
+                                  spinningFriction=FINGER_SPINNING_FRICTION, **self.kw)
+        self.finger_target = cell.gripper_command.get(robot, self.opening()) / 2
 
     # -- reading --------------------------------------------------------------------------------
 
@@ -136,6 +142,7 @@ class SimArm:
         reached: where the fingers stopped on something, or the target."""
         dt = self.cell.world.sim.timestep
         self.finger_target = max(0.0, min(opening, self.spec.gripper.stroke)) / 2
+        self.cell.gripper_command[self.name] = 2 * self.finger_target
         self._command(getattr(self, "q_cmd", self.q()))
         last, still = self.opening(), 0
         for _ in range(int(max_time / dt)):

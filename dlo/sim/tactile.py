@@ -1,0 +1,157 @@
+"""The simulated ViTac sensor (GelSight Mini class) in the UR10e's left finger.
+
+Geometry: the gel is the left finger's inner face. Its frame (``T_tcp_gel``): origin at the
+centre of the sensing area on the pad, x along the image columns (the TCP's y: along the pad's
+width, the grasped cable's direction), y along the rows (the TCP's z: down the finger, towards
+its tip), z into the finger (the TCP's x). The pad lies at x = opening / 2 in the TCP frame.
+
+Image formation, from the contact between cable and gel:
+* **imprint height map** h(u, v): the cable's round cross-section pressed ``indentation`` deep
+  into the gel where its true axis runs along the pad (``imprint``);
+* **shading** (the photometric principle of GelSight): three coloured lights graze the gel from
+  different sides; each channel changes by ``shading_gain * (n . l_c - n0 . l_c)`` with n the
+  imprint's surface normal, so the flat gel reads as the reference and the imprint's slopes
+  light up or darken;
+* **reference**: the no-contact image, a smooth illumination falloff per channel with a grid of
+  dark markers (the Mini's marker gel); the markers inside the contact shift by the imprint's
+  slope (the gel stretches), as real markers do;
+* **noise**: Gaussian, ``noise_sigma`` grey levels per pixel and channel, drawn independently for
+  the reference and every contact image.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from dlo.config import field
+from dlo.world import TactileSpec
+
+LIGHTS = np.array([  # unit directions towards the lights, gel frame (z into the finger: light comes from -z)
+    [0.80, 0.00, -0.60],   # red: from +x (the image's right)
+    [-0.40, 0.69, -0.60],  # green: from the lower left
+    [-0.40, -0.69, -0.60],  # blue: from the upper left
+])
+
+
+@dataclasses.dataclass
+class TactileNoise:
+    noise_sigma: float = field(2.0, "image noise, grey levels (one sigma per pixel and channel)")
+    shading_gain: float = field(220.0, "grey levels per unit change of n . l (the lights' strength)")
+    indentation: float = field(0.0006, "how deep a grasped cable presses into the gel, m")
+    contact_gap: float = field(0.001, "the cable touches the gel where its surface is this close to the pad, m")
+    marker_pitch: float = field(0.0020, "marker grid pitch on the gel, m (0: a gel without markers)")
+    marker_radius: float = field(0.00018, "marker radius, m")
+
+
+def gel_pose(spec: TactileSpec, opening: float) -> np.ndarray:
+    """T_tcp_gel for a jaw opening (m)."""
+    T = np.eye(4)
+    T[:3, 0] = [0.0, 1.0, 0.0]
+    T[:3, 1] = [0.0, 0.0, 1.0]
+    T[:3, 2] = [1.0, 0.0, 0.0]
+    T[:3, 3] = [opening / 2, 0.0, spec.centre_below_tcp]
+    return T
+
+
+def pixel_grid(spec: TactileSpec) -> tuple[np.ndarray, np.ndarray]:
+    """Gel-frame x and y (m) of every pixel centre, H x W each."""
+    W, H = spec.resolution
+    sx, sy = spec.sensing_area
+    x = (np.arange(W) - (W - 1) / 2) * sx / W
+    y = (np.arange(H) - (H - 1) / 2) * sy / H
+    return np.meshgrid(x, y)
+
+
+def imprint(spec: TactileSpec, T_gel_world: np.ndarray, axis_world: np.ndarray, radius: float,
+            noise: TactileNoise) -> np.ndarray:
+    """Height map (m, H x W) of a cable (axis polyline, world) pressed into the gel.
+
+    Where the axis runs within ``radius + contact_gap`` of the gel's plane the cable touches it,
+    and its round cross-section, pressed ``indentation`` deep, leaves the imprint
+    ``max(0, indentation - (r - sqrt(r^2 - a^2)))`` at in-plane distance a from the axis.
+    (The simulation's rigid pad lets the cable sink in by millimetres under 60 N; a gel takes
+    less than one, so the depth is the gel's, the place is the simulation's.)"""
+    from dlo.geometry import apply, resample
+
+    X, Y = pixel_grid(spec)
+    h = np.zeros_like(X)
+    axis = apply(T_gel_world, resample(axis_world, 0.0005))
+    hx, hy = spec.sensing_area[0] / 2 + radius, spec.sensing_area[1] / 2 + radius
+    near = (np.abs(axis[:, 2]) < radius + noise.contact_gap) & (np.abs(axis[:, 0]) < hx) & (np.abs(axis[:, 1]) < hy)
+    if near.sum() < 2:
+        return h
+    idx = np.flatnonzero(near)
+    g = np.stack([X.ravel(), Y.ravel()], -1)
+    best = np.full(X.size, np.inf)
+    for run in np.split(idx, np.flatnonzero(np.diff(idx) > 1) + 1):  # contiguous stretches of the axis
+        if len(run) < 2:
+            continue
+        a, b = axis[run[:-1], :2], axis[run[1:], :2]
+        ab = b - a
+        t = np.clip(((g[:, None, :] - a[None]) * ab[None]).sum(-1) / np.maximum((ab * ab).sum(1), 1e-18), 0, 1)
+        d = np.linalg.norm(g[:, None, :] - (a[None] + t[..., None] * ab[None]), axis=2)
+        best = np.minimum(best, d.min(1))
+    a = best.reshape(X.shape)
+    sag = radius - np.sqrt(np.clip(radius * radius - a * a, 0.0, None))
+    return np.where(a < radius, np.clip(noise.indentation - sag, 0.0, None), 0.0)
+
+
+def reference_image(spec: TactileSpec, noise: TactileNoise) -> np.ndarray:
+    """The noise-free no-contact image (float, H x W x 3)."""
+    X, Y = pixel_grid(spec)
+    sx, sy = spec.sensing_area
+    u, v = X / (sx / 2), Y / (sy / 2)
+    base = np.array([118.0, 132.0, 146.0])
+    img = np.empty((*X.shape, 3))
+    for c, l in enumerate(LIGHTS):
+        # each light falls off away from its side of the gel
+        toward = l[0] * u + l[1] * v
+        img[..., c] = base[c] * (1.0 + 0.18 * toward - 0.10 * (u * u + v * v))
+    return img
+
+
+def markers(spec: TactileSpec, noise: TactileNoise, shift_x: np.ndarray, shift_y: np.ndarray) -> np.ndarray:
+    """Darkening (0..1, H x W) of the marker dots, each displaced by the given per-pixel shift (m)."""
+    if noise.marker_pitch <= 0:
+        return np.zeros(shift_x.shape)
+    X, Y = pixel_grid(spec)
+    p = noise.marker_pitch
+    gx = X - shift_x
+    gy = Y - shift_y
+    dx = gx - p * np.round(gx / p)
+    dy = gy - p * np.round(gy / p)
+    d = np.hypot(dx, dy)
+    pitch = spec.sensing_area[0] / spec.resolution[0]
+    return np.clip((noise.marker_radius - d) / pitch + 0.5, 0.0, 1.0)
+
+
+def render(spec: TactileSpec, noise: TactileNoise, height: np.ndarray | None,
+           rng: np.random.Generator) -> np.ndarray:
+    """A tactile image (uint8 H x W x 3) of an imprint height map (None: no contact)."""
+    img = reference_image(spec, noise)
+    pitch_x = spec.sensing_area[0] / spec.resolution[0]
+    pitch_y = spec.sensing_area[1] / spec.resolution[1]
+    shift_x = shift_y = np.zeros(img.shape[:2])
+    if height is not None and height.any():
+        gy, gx = np.gradient(height, pitch_y, pitch_x)
+        # the imprint pushes into the gel (+z): the surface normal facing the camera tilts
+        n = np.stack([gx, gy, -np.ones_like(gx)], -1)
+        n /= np.linalg.norm(n, axis=-1, keepdims=True)
+        n0 = np.array([0.0, 0.0, -1.0])
+        for c, l in enumerate(LIGHTS):
+            img[..., c] += noise.shading_gain * (n @ l - n0 @ l)
+        shift_x, shift_y = 0.5 * height * gx, 0.5 * height * gy
+    img *= 1.0 - 0.75 * markers(spec, noise, shift_x, shift_y)[..., None]
+    img += rng.standard_normal(img.shape) * noise.noise_sigma
+    return np.clip(img, 0, 255).round().astype(np.uint8)
+
+
+def contact_centre(spec: TactileSpec, height: np.ndarray) -> np.ndarray | None:
+    """The true contact centre: the centroid of the imprint (h > 0) in the gel frame (x, y, m)."""
+    if not height.any():
+        return None
+    X, Y = pixel_grid(spec)
+    inside = height > 0
+    return np.array([X[inside].mean(), Y[inside].mean()])

@@ -1,0 +1,89 @@
+"""sim new-held: a cell whose UR10e holds one cable in the handover area, its ViTac finger on.
+
+The world the handover-area stages start from when they are exercised without a pick: the cable
+is laid straight through the closed jaws (along the TCP's y, the direction the finger pads are
+wide in), at ``grasp_at`` of its length, with a random offset along the fingers, then the jaws
+squeeze it under the force limit and the cable sags and settles. Nothing fixes the cable to the
+fingers: it hangs by friction, as after a real pick.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+
+import numpy as np
+
+from dlo.config import field
+from dlo.errors import ActionError, InputError
+from dlo.schema import World
+from dlo.world import BinSpec, CableSpec, SimParams, default_cell
+
+# A softer cable than the bin's (EI 0.015 N m^2): the paper's tracking experiment uses "a more
+# flexible DLO with lower stiffness" so that random moves deform it.
+SOFT_BENDING_STIFFNESS = 0.002
+
+
+@dataclasses.dataclass
+class NewHeldConfig:
+    seed: int = field(0, "seed of the in-hand offset")
+    cable: CableSpec = field(CableSpec(), "the held cable's physical parameters")
+    grasp_at: float = field(0.7, "where the jaws hold the cable, fraction of its length from its first end")
+    tcp: tuple[float, float, float] = field(
+        (0.80, -0.60, 0.55), "the UR10e's TCP in the handover area, world, m (under the inclined camera)")
+    yaw: float = field(
+        0.0, "direction of the held cable in the XY plane, rad (0: along x, across the inclined camera's view)")
+    in_hand_offset: float = field(
+        0.003, "the cable sits up to this far (uniform) from the TCP along the fingers, m: where a bin grasp "
+        "leaves it")
+    settle_time: float = field(2.0, "simulated time for the cable to sag and stop swinging, s")
+    bin: BinSpec = field(BinSpec(), "the load carrier (part of the cell, empty here)")
+    sim: SimParams = field(SimParams(), "physics engine settings")
+
+
+def new_held(config: NewHeldConfig, progress: Callable[[str], None] | None = None) -> World:
+    from dlo.planning.kinematics import Arm, top_down_tcp
+    from dlo.sim import assets
+    from dlo.sim.cell import SimCell
+    from dlo.sim.robot import SimArm
+
+    if not 0.05 <= config.grasp_at <= 0.95:
+        raise InputError(f"grasp_at must lie in [0.05, 0.95], got {config.grasp_at}")
+    if config.cable.length <= 0 or config.cable.diameter <= 0:
+        raise InputError("cable length and diameter must be positive")
+    robots, cameras, board, clips = default_cell(config.bin)
+    ur = robots[0]
+    gripper = dataclasses.replace(ur.gripper, vitac_finger=True)
+    if config.cable.diameter >= gripper.stroke:
+        raise InputError(f"a {1000 * config.cable.diameter:.0f} mm cable does not fit the {1000 * gripper.stroke:.0f} mm jaws")
+    robots[0] = dataclasses.replace(ur, gripper=gripper)
+    world = World(backend="sim", seed=config.seed, bin=config.bin, cables=[dataclasses.replace(config.cable)],
+                  robots=robots, cameras=cameras, board=board, clips=clips, sim=config.sim,
+                  gripper_opening={ur.name: min(gripper.stroke, config.cable.diameter + 0.004)})
+    kin = Arm(assets.ur10e_urdf(gripper), ur.T_world_base, 6)
+    T_tcp = top_down_tcp(np.asarray(config.tcp, float), config.yaw)
+    r = kin.ik(T_tcp, ur.home, restarts=16, seed=config.seed)
+    if r.q is None:
+        raise ActionError(f"the TCP pose {tuple(config.tcp)} is out of the UR10e's reach "
+                          f"(IK: {1000 * r.position_error:.0f} mm off)")
+    world.robot_q = {ur.name: [float(v) for v in r.q]}
+    rng = np.random.default_rng(config.seed)
+    offset = rng.uniform(-1, 1) * config.in_hand_offset
+    along, down = T_tcp[:3, 1], T_tcp[:3, 2]
+    L = config.cable.length
+    s = np.linspace(0, L, config.cable.n_segments + 1) - config.grasp_at * L
+    nodes = T_tcp[:3, 3] + s[:, None] * along + offset * down
+    with SimCell(world) as cell:
+        cell.add_cable(0, nodes)
+        arm = SimArm(cell, ur.name, kin, rng)
+        if progress:
+            progress("closing the jaws")
+        arm.grip(0.0)
+        if progress:
+            progress(f"settling {config.settle_time:.1f} s")
+        arm.hold(config.settle_time)
+        out = cell.to_world(settle={"sim_time": arm.steps * config.sim.timestep, "in_hand_offset": float(offset)})
+        opening = arm.opening()
+    if opening < 0.3 * config.cable.diameter:
+        raise ActionError("the cable slipped out of the jaws while settling")
+    return out
