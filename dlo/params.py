@@ -11,6 +11,7 @@ from dataclasses import dataclass
 from dlo.config import field
 from dlo.perception.embedded import EmbeddedConfig
 from dlo.perception.sam2_backend import Sam2Config
+from dlo.perception.tactile import TactileConfig
 from dlo.world import BIN_CABLE_DIAMETER, FULL_RUN_CABLE_DIAMETER, GripperSpec
 
 
@@ -103,14 +104,51 @@ class PickConfig:
     seed: int = field(0, "seed of the F/T sensor noise")
 
 
+def _inclined_segment() -> SegmentConfig:
+    """The segmenter for the inclined view of a held cable: a cable hanging from the jaws runs away
+    from the camera steeply (a vertical cable seen at 45 deg rises by its length's range over 0.7 of
+    it), and the D435's depth is noisier than the rc_visard's."""
+    base = SegmentConfig()
+    return dataclasses.replace(
+        base, n_prompts=8, min_mask_area=400,
+        # no connector growth: at the jaws it took the dark fingers for a connector
+        embedded=dataclasses.replace(base.embedded, max_slope=3.0, dz_step=0.008, max_jump=0.010,
+                                     connector_length=0.0))
+
+
 @dataclass
 class ReconstructConfig:
+    cable_diameter: float = field(BIN_CABLE_DIAMETER, "diameter of the held cable, m: the axis lies a radius "
+                                  "beyond the seen surface")
+    reach: float = field(0.45, "the held cable's points lie within this of the TCP, m (its free length)")
+    table_clearance: float = field(0.03, "... and this far above the table, m (the board, the clips)")
+    near_gripper: float = field(0.05, "a region of the image is the held cable's where it comes this near the TCP, m")
+    gripper_margin: float = field(0.008, "the gripper's volume is inflated by this before it is cut out, m")
+    depth_window: int = field(5, "each skeleton pixel's depth: median of the mask's valid depths in this square, px")
+    prune: int = field(5, "skeleton ends pruned by min(prune, n/4) pixels (the raw points keep the cable's ends)")
+    spur: float = field(10.0, "skeleton branches shorter than this that end freely are spurs, px")
+    min_piece: int = field(60, "mask pieces smaller than this are not lifted, px")
     dbscan_eps: float = field(0.02, "DBSCAN neighbourhood radius, m", "Alg. 2; authors' implementation")
     dbscan_min_samples: int = field(10, "DBSCAN core-point threshold T_n", "Alg. 2; authors' implementation")
     gap_min: float = field(0.01, "gaps longer than this are bridged by a polynomial, m", "authors' implementation")
     poly_order: int = field(5, "order of the bridging polynomial", "authors' implementation")
-    poly_support: int = field(20, "points taken on each side of a gap for the fit", "authors' implementation")
+    poly_support: int = field(20, "points taken on each side of a gap for the fit (at `spacing`)",
+                              "authors' implementation")
     poly_fill: int = field(100, "points that fill a bridged gap", "authors' implementation")
+    spacing: float = field(0.005, "point spacing of the reconstructed shape, m")
+    segment: SegmentConfig = field(_inclined_segment(), "the segmenter on the inclined view (prompts: step 2)")
+
+
+@dataclass
+class CorrectConfig:
+    match: str = field(
+        "gap-centre", "p~_c: the centre of the bridged gap nearest p_c (gap-centre: the paper's 'nearest cluster "
+        "centre among the missing segments', which also sees the drift along the cable) or the nearest bridged "
+        "point (nearest)", "Alg. 2, Sec. III-B")
+    match_radius: float = field(
+        0.05, "only a bridged gap within this of p_c is where the jaws are; with none that near, p~_c is the "
+        "nearest point of S~ (the grasp was in view), m")
+    tactile: TactileConfig = field(TactileConfig(), "the contact in the ViTac image (dlo/perception/tactile.py)")
 
 
 @dataclass
@@ -127,6 +165,7 @@ class PaperParams:
     select_grasp: SelectGraspConfig = field(SelectGraspConfig(), "grasp selection")
     pick: PickConfig = field(PickConfig(), "bin picking")
     reconstruct: ReconstructConfig = field(ReconstructConfig(), "handover-area reconstruction")
+    correct: CorrectConfig = field(CorrectConfig(), "visual-tactile correction")
     handover: HandoverConfig = field(HandoverConfig(), "handover")
 
 
@@ -139,4 +178,5 @@ def full_run() -> PaperParams:
             p.segment.embedded, cable_diameter=FULL_RUN_CABLE_DIAMETER)),
         select_grasp=dataclasses.replace(p.select_grasp, r=0.9, cable_diameter=FULL_RUN_CABLE_DIAMETER),
         pick=dataclasses.replace(p.pick, cable_diameter=FULL_RUN_CABLE_DIAMETER, cable_mass=0.10),
+        reconstruct=dataclasses.replace(p.reconstruct, cable_diameter=FULL_RUN_CABLE_DIAMETER),
     )

@@ -113,13 +113,15 @@ class CameraSpec:
 class TactileSpec:
     """A vision-based tactile sensor of the GelSight Mini's size: a camera looking through a
     gel pad that forms the finger's inner face. Its sensing area (18.6 x 14.3 mm) is what the
-    paper's success gap comes from: 0.93 cm is half its long side (Sec. IV-B)."""
+    paper's success gap comes from: 0.93 cm is half its long side (Sec. IV-B): a cable farther than
+    that from the TCP along the finger is out of the sensor's view."""
 
     model: str = field("gelsight_mini", "sensor model")
     sensing_area: tuple[float, float] = field(
-        (0.0186, 0.0143), "gel area the camera sees, m: along the finger's width (the grasped cable's "
-        "direction), along its length (towards the tip)")
-    resolution: tuple[int, int] = field((320, 240), "tactile image width, height, px")
+        (0.0143, 0.0186), "gel area the camera sees, m: across the finger (the grasped cable's direction), "
+        "along the finger towards its tip. The long side runs along the finger: a cable crosses the pad, "
+        "and where it sits along the finger is what the image measures")
+    resolution: tuple[int, int] = field((240, 320), "tactile image width, height, px")
     centre_below_tcp: float = field(0.0, "the sensing area's centre lies this far below the TCP along the finger, m")
 
 
@@ -135,6 +137,12 @@ class GripperSpec:
     body_size: tuple[float, float, float] = field((0.085, 0.065, 0.10), "gripper body box: across the jaws, "
                                                   "along them, height, m")
     force_limit: float = field(60.0, "grip force limit, N")
+    tcp_above_tips: float = field(0.012, "the TCP (where a grasped cable's axis sits) lies this far above the "
+                                  "fingertips, m")
+    pad_stiffness: float = field(
+        0.0, "contact stiffness of the finger pads, N/m (0: pybullet's default soft contact, under which a "
+        "squeezed 11 mm cable sinks ~2 mm into each pad)")
+    pad_damping: float = field(0.0, "contact damping of the finger pads, N s/m (with pad_stiffness)")
     vitac_finger: bool = field(False, "the left finger's pad is a ViTac sensor, described by `vitac`")
     vitac: TactileSpec = field(TactileSpec(), "the ViTac sensor (when `vitac_finger`)")
 
@@ -216,7 +224,10 @@ def default_cell(bin_spec: BinSpec) -> tuple[list[RobotSpec], list[CameraSpec], 
         "inclined", "realsense_d435", Intrinsics(640, 480, 615.0, 615.0, 319.5, 239.5),
         look_at(handover_target + [0.0, -0.60, 0.55], handover_target).round(12).tolist(),
         near=0.2, far=3.0,
-        noise=SensorNoise(depth_sigma0=0.0005, depth_sigma_z2=0.0040, edge_dropout=0.6, random_dropout=0.01),
+        # A hand-eye calibrated D435 is off by millimetres and tenths of a degree: the drift that the
+        # tactile correction removes (Sec. III-B).
+        noise=SensorNoise(depth_sigma0=0.0005, depth_sigma_z2=0.0040, edge_dropout=0.6, random_dropout=0.01,
+                          extrinsic_trans_sigma=0.008, extrinsic_rot_sigma_deg=0.3),
     )
     board = BoardSpec(_T(None, [bx + 0.95, by - 0.60, 0.01]))
     clips = [

@@ -87,7 +87,8 @@ def capture(world: World, camera: str, config: CaptureConfig, world_hash: str | 
         lut[lut_keys] = np.array(list(body_to_cable.values()), np.int16)
         cable_ids[hit] = lut[seg[hit]]
     if config.noise:
-        rgb, depth, T_reported = apply_sensor_model(rgb_clean, depth_clean, T_true, noise, rng)
+        calibration = np.random.default_rng([world.seed, sum(map(ord, camera)), 11])
+        rgb, depth, T_reported = apply_sensor_model(rgb_clean, depth_clean, T_true, noise, rng, calibration)
     else:
         rgb, depth, T_reported = rgb_clean, depth_clean, T_true
     intr = dataclasses.replace(cam.intrinsics)

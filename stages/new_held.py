@@ -53,7 +53,9 @@ def new_held(config: NewHeldConfig, progress: Callable[[str], None] | None = Non
         raise InputError("cable length and diameter must be positive")
     robots, cameras, board, clips = default_cell(config.bin)
     ur = robots[0]
-    gripper = dataclasses.replace(ur.gripper, vitac_finger=True)
+    # The gel pads take the squeeze stiffly: under pybullet's soft default a cable held by its
+    # middle sank 2 mm into each pad and pivoted 30-40 deg under the weight of its longer side.
+    gripper = dataclasses.replace(ur.gripper, vitac_finger=True, pad_stiffness=1e5, pad_damping=1e3)
     if config.cable.diameter >= gripper.stroke:
         raise InputError(f"a {1000 * config.cable.diameter:.0f} mm cable does not fit the {1000 * gripper.stroke:.0f} mm jaws")
     robots[0] = dataclasses.replace(ur, gripper=gripper)

@@ -56,7 +56,7 @@ def pick(world: World, grasp: Grasp, config: PickConfig, world_hash: str, grasp_
                               f"(IK: {1000 * r.position_error:.0f} mm off after {r.restarts} restarts)")
         q[name] = r.q
     # the fingertips stop short of the floor: a cable lying on it is gripped by its upper half
-    lowest = world.bin.floor_z + assets.TCP_ABOVE_TIPS + config.fingertip_clearance
+    lowest = world.bin.floor_z + spec.gripper.tcp_above_tips + config.fingertip_clearance
     down = top_down_tcp(np.r_[p_g[:2], max(p_g[2] - config.grasp_depth, lowest)], yaw)
     threshold = config.cable_mass * G * config.eta_fz
     log: list[Transition] = []

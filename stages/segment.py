@@ -22,23 +22,12 @@ def workspace_mask(polygon: list[list[float]], height: int, width: int) -> np.nd
     return roi.astype(bool)
 
 
-def check_image(rgb: np.ndarray, depth: np.ndarray | None) -> None:
-    if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
-        raise InputError(f"RGB image must be H x W x 3 uint8, got {rgb.shape} {rgb.dtype}")
-    if depth is not None:
-        if depth.shape != rgb.shape[:2]:
-            raise InputError(f"depth is {depth.shape[1]}x{depth.shape[0]} but the RGB image is "
-                             f"{rgb.shape[1]}x{rgb.shape[0]}")
-        if not np.isfinite(depth).any():
-            raise InputError("depth has no valid pixel (all NaN)")
-
-
 def segment(rgb: np.ndarray, depth: np.ndarray | None, intrinsics: Intrinsics, config: SegmentConfig,
             workspace: list[list[float]] | None = None, foreground: np.ndarray | None = None) -> Segmentation:
     """Masks of the cables of one image. ``foreground`` (RGB-only) replaces the automatic one."""
     from dlo.perception import prompts, segmenter
 
-    check_image(rgb, depth)
+    segmenter.check_image(rgb, depth)
     H, W = rgb.shape[:2]
     sam = segmenter.load_sam2(config)  # first: a missing checkpoint fails before any work
     a_px = config.a_threshold_px(W, H)

@@ -92,3 +92,18 @@ def score_grasp(grasp, truth, pixels_cable: np.ndarray | None = None) -> dict:
         "shape_error_mean_mm": float(d_shape.mean() * 1000), "shape_error_max_mm": float(d_shape.max() * 1000),
         "yaw_error_deg": float(np.degrees(err)), "length_m": float(grasp.length),
     }
+
+
+def centreline_error(points: np.ndarray, truth: np.ndarray, covered_within: float = 0.01) -> dict:
+    """A shape's distance to the true centreline: per estimated point, the distance to the true
+    polyline (densely sampled); mean, max and 95th percentile in m, and the share of the true
+    cable that has an estimated point within ``covered_within`` (what the estimate leaves out)."""
+    from scipy.spatial import cKDTree
+
+    from dlo.geometry import resample
+
+    dense = resample(np.asarray(truth, float), 0.0005)
+    d, _ = cKDTree(dense).query(np.asarray(points, float))
+    back, _ = cKDTree(np.asarray(points, float)).query(dense)
+    return {"mean": float(d.mean()), "max": float(d.max()), "p95": float(np.percentile(d, 95)),
+            "coverage": float((back <= covered_within).mean())}

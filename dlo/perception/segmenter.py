@@ -11,6 +11,17 @@ from dlo.geometry import Intrinsics
 from dlo.params import SegmentConfig
 
 
+def check_image(rgb: np.ndarray, depth: np.ndarray | None) -> None:
+    if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
+        raise InputError(f"RGB image must be H x W x 3 uint8, got {rgb.shape} {rgb.dtype}")
+    if depth is not None:
+        if depth.shape != rgb.shape[:2]:
+            raise InputError(f"depth is {depth.shape[1]}x{depth.shape[0]} but the RGB image is "
+                             f"{rgb.shape[1]}x{rgb.shape[0]}")
+        if not np.isfinite(depth).any():
+            raise InputError("depth has no valid pixel (all NaN)")
+
+
 def load_sam2(config: SegmentConfig):
     """The SAM2 model when the config asks for it (None for the embedded backend)."""
     if config.backend not in ("embedded", "sam2"):

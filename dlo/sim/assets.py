@@ -116,12 +116,9 @@ def _fixed(root, name, parent, child, xyz) -> None:
     ET.SubElement(j, "child", link=child)
 
 
-TCP_ABOVE_TIPS = 0.012  # the TCP (where a grasped cable's axis sits) lies this far above the fingertips
-
-
 def gripper_tcp_offset(g: GripperSpec) -> float:
     """Distance from the flange (tool0) to the TCP: the centre of the finger pads."""
-    return FT_SENSOR_SIZE[1] + g.body_size[2] + g.finger_length - TCP_ABOVE_TIPS
+    return FT_SENSOR_SIZE[1] + g.body_size[2] + g.finger_length - g.tcp_above_tips
 
 
 def _add_ft_and_gripper(root: ET.Element, g: GripperSpec) -> None:
@@ -156,7 +153,7 @@ def _add_ft_and_gripper(root: ET.Element, g: GripperSpec) -> None:
 
     tcp = ET.SubElement(root, "link", name="tcp")
     _inertial(tcp, 0.001, (0.01, 0.01, 0.01))
-    _fixed(root, "tcp_joint", "gripper_body", "tcp", (0, 0, g.body_size[2] + g.finger_length - TCP_ABOVE_TIPS))
+    _fixed(root, "tcp_joint", "gripper_body", "tcp", (0, 0, g.body_size[2] + g.finger_length - g.tcp_above_tips))
 
 
 def ur10e_urdf(gripper: GripperSpec | None) -> str:

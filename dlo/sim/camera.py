@@ -15,7 +15,9 @@ Sensor model (``SensorNoise``, all drawn from the capture's seed):
 * RGB: Gaussian noise of ``rgb_sigma`` grey levels;
 * extrinsic calibration error: the frame reports T_world_camera perturbed by a random rotation
   (sigma ``extrinsic_rot_sigma_deg`` per axis) and translation (sigma ``extrinsic_trans_sigma``),
-  while the image is rendered from the true pose — as a miscalibrated real camera would.
+  while the image is rendered from the true pose — as a miscalibrated real camera would. The
+  error is drawn once per world and camera (``capture`` seeds it with both): one calibration,
+  the same drift in every frame of that cell.
 """
 
 from __future__ import annotations
@@ -75,9 +77,11 @@ def small_rotation(rotvec: np.ndarray) -> np.ndarray:
 
 
 def apply_sensor_model(
-    rgb: np.ndarray, depth: np.ndarray, T_true: np.ndarray, noise: SensorNoise, rng: np.random.Generator
+    rgb: np.ndarray, depth: np.ndarray, T_true: np.ndarray, noise: SensorNoise, rng: np.random.Generator,
+    calibration: np.random.Generator | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """-> (noisy rgb, noisy depth, T_world_camera as the (mis)calibration reports it)."""
+    """-> (noisy rgb, noisy depth, T_world_camera as the (mis)calibration reports it). The
+    calibration error is drawn from ``calibration`` (default: ``rng``)."""
     from scipy.ndimage import maximum_filter, minimum_filter
 
     d = depth.astype(np.float64)
@@ -93,7 +97,8 @@ def apply_sensor_model(
     out_rgb = np.clip(rgb.astype(np.float64) + rng.standard_normal(rgb.shape) * noise.rgb_sigma, 0, 255)
     T_reported = T_true.copy()
     if noise.extrinsic_rot_sigma_deg > 0 or noise.extrinsic_trans_sigma > 0:
-        dR = small_rotation(rng.standard_normal(3) * np.radians(noise.extrinsic_rot_sigma_deg))
-        dt = rng.standard_normal(3) * noise.extrinsic_trans_sigma
+        cal = rng if calibration is None else calibration
+        dR = small_rotation(cal.standard_normal(3) * np.radians(noise.extrinsic_rot_sigma_deg))
+        dt = cal.standard_normal(3) * noise.extrinsic_trans_sigma
         T_reported = T_true @ transform(dR, dt)
     return out_rgb.round().astype(np.uint8), noisy.astype(np.float32), T_reported

@@ -27,6 +27,12 @@ from dlo.schema import World
 BIN_COLOUR = (0.20, 0.33, 0.55, 1.0)
 BENCH_COLOUR = (0.62, 0.60, 0.56, 1.0)
 CLIP_POST = (0.006, 0.016)  # thickness across the slot, length along the cable
+FINGER_FRICTION = 1.0
+# Torsional friction of a pad's contact, m (torque per newton of grip): a flat pad touches a
+# cable along a line as long as the pad is wide, which resists twisting by mu F l / 4 (22 mm pad,
+# mu 1: 5.5 mm). pybullet's point contacts have none, and a held cable pivoted about the pinch
+# until its short end pointed up.
+FINGER_SPINNING_FRICTION = 0.0055
 
 
 @dataclasses.dataclass
@@ -159,8 +165,12 @@ class SimCell:
                 command = self.world.gripper_command.get(spec.name, opening)
                 self.gripper_command[spec.name] = command
                 fingers = self.finger_joints(spec.name)
+                pads = {"contactStiffness": spec.gripper.pad_stiffness,
+                        "contactDamping": spec.gripper.pad_damping} if spec.gripper.pad_stiffness > 0 else {}
                 for j in fingers:
                     p.resetJointState(body, j, opening / 2, **kw)
+                    p.changeDynamics(body, j, lateralFriction=FINGER_FRICTION,
+                                     spinningFriction=FINGER_SPINNING_FRICTION, **pads, **kw)
                 p.setJointMotorControlArray(body, fingers, p.POSITION_CONTROL, targetPositions=[command / 2] * 2,
                                             forces=[spec.gripper.force_limit] * 2, **kw)
 

@@ -6,7 +6,7 @@
 * **Gripper.** Two prismatic fingers driven closed with the gripper's force limit and speed;
   the jaw opening is read from the finger joints. Closing stops when the fingers stop moving
   (on the cable) or meet. Nothing glues the cable to the fingers: a grasp holds by friction
-  (finger pads mu = 1.0), so a poor one slips and a cable can drop.
+  (finger pads mu = 1.0, dlo/sim/cell.py), so a poor one slips and a cable can drop.
 * **F/T sensor.** pybullet's joint reaction wrench across the sensor joint (between the flange
   and the sensor), in the sensor's frame, plus white noise of the Bota SensONE class
   (``FT_NOISE``: 0.05 N, 0.002 N m per sample); a measurement averages ``samples`` physics steps.
@@ -17,14 +17,6 @@ from __future__ import annotations
 import numpy as np
 
 FT_NOISE = (0.05, 0.002)  # N, N m: one standard deviation per sample
-FINGER_FRICTION = 1.0
-# Torsional friction of a pad's contact, m (torque per newton of grip): a flat pad touches a
-# cable along a line as long as the pad is wide, which resists twisting by mu F l / 4 (22 mm pad,
-# mu 1: 5.5 mm). pybullet's point contacts have none, and a held cable pivoted about the pinch
-# until its short end pointed up.
-FINGER_SPINNING_FRICTION = 0.0055
-
-
 class SimArm:
     def __init__(self, cell, robot: str, kinematics, rng: np.random.Generator,
                  joint_speed: float = 1.2, linear_speed: float = 0.25):
@@ -39,9 +31,6 @@ class SimArm:
         self.rng = rng
         self.joint_speed, self.linear_speed = joint_speed, linear_speed
         self.steps = 0
-        for link in self.fingers:
-            self.p.changeDynamics(self.body, link, lateralFriction=FINGER_FRICTION,
-                                  spinningFriction=FINGER_SPINNING_FRICTION, **self.kw)
         self.finger_target = cell.gripper_command.get(robot, self.opening()) / 2
 
     # -- reading --------------------------------------------------------------------------------

@@ -1,0 +1,235 @@
+"""The held cable's 3D shape from an inclined RGB-D view (paper, Sec. III-B, Algorithm 2).
+
+1. **Where to look** (``candidate_region``): every pixel with depth is a 3D point; the held
+   cable's points lie within ``reach`` of the gripper's TCP (from proprioception, not from the
+   truth), above the table, outside the gripper's own volume (fingers, body, and the wrist above
+   it, from the gripper's geometry). Of those, the connected regions that come within
+   ``near_gripper`` of the TCP are where the cable leaves the jaws.
+2. **Prompts and masks**: N equidistant prompts on the skeleton of that region, one mask per
+   prompt from the segmenter (embedded or SAM2, the top view's machinery), Algorithm 1; the
+   masks that reach the gripper are the held cable (a mask of something else in reach, a Panda
+   or the board, does not). Pixels of another colour than the mask's median are dropped: where
+   the walk passes behind a finger it takes some of the finger's dark top along.
+3. **Raw points S^** (``raw_pieces``): each connected piece of the mask -> its skeleton's longest
+   path (the top view's machinery) -> each pixel's depth as the median of the mask's valid depths
+   in a ``depth_window`` square (the D435's noise is ~3 mm per pixel at 0.75 m) -> lifted to the
+   cable's axis, one radius beyond the seen surface along the ray; an ordered polyline per piece.
+4. **DBSCAN** (eps, min samples: the authors' 0.02 m and 10) labels the points: clusters are the
+   unoccluded segments, noise points (isolated depth outliers) are dropped. Each piece splits
+   into runs of one label.
+5. **Order** (``chain``): the paper sorts the clusters along their principal axis (PCA). A held
+   cable sags in an arc on both sides of the jaws and folds back along that axis, so the runs are
+   chained instead: from the run farthest along the principal axis, each next run is the one
+   whose end lies nearest the chain's free end — the paper's order wherever the cable runs
+   monotonically along its axis.
+6. **Bridging** (``bridge``): a gap longer than ``gap_min`` between consecutive runs is filled by
+   a polynomial of order ``poly_order`` per coordinate, fitted over ``poly_support`` points on
+   each side against chord length, evaluated at ``poly_fill`` points: the stretch hidden by the
+   gripper is where the grasp is (Algorithm 2 matches the tactile grasp centre there).
+7. The joined shape S~ is resampled uniformly; every point records whether it was observed or
+   bridged.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from dlo.errors import InputError
+from dlo.geometry import Intrinsics, apply, arc_length, resample, smooth
+from dlo.world import GripperSpec
+
+WRIST_RADIUS = 0.09  # m: the F/T sensor, flange and wrist above the gripper body lie within this of its axis
+
+
+@dataclass
+class Estimate:
+    points: np.ndarray  # N x 3, uniform spacing
+    observed: np.ndarray  # N bool
+    raw: np.ndarray  # S^: M x 3
+    labels: np.ndarray  # M: DBSCAN label, -1 noise
+    clusters: int
+
+
+def pixel_points(depth: np.ndarray, intrinsics: Intrinsics, T_world_camera: np.ndarray) -> np.ndarray:
+    """World point of every pixel (H x W x 3; NaN without depth)."""
+    H, W = depth.shape
+    K = intrinsics
+    xs, ys = np.meshgrid(np.arange(W), np.arange(H))
+    rays = np.stack([(xs - K.cx) / K.fx, (ys - K.cy) / K.fy, np.ones((H, W))], -1)
+    return apply(np.asarray(T_world_camera, float), (rays * depth[..., None]).reshape(-1, 3)).reshape(H, W, 3)
+
+
+def gripper_zone(p_tcp: np.ndarray, gripper: GripperSpec, margin: float) -> np.ndarray:
+    """Which TCP-frame points (... x 3; z towards the fingertips) lie in the gripper's volume:
+    the fingers at full stroke, the body, and the wrist above the body, inflated by ``margin``."""
+    x, y, z = p_tcp[..., 0], p_tcp[..., 1], p_tcp[..., 2]
+    tips = gripper.tcp_above_tips
+    root = -(gripper.finger_length - tips)  # where the fingers leave the body
+    top = root - gripper.body_size[2]
+    fingers = ((np.abs(x) < gripper.stroke / 2 + gripper.finger_thickness + margin)
+               & (np.abs(y) < gripper.finger_width / 2 + margin) & (z < tips + margin) & (z > root - margin))
+    body = ((np.abs(x) < gripper.body_size[0] / 2 + margin) & (np.abs(y) < gripper.body_size[1] / 2 + margin)
+            & (z <= root + margin) & (z > top - margin))
+    wrist = (z <= top + margin) & (np.hypot(x, y) < WRIST_RADIUS + margin)
+    return fingers | body | wrist
+
+
+def candidate_region(points: np.ndarray, T_world_tcp: np.ndarray, gripper: GripperSpec, *, reach: float,
+                     table_clearance: float, near_gripper: float, margin: float) -> tuple[np.ndarray, np.ndarray]:
+    """(pixels where the held cable may be, pixels of the gripper's volume)."""
+    import cv2
+
+    T = np.asarray(T_world_tcp, float)
+    valid = np.isfinite(points[..., 2])
+    p_tcp = (np.nan_to_num(points) - T[:3, 3]) @ T[:3, :3]
+    dist = np.linalg.norm(p_tcp, axis=-1)
+    zone = valid & gripper_zone(p_tcp, gripper, margin)
+    region = valid & (dist < reach) & (points[..., 2] > table_clearance) & ~zone
+    n, labels = cv2.connectedComponents(region.astype(np.uint8), connectivity=8)
+    touching = np.unique(labels[region & (dist < near_gripper)])
+    touching = touching[touching > 0]
+    return np.isin(labels, touching) & region, zone
+
+
+def one_colour(rgb: np.ndarray, mask: np.ndarray, max_delta: float) -> np.ndarray:
+    """The mask without its pixels whose colour (CIELAB) lies farther than ``max_delta`` from the
+    mask's median colour: a cable has one colour, and where the walk passes behind a finger the
+    mask took some of the finger's dark top with it."""
+    import cv2
+
+    if not mask.any():
+        return mask
+    lab = cv2.cvtColor(rgb, cv2.COLOR_RGB2LAB).astype(np.float32)
+    median = np.median(lab[mask], axis=0)
+    out = mask.copy()
+    out[mask] = np.linalg.norm(lab[mask] - median, axis=1) <= max_delta
+    return out
+
+
+def raw_pieces(mask: np.ndarray, depth: np.ndarray, intrinsics: Intrinsics, T_world_camera, *, diameter: float,
+               prune: int, spur: float, depth_window: int, min_pixels: int) -> list[np.ndarray]:
+    """S^ as ordered polylines, one per connected piece of the mask (world, the cable's axis)."""
+    import warnings
+
+    import cv2
+    from scipy.ndimage import binary_fill_holes
+
+    from dlo.perception.shape import consistent, lift, skeleton_pixels
+
+    pieces = []
+    valid = np.where(mask & np.isfinite(depth), depth, np.nan)
+    padded = np.pad(valid, depth_window // 2, constant_values=np.nan)
+    close = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
+    for k in range(1, n):
+        x0, y0, w, h_box, area = stats[k]
+        if area < min_pixels:
+            continue
+        # on the piece's bounding box (+ a margin for the closing): pinholes (pixels of another
+        # colour, dropped depth) would make the skeleton a ladder
+        x0, y0 = max(x0 - 3, 0), max(y0 - 3, 0)
+        box = (labels[y0:y0 + h_box + 6, x0:x0 + w + 6] == k).astype(np.uint8)
+        solid = binary_fill_holes(cv2.morphologyEx(box, cv2.MORPH_CLOSE, close) > 0)
+        pixels = skeleton_pixels(solid, prune, spur)
+        if len(pixels) < 2:
+            continue
+        pixels = pixels + (x0, y0)
+        xs, ys = pixels[:, 0].astype(int), pixels[:, 1].astype(int)
+        windows = np.lib.stride_tricks.sliding_window_view(padded, (depth_window, depth_window))[ys, xs]
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN windows stay NaN
+            z = np.nanmedian(windows.reshape(len(xs), -1), axis=1)
+        keep = consistent(z, 0.5 * diameter)
+        if keep.sum() < 2:
+            continue
+        pieces.append(lift(pixels[keep], z[keep], intrinsics, T_world_camera, diameter / 2))
+    return pieces
+
+
+def runs_of(pieces: list[np.ndarray], labels: np.ndarray, min_points: int) -> list[np.ndarray]:
+    """Each piece split into runs of consecutive points with one DBSCAN label (noise dropped)."""
+    out, start = [], 0
+    for piece in pieces:
+        lab = labels[start:start + len(piece)]
+        start += len(piece)
+        cuts = np.flatnonzero(np.diff(lab) != 0) + 1
+        for idx in np.split(np.arange(len(piece)), cuts):
+            if len(idx) >= min_points and lab[idx[0]] >= 0:
+                out.append(piece[idx])
+    return out
+
+
+def chain(runs: list[np.ndarray]) -> list[np.ndarray]:
+    """Runs ordered end to end (see the module docstring, step 5), each oriented along the chain."""
+    if len(runs) <= 1:
+        return list(runs)
+    centroids = np.array([r.mean(0) for r in runs])
+    centred = centroids - centroids.mean(0)
+    axis = np.linalg.svd(centred, full_matrices=False)[2][0]
+    first = int(np.argmin(centred @ axis))
+    r = runs[first]
+    ordered = [r if (r[0] - r[-1]) @ axis <= 0 else r[::-1]]
+    left = [k for k in range(len(runs)) if k != first]
+    while left:
+        end = ordered[-1][-1]
+        gaps = [(min(np.linalg.norm(runs[k][0] - end), np.linalg.norm(runs[k][-1] - end)), k) for k in left]
+        _, k = min(gaps)
+        r = runs[k]
+        ordered.append(r if np.linalg.norm(r[0] - end) <= np.linalg.norm(r[-1] - end) else r[::-1])
+        left.remove(k)
+    return ordered
+
+
+def bridge(a: np.ndarray, b: np.ndarray, order: int, support: int, fill: int) -> np.ndarray:
+    """``fill`` points across the gap from the end of ``a`` to the start of ``b``: one polynomial
+    per coordinate over the last/first ``support`` points of each, against chord length."""
+    sa, sb = a[-support:], b[:support]
+    pts = np.vstack([sa, sb])
+    t = arc_length(pts)
+    t_a, t_b = t[len(sa) - 1], t[len(sa)]
+    deg = int(min(order, len(pts) - 1))
+    scale = max(t[-1], 1e-9)  # a well-conditioned fit on [0, 1]
+    coeffs = [np.polyfit(t / scale, pts[:, k], deg) for k in range(3)]
+    tt = np.linspace(t_a, t_b, fill + 2)[1:-1] / scale
+    return np.column_stack([np.polyval(c, tt) for c in coeffs])
+
+
+def estimate(pieces: list[np.ndarray], *, eps: float, min_samples: int, gap_min: float, order: int,
+             support: int, fill: int, spacing: float, diameter: float) -> Estimate:
+    from sklearn.cluster import DBSCAN
+
+    raw = np.concatenate(pieces) if pieces else np.zeros((0, 3))
+    if len(raw) < min_samples:
+        raise InputError(f"{len(raw)} points of the held cable, fewer than DBSCAN's {min_samples} min samples")
+    labels = DBSCAN(eps=eps, min_samples=min_samples).fit_predict(raw)
+    clusters = int(labels.max()) + 1
+    if clusters == 0:
+        raise InputError("DBSCAN found no cluster among the held cable's points (too sparse or too noisy)")
+    runs = []
+    for run in runs_of(pieces, labels, min_samples):
+        # the lifted skeleton zigzags pixel by pixel: averaged over a cable's width it is the axis
+        pitch = float(np.median(np.linalg.norm(np.diff(run, axis=0), axis=1)))
+        run = smooth(run, max(1, int(round(diameter / max(pitch, 1e-6)))))
+        if arc_length(run)[-1] > spacing:
+            runs.append(resample(run, spacing))
+    if not runs:
+        raise InputError("no stretch of the held cable is long enough to reconstruct")
+    parts, flags = [], []
+    ordered = chain(runs)
+    for k, run in enumerate(ordered):
+        if k:
+            gap = float(np.linalg.norm(run[0] - ordered[k - 1][-1]))
+            if gap > gap_min:
+                filled = bridge(ordered[k - 1], run, order, support, fill)
+                parts.append(filled)
+                flags.append(np.zeros(len(filled), bool))
+        parts.append(run)
+        flags.append(np.ones(len(run), bool))
+    joined = np.vstack(parts)
+    seen = np.concatenate(flags).astype(float)
+    s = arc_length(joined)
+    points = resample(joined, spacing)
+    observed = np.interp(arc_length(points), s, seen) > 0.5
+    return Estimate(points, observed, raw, labels.astype(np.int32), clusters)

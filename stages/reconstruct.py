@@ -1,0 +1,85 @@
+"""reconstruct: the held cable's shape S~ from the inclined RGB-D camera (paper, Sec. III-B,
+Algorithm 2 up to the correction; the method in dlo/perception/held.py)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from dlo.errors import InputError
+from dlo.geometry import is_rigid
+from dlo.params import ReconstructConfig
+from dlo.schema import Frame, HeldShape
+from dlo.world import GripperSpec
+
+
+@dataclasses.dataclass
+class Reconstruction:
+    shape: HeldShape
+    prompts: np.ndarray  # N x 2, x y
+    region: np.ndarray  # H x W bool: where the prompts were placed
+    timings: dict[str, float]  # s per step
+
+
+def reconstruct(frame: Frame, T_world_tcp, gripper: GripperSpec, robot: str, config: ReconstructConfig,
+                frame_hash: str | None = None) -> Reconstruction:
+    import time
+
+    from dlo.perception import held, segmenter
+    from dlo.perception.prompts import prompts_from_mask
+
+    T_world_tcp = np.asarray(T_world_tcp, float)
+    if not is_rigid(T_world_tcp, 1e-4):
+        raise InputError("the TCP pose is not a rigid transform (rotation not orthonormal or last row not 0 0 0 1)")
+    if frame.depth.size == 0:
+        raise InputError(f"frame from camera {frame.camera!r} has no depth: the held cable cannot be reconstructed")
+    segmenter.check_image(frame.rgb, frame.depth)
+    t0 = time.perf_counter()
+    seg_cfg = dataclasses.replace(config.segment, embedded=dataclasses.replace(
+        config.segment.embedded, cable_diameter=config.cable_diameter))
+    sam = segmenter.load_sam2(seg_cfg)
+    T_wc = np.asarray(frame.T_world_camera, float)
+    points = held.pixel_points(frame.depth, frame.intrinsics, T_wc)
+    region, zone = held.candidate_region(points, T_world_tcp, gripper, reach=config.reach,
+                                         table_clearance=config.table_clearance,
+                                         near_gripper=config.near_gripper, margin=config.gripper_margin)
+    if region.sum() < config.min_piece:
+        raise InputError("no cable visible at the gripper in the inclined view")
+    layer = prompts_from_mask(region, seg_cfg.n_prompts)
+    t1 = time.perf_counter()
+    valid = np.isfinite(frame.depth)
+    masks, scores = segmenter.masks_for_prompts(frame.rgb, frame.depth, frame.intrinsics, valid, layer.prompts,
+                                                seg_cfg, sam)
+    H, W = frame.depth.shape
+    small = seg_cfg.scaled_px(seg_cfg.min_mask_area, W, H)
+    masks = [m for m in masks if m.sum() >= small]
+    # One cable, many masks of it: not Algorithm 1, whose discard rule drops a whole cable's mask
+    # for overlapping a piece of it, but the union of the masks that reach the gripper (where the
+    # prompts' region touched it) and of the masks that overlap those.
+    touching = region & (np.linalg.norm(np.nan_to_num(points) - T_world_tcp[:3, 3], axis=-1) < config.near_gripper)
+    mask = np.zeros((H, W), bool)
+    left = list(range(len(masks)))
+    grown = True
+    while grown:
+        grown = False
+        for k in list(left):
+            if (masks[k] & (touching if not mask.any() else (mask | touching))).any():
+                mask |= masks[k]
+                left.remove(k)
+                grown = True
+    mask = held.one_colour(frame.rgb, mask, seg_cfg.embedded.max_colour_delta)
+    if mask.sum() < config.min_piece:
+        raise InputError("no cable visible at the gripper in the inclined view (no mask reaches the jaws)")
+    t2 = time.perf_counter()
+    pieces = held.raw_pieces(mask, frame.depth, frame.intrinsics, T_wc, diameter=config.cable_diameter,
+                             prune=config.prune, spur=config.spur, depth_window=config.depth_window,
+                             min_pixels=config.min_piece)
+    est = held.estimate(pieces, eps=config.dbscan_eps, min_samples=config.dbscan_min_samples,
+                        gap_min=config.gap_min, order=config.poly_order, support=config.poly_support,
+                        fill=config.poly_fill, spacing=config.spacing, diameter=config.cable_diameter)
+    t3 = time.perf_counter()
+    shape = HeldShape(frame_hash=frame_hash, robot=robot, diameter=config.cable_diameter, clusters=est.clusters,
+                      points=est.points, observed=est.observed, raw=est.raw, raw_cluster=est.labels, mask=mask)
+    return Reconstruction(shape, layer.prompts, region,
+                          {"prompts": t1 - t0, "segment": t2 - t1, "shape": t3 - t2, "total": t3 - t0})
