@@ -9,6 +9,7 @@ from pathlib import Path
 
 import typer
 
+from cli import handover
 from cli.common import ConfigOpt, SetOpt, config_for, provenance, say
 from dlo.errors import DloError, InputError
 
@@ -29,12 +30,16 @@ app.add_typer(bench_app, name="bench")
 
 
 def _stage_configs() -> dict[str, type]:
-    from dlo.params import SegmentConfig, SelectGraspConfig
+    from dlo.params import CorrectConfig, PickConfig, ReconstructConfig, SegmentConfig, SelectGraspConfig
     from stages.capture import CaptureConfig
+    from stages.capture_tactile import TactileCaptureConfig
+    from stages.move import MoveConfig
     from stages.new_bin import NewBinConfig
+    from stages.new_held import NewHeldConfig
 
-    return {"new-bin": NewBinConfig, "capture": CaptureConfig, "segment": SegmentConfig,
-            "select-grasp": SelectGraspConfig}
+    return {"new-bin": NewBinConfig, "new-held": NewHeldConfig, "move": MoveConfig, "capture": CaptureConfig,
+            "capture-tactile": TactileCaptureConfig, "segment": SegmentConfig, "select-grasp": SelectGraspConfig,
+            "pick": PickConfig, "reconstruct": ReconstructConfig, "correct": CorrectConfig}
 
 
 @sim_app.command("new-bin")
@@ -104,6 +109,7 @@ def capture_cmd(
 
 eval_app = typer.Typer(help="Score stage outputs against ground truth.", no_args_is_help=True)
 app.add_typer(eval_app, name="eval")
+handover.register(app, sim_app, eval_app)
 
 
 def _read_image(path: Path):
@@ -467,6 +473,23 @@ def experiment_select_grasp(
         raise InputError("--bins and --cables must be at least 1")
     cfg = config_for(SelectGraspConfig, config, set_)
     for line in select_grasp_on_bins(bins, cables, seed, frames, out, cfg, say):
+        print(line, flush=True)
+
+
+@experiment_app.command("tracking")
+def experiment_tracking(
+    trials: int = typer.Option(10, "--trials"),
+    frames: int = typer.Option(40, "--frames", help="Random moves (and frames) per trial."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the first trial; trial i uses seed + i."),
+    out: Path = typer.Option(None, "--out", help="Folder for tracking.json/.md and the Fig. 4a/b-like plots."),
+) -> None:
+    """The tracking experiment (Sec. IV-B): a held soft cable moved at random, reconstructed and
+    corrected every frame, scored against the truth."""
+    from cli.tracking import TrackingConfig, run
+
+    if trials < 1 or frames < 1:
+        raise InputError("--trials and --frames must be at least 1")
+    for line in run(TrackingConfig(trials=trials, frames=frames, seed=seed), out, say):
         print(line, flush=True)
 
 

@@ -110,9 +110,11 @@ def _inclined_segment() -> SegmentConfig:
     it), and the D435's depth is noisier than the rc_visard's."""
     base = SegmentConfig()
     return dataclasses.replace(
-        base, n_prompts=8, min_mask_area=400,
+        base, n_prompts=16, min_mask_area=400,
         # no connector growth: at the jaws it took the dark fingers for a connector
-        embedded=dataclasses.replace(base.embedded, max_slope=3.0, dz_step=0.008, max_jump=0.010,
+        # a single cable with the D435's ~3 mm noise: the height tolerance may reach a diameter
+        # (capped at 0.45 of it, the walks on a hanging cable stopped every few centimetres)
+        embedded=dataclasses.replace(base.embedded, max_slope=3.0, dz_step=0.008, dz_cap=1.0, max_jump=0.010,
                                      connector_length=0.0))
 
 
@@ -122,8 +124,9 @@ class ReconstructConfig:
                                   "beyond the seen surface")
     reach: float = field(0.45, "the held cable's points lie within this of the TCP, m (its free length)")
     table_clearance: float = field(0.03, "... and this far above the table, m (the board, the clips)")
-    near_gripper: float = field(0.05, "a region of the image is the held cable's where it comes this near the TCP, m")
-    gripper_margin: float = field(0.008, "the gripper's volume is inflated by this before it is cut out, m")
+    near_gripper: float = field(0.07, "a region of the image is the held cable's where it comes this near the TCP, m")
+    gripper_margin: float = field(0.02, "the gripper's volume is inflated by this before it is cut out, m: more than "
+                                  "the inclined camera's calibration error (its points and the TCP disagree by that)")
     depth_window: int = field(5, "each skeleton pixel's depth: median of the mask's valid depths in this square, px")
     prune: int = field(5, "skeleton ends pruned by min(prune, n/4) pixels (the raw points keep the cable's ends)")
     spur: float = field(10.0, "skeleton branches shorter than this that end freely are spurs, px")
@@ -142,9 +145,13 @@ class ReconstructConfig:
 @dataclass
 class CorrectConfig:
     match: str = field(
-        "gap-centre", "p~_c: the centre of the bridged gap nearest p_c (gap-centre: the paper's 'nearest cluster "
-        "centre among the missing segments', which also sees the drift along the cable) or the nearest bridged "
-        "point (nearest)", "Alg. 2, Sec. III-B")
+        "auto", "p~_c on the bridged gap nearest p_c: its centre (gap-centre: the paper's 'nearest cluster centre "
+        "among the missing segments', which also sees a drift along the cable), the point nearest p_c (nearest: "
+        "blind to drift along the cable), or auto: the centre where the gap is short enough to be the jaws' "
+        "alone (symmetric about the grasp), else the nearest point", "Alg. 2, Sec. III-B")
+    symmetric_gap: float = field(
+        0.05, "auto: a gap up to this long is the jaws' (22 mm pads plus what the walks leave on each side), m; "
+        "a longer one is also hidden by the gripper's body on one side, and its centre is off the grasp")
     match_radius: float = field(
         0.05, "only a bridged gap within this of p_c is where the jaws are; with none that near, p~_c is the "
         "nearest point of S~ (the grasp was in view), m")

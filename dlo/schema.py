@@ -15,7 +15,7 @@ import numpy as np
 
 from dlo.artifacts import Artifact
 from dlo.geometry import Intrinsics
-from dlo.world import BinSpec, BoardSpec, CableSpec, CameraSpec, ClipSpec, RobotSpec, SimParams, TactileSpec
+from dlo.world import BinSpec, BoardSpec, CableSpec, CameraSpec, ClipSpec, GripperSpec, RobotSpec, SimParams
 
 
 @dataclass
@@ -218,7 +218,7 @@ class TactileFrame(Artifact):
     VERSION = (1, 0)
 
     robot: str
-    sensor: TactileSpec
+    gripper: GripperSpec  # its geometry, and its ViTac sensor (``gripper.vitac``)
     opening: float  # jaw opening, m, from the finger joints
     T_world_tcp: list[list[float]]  # from the joint encoders through the kinematic model
     T_tcp_gel: list[list[float]]  # the gel frame (dlo/sim/tactile.py) in the TCP frame

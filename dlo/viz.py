@@ -124,3 +124,85 @@ def grasp_overlay(rgb, intrinsics, T_world_camera, grasp, finger_rects) -> np.nd
     put_label(img, f"mask {grasp.chosen.mask}  R {grasp.chosen.r:.2f}  o_gz {np.degrees(grasp.chosen.yaw):.0f} deg",
               (8, 16))
     return img
+
+
+def tactile_overlay(image, reference, contact, sensing_area) -> np.ndarray:
+    """The ViTac image, its reference, and the difference (heat) with the contact region outlined
+    (green), its centre (red cross) and the in-hand cable axis (yellow); ``contact`` may be None."""
+    diff = np.abs(image.astype(np.float32) - reference.astype(np.float32)).sum(-1)
+    heat = cv2.applyColorMap(np.clip(diff * (255.0 / max(float(diff.max()), 1.0)), 0, 255).astype(np.uint8),
+                             cv2.COLORMAP_INFERNO)
+    heat = cv2.cvtColor(heat, cv2.COLOR_BGR2RGB)
+    if contact is not None:
+        contours, _ = cv2.findContours(contact.region.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+        cv2.drawContours(heat, contours, -1, (0, 255, 0), 1)
+        H, W = image.shape[:2]
+        sx, sy = sensing_area[0] / W, sensing_area[1] / H
+        c = np.array([contact.centre[0] / sx + (W - 1) / 2, contact.centre[1] / sy + (H - 1) / 2])
+        a = np.array([contact.axis[0] / sx, contact.axis[1] / sy])
+        a = a / np.linalg.norm(a) * 0.35 * W
+        cv2.line(heat, tuple(np.round(c - a).astype(int)), tuple(np.round(c + a).astype(int)), (255, 230, 0), 1,
+                 cv2.LINE_AA)
+        cv2.drawMarker(heat, tuple(np.round(c).astype(int)), (255, 0, 0), cv2.MARKER_CROSS, 12, 2)
+        # the TCP's projection on the gel: the yellow arrow of the paper's Fig. 3b points from it
+        # to the grasp centre
+        o = np.array([(W - 1) / 2, (H - 1) / 2])
+        cv2.arrowedLine(heat, tuple(np.round(o).astype(int)), tuple(np.round(c).astype(int)), (255, 255, 0), 1,
+                        cv2.LINE_AA, tipLength=0.2)
+    return np.hstack([image, reference, heat])
+
+
+def held_shape_overlay(rgb, intrinsics, T_world_camera, shape, prompts=None, region=None) -> np.ndarray:
+    """The held cable's mask (tinted), the prompts (white), the prompts' region (outlined), and the
+    shape projected: observed stretches green, bridged ones red."""
+    from dlo.geometry import project
+
+    img = rgb.copy()
+    if shape.mask.size:
+        img[shape.mask] = (0.5 * img[shape.mask] + [0, 90, 110]).astype(np.uint8)
+    if region is not None:
+        contours, _ = cv2.findContours(region.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+        cv2.drawContours(img, contours, -1, (255, 255, 0), 1)
+    uv, z = project(intrinsics.matrix(), np.asarray(T_world_camera, float), shape.points)
+    pts = np.round(uv).astype(np.int32)
+    for k in range(len(pts) - 1):
+        colour = (0, 220, 0) if shape.observed[k] and shape.observed[k + 1] else (255, 40, 40)
+        cv2.line(img, tuple(pts[k]), tuple(pts[k + 1]), colour, 2, cv2.LINE_AA)
+    for x, y in np.round(prompts if prompts is not None else np.zeros((0, 2))).astype(int):
+        cv2.circle(img, (int(x), int(y)), 3, (255, 255, 255), -1)
+    return img
+
+
+def shape_views(curves: list[tuple[np.ndarray, tuple[int, int, int], str]],
+                marks: list[tuple[np.ndarray, tuple[int, int, int]]] = (), size: int = 360) -> np.ndarray:
+    """Two orthographic views of 3D polylines (world frame): from the side (x right, z up) and
+    from above (x right, y up), one scale for both, with a 5 cm bar and a legend. Like the paper's
+    Fig. 4a/b: raw (green) and corrected (red) shapes, here over the truth (white)."""
+    allp = np.vstack([np.asarray(c, float) for c, _, _ in curves if len(c)] + [np.asarray(m, float)[None] for m, _ in marks])
+    lo, hi = allp.min(0), allp.max(0)
+    centre = (lo + hi) / 2
+    span = max(float((hi - lo).max()), 0.05) * 1.15
+    scale = (size - 40) / span
+    panels = []
+    for name, (a, b) in (("side (x, z)", (0, 2)), ("top (x, y)", (0, 1))):
+        img = np.full((size, size, 3), 24, np.uint8)
+
+        def px(p, a=a, b=b):
+            return np.column_stack([(p[:, a] - centre[a]) * scale + size / 2,
+                                    size / 2 - (p[:, b] - centre[b]) * scale]).round().astype(np.int32)
+
+        for pts, colour, _ in curves:
+            if len(pts) > 1:
+                cv2.polylines(img, [px(np.asarray(pts, float))], False, colour, 1, cv2.LINE_AA)
+        for p, colour in marks:
+            q = px(np.asarray(p, float)[None])[0]
+            cv2.circle(img, (int(q[0]), int(q[1])), 4, colour, -1)
+        bar = int(round(0.05 * scale))
+        cv2.line(img, (10, size - 12), (10 + bar, size - 12), (200, 200, 200), 2)
+        put_label(img, "5 cm", (14 + bar, size - 8), (200, 200, 200))
+        put_label(img, name, (8, 16), (200, 200, 200))
+        panels.append(img)
+    out = np.hstack(panels)
+    for k, (_, colour, label) in enumerate(curves):
+        put_label(out, label, (size + 8, 36 + 16 * k), colour)
+    return out

@@ -75,7 +75,7 @@ def capture_tactile(world: World, robot: str, config: TactileCaptureConfig,
     reference = tactile.render(sensor, config.noise, None, rng)
     image = tactile.render(sensor, config.noise, height, rng)
     frame = TactileFrame(
-        robot=robot, sensor=sensor, opening=round(opening, 6), T_world_tcp=T_tcp_reported.round(12).tolist(),
+        robot=robot, gripper=spec.gripper, opening=round(opening, 6), T_world_tcp=T_tcp_reported.round(12).tolist(),
         T_tcp_gel=T_tcp_gel.round(12).tolist(), source="sim", world_hash=world_hash,
         stamp=float(world.settle.get("sim_time", 0.0)), image=image, reference=reference,
     )

@@ -33,9 +33,12 @@ class NewHeldConfig:
         (0.80, -0.60, 0.55), "the UR10e's TCP in the handover area, world, m (under the inclined camera)")
     yaw: float = field(
         0.0, "direction of the held cable in the XY plane, rad (0: along x, across the inclined camera's view)")
+    in_hand_centre: float = field(
+        -0.003, "the cable is laid this far from the TCP along the fingers (negative: towards the palm), m: "
+        "under pybullet's friction a squeezed cable creeps ~4 mm towards the fingertips while it settles, and "
+        "one laid at the TCP or below slipped out in 3 of 6 seeds")
     in_hand_offset: float = field(
-        0.003, "the cable sits up to this far (uniform) from the TCP along the fingers, m: where a bin grasp "
-        "leaves it")
+        0.003, "... plus a uniform random offset up to this, m: where a bin grasp leaves it varies")
     settle_time: float = field(2.0, "simulated time for the cable to sag and stop swinging, s")
     bin: BinSpec = field(BinSpec(), "the load carrier (part of the cell, empty here)")
     sim: SimParams = field(SimParams(), "physics engine settings")
@@ -70,7 +73,7 @@ def new_held(config: NewHeldConfig, progress: Callable[[str], None] | None = Non
                           f"(IK: {1000 * r.position_error:.0f} mm off)")
     world.robot_q = {ur.name: [float(v) for v in r.q]}
     rng = np.random.default_rng(config.seed)
-    offset = rng.uniform(-1, 1) * config.in_hand_offset
+    offset = config.in_hand_centre + rng.uniform(-1, 1) * config.in_hand_offset
     along, down = T_tcp[:3, 1], T_tcp[:3, 2]
     L = config.cable.length
     s = np.linspace(0, L, config.cable.n_segments + 1) - config.grasp_at * L

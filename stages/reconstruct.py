@@ -27,7 +27,6 @@ def reconstruct(frame: Frame, T_world_tcp, gripper: GripperSpec, robot: str, con
     import time
 
     from dlo.perception import held, segmenter
-    from dlo.perception.prompts import prompts_from_mask
 
     T_world_tcp = np.asarray(T_world_tcp, float)
     if not is_rigid(T_world_tcp, 1e-4):
@@ -46,28 +45,20 @@ def reconstruct(frame: Frame, T_world_tcp, gripper: GripperSpec, robot: str, con
                                          near_gripper=config.near_gripper, margin=config.gripper_margin)
     if region.sum() < config.min_piece:
         raise InputError("no cable visible at the gripper in the inclined view")
-    layer = prompts_from_mask(region, seg_cfg.n_prompts)
+    prompt_xy = held.prompts(region, seg_cfg.n_prompts)
     t1 = time.perf_counter()
     valid = np.isfinite(frame.depth)
-    masks, scores = segmenter.masks_for_prompts(frame.rgb, frame.depth, frame.intrinsics, valid, layer.prompts,
+    masks, scores = segmenter.masks_for_prompts(frame.rgb, frame.depth, frame.intrinsics, valid, prompt_xy,
                                                 seg_cfg, sam)
     H, W = frame.depth.shape
     small = seg_cfg.scaled_px(seg_cfg.min_mask_area, W, H)
     masks = [m for m in masks if m.sum() >= small]
     # One cable, many masks of it: not Algorithm 1, whose discard rule drops a whole cable's mask
-    # for overlapping a piece of it, but the union of the masks that reach the gripper (where the
-    # prompts' region touched it) and of the masks that overlap those.
-    touching = region & (np.linalg.norm(np.nan_to_num(points) - T_world_tcp[:3, 3], axis=-1) < config.near_gripper)
+    # for overlapping a piece of it, but the union of the masks from prompts on the region that
+    # touches the gripper (a walk from there stays on the cable).
     mask = np.zeros((H, W), bool)
-    left = list(range(len(masks)))
-    grown = True
-    while grown:
-        grown = False
-        for k in list(left):
-            if (masks[k] & (touching if not mask.any() else (mask | touching))).any():
-                mask |= masks[k]
-                left.remove(k)
-                grown = True
+    for m in masks:
+        mask |= m
     mask = held.one_colour(frame.rgb, mask, seg_cfg.embedded.max_colour_delta)
     if mask.sum() < config.min_piece:
         raise InputError("no cable visible at the gripper in the inclined view (no mask reaches the jaws)")
@@ -81,5 +72,5 @@ def reconstruct(frame: Frame, T_world_tcp, gripper: GripperSpec, robot: str, con
     t3 = time.perf_counter()
     shape = HeldShape(frame_hash=frame_hash, robot=robot, diameter=config.cable_diameter, clusters=est.clusters,
                       points=est.points, observed=est.observed, raw=est.raw, raw_cluster=est.labels, mask=mask)
-    return Reconstruction(shape, layer.prompts, region,
+    return Reconstruction(shape, prompt_xy, region,
                           {"prompts": t1 - t0, "segment": t2 - t1, "shape": t3 - t2, "total": t3 - t0})

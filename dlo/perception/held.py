@@ -5,7 +5,8 @@
    truth), above the table, outside the gripper's own volume (fingers, body, and the wrist above
    it, from the gripper's geometry). Of those, the connected regions that come within
    ``near_gripper`` of the TCP are where the cable leaves the jaws.
-2. **Prompts and masks**: N equidistant prompts on the skeleton of that region, one mask per
+2. **Prompts and masks**: N prompts spread over the skeleton of that region (farthest-point
+   sampling: every branch gets some), one mask per
    prompt from the segmenter (embedded or SAM2, the top view's machinery), Algorithm 1; the
    masks that reach the gripper are the held cable (a mask of something else in reach, a Panda
    or the board, does not). Pixels of another colour than the mask's median are dropped: where
@@ -18,10 +19,10 @@
    unoccluded segments, noise points (isolated depth outliers) are dropped. Each piece splits
    into runs of one label.
 5. **Order** (``chain``): the paper sorts the clusters along their principal axis (PCA). A held
-   cable sags in an arc on both sides of the jaws and folds back along that axis, so the runs are
-   chained instead: from the run farthest along the principal axis, each next run is the one
-   whose end lies nearest the chain's free end — the paper's order wherever the cable runs
-   monotonically along its axis.
+   cable sags on both sides of the jaws and folds back along that axis (both ends may hang down
+   side by side), so the runs are chained instead: the order and orientations with the least
+   total length of the gaps between them — the paper's order wherever the cable runs
+   monotonically along its axis — read from the end lower on the principal axis.
 6. **Bridging** (``bridge``): a gap longer than ``gap_min`` between consecutive runs is filled by
    a polynomial of order ``poly_order`` per coordinate, fitted over ``poly_support`` points on
    each side against chord length, evaluated at ``poly_fill`` points: the stretch hidden by the
@@ -93,6 +94,26 @@ def candidate_region(points: np.ndarray, T_world_tcp: np.ndarray, gripper: Gripp
     return np.isin(labels, touching) & region, zone
 
 
+def prompts(region: np.ndarray, n: int) -> np.ndarray:
+    """``n`` prompts on the region's skeleton by farthest-point sampling: each next prompt is the
+    skeleton pixel farthest from those taken, so every branch gets its share (equal spacing along
+    a longest path left the short end of a held cable, hanging beside the long one, without a
+    prompt)."""
+    from dlo.perception.skeleton import skeletonize
+
+    ys, xs = np.nonzero(skeletonize(region))
+    if len(xs) == 0:
+        raise InputError("no cable visible at the gripper in the inclined view (the region has no skeleton)")
+    pts = np.column_stack([xs, ys]).astype(float)
+    chosen = [int(np.argmin(pts[:, 1]))]  # start at the top, nearest the jaws in an inclined view
+    dist = np.linalg.norm(pts - pts[chosen[0]], axis=1)
+    for _ in range(min(n, len(pts)) - 1):
+        k = int(np.argmax(dist))
+        chosen.append(k)
+        dist = np.minimum(dist, np.linalg.norm(pts - pts[k], axis=1))
+    return pts[chosen]
+
+
 def one_colour(rgb: np.ndarray, mask: np.ndarray, max_delta: float) -> np.ndarray:
     """The mask without its pixels whose colour (CIELAB) lies farther than ``max_delta`` from the
     mask's median colour: a cable has one colour, and where the walk passes behind a finger the
@@ -161,25 +182,69 @@ def runs_of(pieces: list[np.ndarray], labels: np.ndarray, min_points: int) -> li
     return out
 
 
-def chain(runs: list[np.ndarray]) -> list[np.ndarray]:
-    """Runs ordered end to end (see the module docstring, step 5), each oriented along the chain."""
+def chain(runs: list[np.ndarray], exact_up_to: int = 8) -> list[np.ndarray]:
+    """Runs ordered end to end, each oriented along the chain (see the module docstring, step 5):
+    the order and orientations with the least total gap length between consecutive runs (exact
+    by dynamic programming over subsets up to ``exact_up_to`` runs, greedy from the principal
+    axis's extreme beyond), read from the end that lies lower on the principal axis."""
     if len(runs) <= 1:
         return list(runs)
+    ends = np.array([[r[0], r[-1]] for r in runs])  # n x 2 x 3: start, end
+    n = len(runs)
+    if n <= exact_up_to:
+        order = _least_gap_order(ends)
+    else:
+        order = _greedy_order(runs, ends)
+    out = [runs[k] if not flipped else runs[k][::-1] for k, flipped in order]
     centroids = np.array([r.mean(0) for r in runs])
-    centred = centroids - centroids.mean(0)
-    axis = np.linalg.svd(centred, full_matrices=False)[2][0]
-    first = int(np.argmin(centred @ axis))
-    r = runs[first]
-    ordered = [r if (r[0] - r[-1]) @ axis <= 0 else r[::-1]]
-    left = [k for k in range(len(runs)) if k != first]
+    axis = np.linalg.svd(centroids - centroids.mean(0), full_matrices=False)[2][0]
+    if (out[0][0] - out[-1][-1]) @ axis > 0:
+        out = [r[::-1] for r in out[::-1]]
+    return out
+
+
+def _least_gap_order(ends: np.ndarray) -> list[tuple[int, bool]]:
+    """Held-Karp over (visited set, last run, its orientation): the run order with the least sum
+    of gaps; orientation False = as given (leaving from its end), True = reversed."""
+    n = len(ends)
+    # gap[a, fa, b, fb]: from run a's exit (its end, or its start when flipped) to b's entry
+    exit_ = np.stack([ends[:, 1], ends[:, 0]], 1)  # n x 2 x 3
+    entry = np.stack([ends[:, 0], ends[:, 1]], 1)
+    gap = np.linalg.norm(exit_[:, :, None, None, :] - entry[None, None, :, :, :], axis=-1)
+    best = {(1 << k, k, f): (0.0, None) for k in range(n) for f in (0, 1)}
+    for size in range(1, n):
+        for (mask, last, f), (cost, _) in [item for item in best.items() if bin(item[0][0]).count("1") == size]:
+            for b in range(n):
+                if mask & (1 << b):
+                    continue
+                for fb in (0, 1):
+                    key = (mask | (1 << b), b, fb)
+                    c = cost + gap[last, f, b, fb]
+                    if key not in best or c < best[key][0]:
+                        best[key] = (c, (mask, last, f))
+    full = (1 << n) - 1
+    state = min((k for k in best if k[0] == full), key=lambda k: best[k][0])
+    order = []
+    while state is not None:
+        order.append((state[1], bool(state[2])))
+        state = best[state][1]
+    return order[::-1]
+
+
+def _greedy_order(runs, ends) -> list[tuple[int, bool]]:
+    centroids = np.array([r.mean(0) for r in runs])
+    axis = np.linalg.svd(centroids - centroids.mean(0), full_matrices=False)[2][0]
+    first = int(np.argmin((centroids - centroids.mean(0)) @ axis))
+    order = [(first, bool((ends[first, 0] - ends[first, 1]) @ axis > 0))]
+    left = set(range(len(runs))) - {first}
     while left:
-        end = ordered[-1][-1]
-        gaps = [(min(np.linalg.norm(runs[k][0] - end), np.linalg.norm(runs[k][-1] - end)), k) for k in left]
-        _, k = min(gaps)
-        r = runs[k]
-        ordered.append(r if np.linalg.norm(r[0] - end) <= np.linalg.norm(r[-1] - end) else r[::-1])
-        left.remove(k)
-    return ordered
+        k, f = order[-1]
+        tail = ends[k, 0] if f else ends[k, 1]
+        nxt = min(((b, fb) for b in left for fb in (False, True)),
+                  key=lambda bf: np.linalg.norm(ends[bf[0], 1 if bf[1] else 0] - tail))
+        order.append(nxt)
+        left.remove(nxt[0])
+    return order
 
 
 def bridge(a: np.ndarray, b: np.ndarray, order: int, support: int, fill: int) -> np.ndarray:
@@ -233,3 +298,4 @@ def estimate(pieces: list[np.ndarray], *, eps: float, min_samples: int, gap_min:
     points = resample(joined, spacing)
     observed = np.interp(arc_length(points), s, seen) > 0.5
     return Estimate(points, observed, raw, labels.astype(np.int32), clusters)
+

@@ -28,6 +28,7 @@ BIN_COLOUR = (0.20, 0.33, 0.55, 1.0)
 BENCH_COLOUR = (0.62, 0.60, 0.56, 1.0)
 CLIP_POST = (0.006, 0.016)  # thickness across the slot, length along the cable
 FINGER_FRICTION = 1.0
+MIRROR_FORCE = 2000.0  # N: the mirrored finger follows whatever the grip force is
 # Torsional friction of a pad's contact, m (torque per newton of grip): a flat pad touches a
 # cable along a line as long as the pad is wide, which resists twisting by mu F l / 4 (22 mm pad,
 # mu 1: 5.5 mm). pybullet's point contacts have none, and a held cable pivoted about the pinch
@@ -76,6 +77,10 @@ class SimCell:
         self.static_ids: dict[str, int] = {}
         self._shape_cache: dict[tuple, tuple[int, int]] = {}
         self.gripper_command: dict[str, float] = {}
+        # (body, driven finger, mirrored finger) per gripper: the 2F-85's fingers are one linkage,
+        # so a grasped cable sits midway. Two servos each at its force limit left it anywhere in
+        # between (1.5-2 mm off-centre, measured); here the right finger follows the left stiffly.
+        self._mirrored: list[tuple[int, int, int]] = []
         self._build_static()
         self._build_robots()
         if len(world.seg_pos):
@@ -163,7 +168,6 @@ class SimCell:
                 # the jaws as saved (open by default), held there by their motors
                 opening = self.world.gripper_opening.get(spec.name, spec.gripper.stroke)
                 command = self.world.gripper_command.get(spec.name, opening)
-                self.gripper_command[spec.name] = command
                 fingers = self.finger_joints(spec.name)
                 pads = {"contactStiffness": spec.gripper.pad_stiffness,
                         "contactDamping": spec.gripper.pad_damping} if spec.gripper.pad_stiffness > 0 else {}
@@ -171,8 +175,17 @@ class SimCell:
                     p.resetJointState(body, j, opening / 2, **kw)
                     p.changeDynamics(body, j, lateralFriction=FINGER_FRICTION,
                                      spinningFriction=FINGER_SPINNING_FRICTION, **pads, **kw)
-                p.setJointMotorControlArray(body, fingers, p.POSITION_CONTROL, targetPositions=[command / 2] * 2,
-                                            forces=[spec.gripper.force_limit] * 2, **kw)
+                self._mirrored.append((body, fingers[0], fingers[1]))
+                self.command_gripper(spec.name, command)
+
+    def command_gripper(self, robot: str, opening: float) -> None:
+        """Drive the jaws towards ``opening`` (m) under the gripper's force limit: the left finger's
+        servo; the right finger mirrors it in ``step``."""
+        spec = self.world.robot(robot)
+        self.gripper_command[robot] = opening
+        self.p.setJointMotorControl2(self.robot_ids[robot], self.finger_joints(robot)[0], self.p.POSITION_CONTROL,
+                                     targetPosition=opening / 2, force=spec.gripper.force_limit, positionGain=0.05,
+                                     **self._kw)
 
     def joint_index(self, robot: str, name: str) -> int:
         body = self.robot_ids[robot]
@@ -323,6 +336,10 @@ class SimCell:
         p, kw = self.p, self._kw
         torque_frame = p.WORLD_FRAME
         for _ in range(n):
+            for body, driven, mirror in self._mirrored:
+                q = p.getJointState(body, driven, **kw)[0]
+                p.setJointMotorControl2(body, mirror, p.POSITION_CONTROL, targetPosition=q, force=MIRROR_FORCE,
+                                        positionGain=1.0, **kw)
             if self.body_ids:
                 quat = np.array([p.getBasePositionAndOrientation(b, **kw)[1] for b in self.body_ids])
                 ang = np.array([p.getBaseVelocity(b, **kw)[1] for b in self.body_ids])

@@ -56,10 +56,7 @@ class SimArm:
     # -- acting ---------------------------------------------------------------------------------
 
     def _step(self) -> None:
-        self.p.setJointMotorControlArray(self.body, self.fingers, self.p.POSITION_CONTROL,
-                                         targetPositions=[self.finger_target] * 2,
-                                         forces=[self.spec.gripper.force_limit] * 2,
-                                         positionGains=[0.05, 0.05], **self.kw)
+        self.cell.command_gripper(self.name, 2 * self.finger_target)
         self.cell.step()
         self.steps += 1
 
@@ -131,7 +128,6 @@ class SimArm:
         reached: where the fingers stopped on something, or the target."""
         dt = self.cell.world.sim.timestep
         self.finger_target = max(0.0, min(opening, self.spec.gripper.stroke)) / 2
-        self.cell.gripper_command[self.name] = 2 * self.finger_target
         self._command(getattr(self, "q_cmd", self.q()))
         last, still = self.opening(), 0
         for _ in range(int(max_time / dt)):

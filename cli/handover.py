@@ -1,0 +1,217 @@
+"""Commands of the handover area: a held cable, its ViTac frame, reconstruct, correct, and their
+scores. Registered on the `dlo` app by cli/main.py."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import typer
+
+from cli.common import ConfigOpt, SetOpt, config_for, provenance, say
+from dlo.errors import InputError
+
+
+def sim_new_held(
+    out: Path = typer.Option(..., "--out", help="Output folder; the world is written to OUT/world.json + .npz."),
+    seed: int = typer.Option(None, "--seed", help="Seed of the in-hand offset."),
+    config: Path = ConfigOpt,
+    set_: list[str] = SetOpt,
+) -> None:
+    """A cell whose UR10e holds one cable in the handover area (ViTac finger on), settled."""
+    from dlo import artifacts
+    from stages.new_held import NewHeldConfig, new_held
+
+    cfg = config_for(NewHeldConfig, config, set_, seed=seed)
+    t0 = time.perf_counter()
+    world = new_held(cfg, progress=say)
+    path = artifacts.save(world, out / "world", provenance("sim new-held", cfg, seed=cfg.seed, t0=t0))
+    say(f"new-held: a {cfg.cable.length:.2f} m cable held at {cfg.grasp_at:.2f} of its length, jaws at "
+        f"{1000 * world.gripper_opening['ur10e']:.1f} mm ({time.perf_counter() - t0:.1f} s) -> {path}")
+
+
+def sim_move(
+    world: Path = typer.Option(..., "--world", help="World artifact (the simulated cell)."),
+    to: tuple[float, float, float] = typer.Option(..., "--to", help="TCP position x y z, world, m."),
+    yaw: float = typer.Option(0.0, "--yaw", help="Rotation of the top-down TCP about the world z, rad."),
+    out: Path = typer.Option(..., "--out", help="The new world to write (OUT.json + OUT.npz)."),
+    robot: str = typer.Option("ur10e", "--robot"),
+    config: Path = ConfigOpt,
+    set_: list[str] = SetOpt,
+) -> None:
+    """Move a robot's TCP (top-down) to a pose, carrying what it holds (exit 1: out of reach)."""
+    from dlo import artifacts
+    from dlo.planning.kinematics import top_down_tcp
+    from dlo.schema import World
+    from stages.move import MoveConfig, move
+
+    cfg = config_for(MoveConfig, config, set_)
+    t0 = time.perf_counter()
+    w = artifacts.load(World, world)
+    new = move(w, robot, top_down_tcp(list(to), yaw), cfg)
+    path = artifacts.save(new, out, provenance("sim move", cfg, inputs={"world": world}, t0=t0))
+    say(f"move: {robot} to ({to[0]:.3f}, {to[1]:.3f}, {to[2]:.3f}) m ({time.perf_counter() - t0:.1f} s) -> {path}")
+
+
+def capture_tactile_cmd(
+    world: Path = typer.Option(..., "--world", help="World artifact (the simulated cell)."),
+    out: Path = typer.Option(..., "--out", help="Tactile frame to write (OUT.json + OUT.npz)."),
+    robot: str = typer.Option("ur10e", "--robot", help="The robot whose ViTac finger to read."),
+    truth: Path = typer.Option(None, "--truth", help="Also write the ground truth (true contact centre, TCP)."),
+    overlay: Path = typer.Option(None, "--overlay", help="Also write a PNG: image, reference, contact."),
+    seed: int = typer.Option(None, "--seed", help="Seed of the image and joint-reading noise."),
+    config: Path = ConfigOpt,
+    set_: list[str] = SetOpt,
+) -> None:
+    """Read a ViTac finger: tactile image, its no-contact reference, the TCP pose from the joints."""
+    import dataclasses
+
+    from dlo import artifacts
+    from dlo.schema import World
+    from stages.capture_tactile import TactileCaptureConfig, capture_tactile
+
+    cfg = config_for(TactileCaptureConfig, config, set_, seed=seed)
+    t0 = time.perf_counter()
+    w = artifacts.load(World, world)
+    if w.backend != "sim":
+        raise InputError(f"{world}: backend {w.backend!r}; only the simulated cell captures here")
+    frame, tr = capture_tactile(w, robot, cfg, world_hash=artifacts.content_hash(world))
+    prov = provenance("capture-tactile", cfg, inputs={"world": world}, seed=cfg.seed, t0=t0)
+    path = artifacts.save(frame, out, prov)
+    if truth is not None:
+        artifacts.save(dataclasses.replace(tr, frame_hash=artifacts.content_hash(path)), truth, prov)
+    if overlay is not None:
+        _tactile_png(overlay, frame)
+    where = ("no contact" if tr.contact_centre is None else
+             f"contact centre ({1000 * tr.contact_centre[0]:.1f}, {1000 * tr.contact_centre[1]:.1f}) mm on the gel")
+    say(f"capture-tactile: {robot}, jaws {1000 * frame.opening:.1f} mm, {where} -> {path}"
+        + (f", overlay {overlay}" if overlay else ""))
+
+
+def _tactile_png(path: Path, frame, config=None) -> None:
+    from dlo.errors import DloError
+    from dlo.perception.tactile import TactileConfig, find_contact
+    from dlo.viz import save_png, tactile_overlay
+
+    try:
+        contact = find_contact(frame.image, frame.reference, tuple(frame.gripper.vitac.sensing_area),
+                               config or TactileConfig())
+    except DloError:
+        contact = None
+    save_png(path, tactile_overlay(frame.image, frame.reference, contact, tuple(frame.gripper.vitac.sensing_area)))
+
+
+def reconstruct_cmd(
+    frame: Path = typer.Option(..., "--frame", help="Frame of the inclined camera (RGB-D)."),
+    tactile: Path = typer.Option(..., "--tactile", help="Tactile frame of the holding gripper: its TCP pose "
+                                 "(proprioception) and geometry tell where to look."),
+    out: Path = typer.Option(..., "--out", help="Held-shape artifact to write (OUT.json + OUT.npz)."),
+    overlay: Path = typer.Option(None, "--overlay", help="Also write a PNG: mask, prompts, S~ (observed green, "
+                                 "bridged red)."),
+    config: Path = ConfigOpt,
+    set_: list[str] = SetOpt,
+) -> None:
+    """The held cable's shape S~ from the inclined view: segment, lift, DBSCAN, order, bridge."""
+    from dlo import artifacts
+    from dlo.params import ReconstructConfig
+    from dlo.schema import Frame, TactileFrame
+    from stages.reconstruct import reconstruct
+
+    cfg = config_for(ReconstructConfig, config, set_)
+    t0 = time.perf_counter()
+    f = artifacts.load(Frame, frame)
+    tf = artifacts.load(TactileFrame, tactile)
+    result = reconstruct(f, tf.T_world_tcp, tf.gripper, tf.robot, cfg, frame_hash=artifacts.content_hash(frame))
+    path = artifacts.save(result.shape, out, provenance("reconstruct", cfg, inputs={"frame": frame, "tactile": tactile},
+                                                        t0=t0))
+    if overlay is not None:
+        from dlo.viz import held_shape_overlay, save_png
+
+        save_png(overlay, held_shape_overlay(f.rgb, f.intrinsics, f.T_world_camera, result.shape, result.prompts,
+                                             result.region))
+    s = result.shape
+    say(f"reconstruct: {s.clusters} clusters, {len(s.points)} points ({int(s.observed.sum())} observed, "
+        f"{int((~s.observed).sum())} bridged), {1000 * result.timings['total']:.0f} ms -> {path}"
+        + (f", overlay {overlay}" if overlay else ""))
+
+
+def correct_cmd(
+    shape: Path = typer.Option(..., "--shape", help="Held shape from reconstruct."),
+    tactile: Path = typer.Option(..., "--tactile", help="Tactile frame taken with it."),
+    out: Path = typer.Option(..., "--out", help="Corrected held shape to write (OUT.json + OUT.npz)."),
+    overlay: Path = typer.Option(None, "--overlay", help="Also write PNGs: S~ (green) and S (red) in two views; "
+                                 "OVERLAY with -tactile before its suffix: the contact."),
+    config: Path = ConfigOpt,
+    set_: list[str] = SetOpt,
+) -> None:
+    """Algorithm 2's correction: S~ translated so that its grasp point meets the tactile one."""
+    from dlo import artifacts
+    from dlo.params import CorrectConfig
+    from dlo.schema import HeldShape, TactileFrame
+    from stages.correct import correct
+
+    cfg = config_for(CorrectConfig, config, set_)
+    t0 = time.perf_counter()
+    s = artifacts.load(HeldShape, shape)
+    tf = artifacts.load(TactileFrame, tactile)
+    result = correct(s, tf, cfg, tactile_hash=artifacts.content_hash(tactile))
+    path = artifacts.save(result, out, provenance("correct", cfg, inputs={"shape": shape, "tactile": tactile}, t0=t0))
+    if overlay is not None:
+        from dlo.viz import save_png, shape_views
+
+        save_png(overlay, shape_views([(s.points, (0, 220, 0), "S~ visual (raw)"),
+                                       (result.points, (255, 50, 50), "S corrected")],
+                                      [(result.grasp_centre, (60, 120, 255)), (result.matched, (255, 230, 0))]))
+        _tactile_png(overlay.with_name(overlay.stem + "-tactile" + overlay.suffix), tf, cfg.tactile)
+    import numpy as np
+
+    say(f"correct: moved by {1000 * float(np.linalg.norm(result.correction)):.1f} mm (p~_c on the "
+        f"{result.matched_on} part) -> {path}" + (f", overlay {overlay}" if overlay else ""))
+
+
+def eval_held_shape_cmd(
+    shape: Path = typer.Option(..., "--shape", help="Held shape (reconstruct's or correct's)."),
+    truth: Path = typer.Option(..., "--truth", help="Truth of the inclined frame it was made from."),
+    out: Path = typer.Option(None, "--out", help="Also write the scores as JSON."),
+) -> None:
+    """Score a held shape: distance of its points to the true centreline (mean, p95, max) and coverage."""
+    import json
+
+    from dlo import artifacts
+    from dlo.perception.evaluate import centreline_error
+    from dlo.schema import FrameTruth, HeldShape
+
+    s = artifacts.load(HeldShape, shape)
+    t = artifacts.load(FrameTruth, truth)
+    if s.frame_hash is not None and t.frame_hash and t.frame_hash != s.frame_hash:
+        raise InputError(f"{truth} is the truth of another frame than the shape's")
+    cable = held_cable(t, s.points)
+    r = {k: round(v * (1000 if k != "coverage" else 1), 3) for k, v in
+         centreline_error(s.points, t.centreline_of(cable)).items()}
+    r = {"cable": cable, "corrected": s.corrected, "error_mean_mm": r["mean"], "error_p95_mm": r["p95"],
+         "error_max_mm": r["max"], "coverage": r["coverage"]}
+    print(f"{'corrected' if s.corrected else 'visual'} shape of cable {cable}: error mean {r['error_mean_mm']:.1f} / "
+          f"p95 {r['error_p95_mm']:.1f} / max {r['error_max_mm']:.1f} mm, covers {100 * r['coverage']:.0f} % of it")
+    if out is not None:
+        artifacts.write_bytes_atomic(out, json.dumps(r, indent=1).encode())
+
+
+def held_cable(truth, points) -> int:
+    """The cable a shape lies on: the one whose true centreline is nearest its points on average."""
+    import numpy as np
+
+    from dlo.perception.evaluate import centreline_error
+
+    cables = sorted(set(int(c) for c in np.unique(truth.centreline_cable)))
+    if not cables:
+        raise InputError("the truth has no cable")
+    return min(cables, key=lambda c: centreline_error(points, truth.centreline_of(c))["mean"])
+
+
+def register(app: typer.Typer, sim_app: typer.Typer, eval_app: typer.Typer) -> None:
+    sim_app.command("new-held")(sim_new_held)
+    sim_app.command("move")(sim_move)
+    app.command("capture-tactile")(capture_tactile_cmd)
+    app.command("reconstruct")(reconstruct_cmd)
+    app.command("correct")(correct_cmd)
+    eval_app.command("held-shape")(eval_held_shape_cmd)
