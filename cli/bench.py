@@ -39,3 +39,40 @@ def bench_sim(sizes: list[int], seed: int, captures: int) -> Iterator[str]:
             f"{n:6d}  {wall:13.1f}  {s['sim_time']:5.1f}  {s['steps']:5d}  {s['steps'] / wall:11.0f}  "
             f"{s['max_stretch']:7.1%}  {np.mean(cap):9.3f}/{np.max(cap):.3f}  {rend:8.3f}  {step_rate:8.0f}/s"
         )
+
+
+def bench_reconstruct(worlds: int, repeats: int) -> Iterator[str]:
+    """reconstruct + correct per frame on held cells, one thread (OpenCV's pool off), split into
+    the segmentation (region, prompts, masks) and the rest (points, DBSCAN, chain, bridge), and
+    correct (tactile contact, matching). Targets (issue 6): rest + correct <= 50 ms, all <= 150 ms."""
+    import cv2
+
+    from dlo.params import CorrectConfig, ReconstructConfig
+    from stages.capture import CaptureConfig, capture
+    from stages.capture_tactile import TactileCaptureConfig, capture_tactile
+    from stages.correct import correct
+    from stages.new_held import NewHeldConfig, new_held
+    from stages.reconstruct import reconstruct
+
+    cv2.setNumThreads(1)
+    rec_cfg, cor_cfg = ReconstructConfig(), CorrectConfig()
+    rows = []
+    for seed in range(worlds):
+        world = new_held(NewHeldConfig(seed=seed))
+        frame = capture(world, "inclined", CaptureConfig()).frame
+        tf, _ = capture_tactile(world, "ur10e", TactileCaptureConfig())
+        reconstruct(frame, tf, rec_cfg)  # warm: imports, caches
+        for _ in range(repeats):
+            rec = reconstruct(frame, tf, rec_cfg)
+            t = time.perf_counter()
+            correct(rec.shape, tf, cor_cfg)
+            c = time.perf_counter() - t
+            rows.append((rec.timings["prompts"] + rec.timings["segment"], rec.timings["shape"], c))
+    a = np.array(rows) * 1000
+    yield f"frames {len(a)} ({worlds} held cells x {repeats}), ms per frame, median / max:"
+    yield f"  segmentation (region, prompts, masks)   {np.median(a[:, 0]):6.1f} / {a[:, 0].max():6.1f}"
+    yield f"  shape (points, DBSCAN, chain, bridge)    {np.median(a[:, 1]):6.1f} / {a[:, 1].max():6.1f}"
+    yield f"  correct (contact, match)                 {np.median(a[:, 2]):6.1f} / {a[:, 2].max():6.1f}"
+    rest, total = a[:, 1] + a[:, 2], a.sum(1)
+    yield f"  reconstruct + correct without segmentation {np.median(rest):6.1f} / {rest.max():6.1f}  (target 50)"
+    yield f"  reconstruct + correct with it              {np.median(total):6.1f} / {total.max():6.1f}  (target 150)"

@@ -121,7 +121,7 @@ def reconstruct_cmd(
     t0 = time.perf_counter()
     f = artifacts.load(Frame, frame)
     tf = artifacts.load(TactileFrame, tactile)
-    result = reconstruct(f, tf.T_world_tcp, tf.gripper, tf.robot, cfg, frame_hash=artifacts.content_hash(frame))
+    result = reconstruct(f, tf, cfg, frame_hash=artifacts.content_hash(frame))
     path = artifacts.save(result.shape, out, provenance("reconstruct", cfg, inputs={"frame": frame, "tactile": tactile},
                                                         t0=t0))
     if overlay is not None:

@@ -624,6 +624,18 @@ def bench_select_grasp_cmd(
         print(line, flush=True)
 
 
+@bench_app.command("reconstruct")
+def bench_reconstruct_cmd(
+    worlds: int = typer.Option(5, "--worlds", help="Held cells (seeds 0..N-1)."),
+    repeats: int = typer.Option(5, "--repeats"),
+) -> None:
+    """Time reconstruct + correct per frame (one thread), with and without the segmentation."""
+    from cli.bench import bench_reconstruct
+
+    for line in bench_reconstruct(worlds, repeats):
+        print(line, flush=True)
+
+
 def main() -> None:
     try:
         app()  # usage errors are typer's: one message, exit code 2

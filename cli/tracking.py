@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import re
 import time
 from pathlib import Path
 
@@ -73,7 +74,7 @@ def run(cfg: TrackingConfig, out: Path | None, progress, rec_cfg=None, cor_cfg=N
                 cap = capture(world, "inclined", CaptureConfig(seed=k))
                 tf, tt = capture_tactile(world, "ur10e", TactileCaptureConfig(seed=k))
                 t0 = time.perf_counter()
-                rec = reconstruct(cap.frame, tf.T_world_tcp, tf.gripper, "ur10e", rec_cfg)
+                rec = reconstruct(cap.frame, tf, rec_cfg)
                 t1 = time.perf_counter()
                 cor = correct(rec.shape, tf, cor_cfg)
                 t2 = time.perf_counter()
@@ -129,7 +130,8 @@ def summarise(rows: list[dict]) -> dict:
     failures: dict[str, int] = {}
     for r in rows:
         if "failure" in r:
-            failures[r["failure"]] = failures.get(r["failure"], 0) + 1
+            reason = re.sub(r"\(\d+ mm[^)]*\)", "(..)", r["failure"])  # one line per cause, not per distance
+            failures[reason] = failures.get(reason, 0) + 1
 
     def stat(key, fn=np.mean):
         vals = [r[key] for r in ok if r.get(key) is not None]

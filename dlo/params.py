@@ -110,11 +110,14 @@ def _inclined_segment() -> SegmentConfig:
     it), and the D435's depth is noisier than the rc_visard's."""
     base = SegmentConfig()
     return dataclasses.replace(
-        base, n_prompts=16, min_mask_area=400,
+        base, n_prompts=16, min_mask_area=400, reuse_radius=3.0,
         # no connector growth: at the jaws it took the dark fingers for a connector
         # a single cable with the D435's ~3 mm noise: the height tolerance may reach a diameter
-        # (capped at 0.45 of it, the walks on a hanging cable stopped every few centimetres)
+        # (capped at 0.45 of it, the walks on a hanging cable stopped every few centimetres), and
+        # at the prompt 1.5 diameters (a cable hanging away from the camera recedes that much
+        # across a few pixels, and walks from its prompts did not start)
         embedded=dataclasses.replace(base.embedded, max_slope=3.0, dz_step=0.008, dz_cap=1.0, max_jump=0.010,
+                                     start_tolerance=1.5,
                                      connector_length=0.0))
 
 
@@ -134,9 +137,14 @@ class ReconstructConfig:
     dbscan_eps: float = field(0.02, "DBSCAN neighbourhood radius, m", "Alg. 2; authors' implementation")
     dbscan_min_samples: int = field(10, "DBSCAN core-point threshold T_n", "Alg. 2; authors' implementation")
     gap_min: float = field(0.01, "gaps longer than this are bridged by a polynomial, m", "authors' implementation")
+    max_bridge: float = field(0.12, "gaps longer than this are not bridged: the shape is the chain of stretches "
+                              "around the jaws up to such a gap, m")
     poly_order: int = field(5, "order of the bridging polynomial", "authors' implementation")
-    poly_support: int = field(20, "points taken on each side of a gap for the fit (at `spacing`)",
+    poly_support: int = field(20, "points taken on each side of a gap for the fit (at `run_spacing`)",
                               "authors' implementation")
+    run_spacing: float = field(0.002, "the observed stretches are resampled at this before bridging, m: 20 "
+                               "support points reach 4 cm into each side (at 5 mm, 10 cm of a drooping end "
+                               "bent the fit, and the bridge missed the grasp by 4.4 mm instead of 3.0)")
     poly_fill: int = field(100, "points that fill a bridged gap", "authors' implementation")
     spacing: float = field(0.005, "point spacing of the reconstructed shape, m")
     segment: SegmentConfig = field(_inclined_segment(), "the segmenter on the inclined view (prompts: step 2)")
@@ -145,13 +153,13 @@ class ReconstructConfig:
 @dataclass
 class CorrectConfig:
     match: str = field(
-        "auto", "p~_c on the bridged gap nearest p_c: its centre (gap-centre: the paper's 'nearest cluster centre "
-        "among the missing segments', which also sees a drift along the cable), the point nearest p_c (nearest: "
-        "blind to drift along the cable), or auto: the centre where the gap is short enough to be the jaws' "
-        "alone (symmetric about the grasp), else the nearest point", "Alg. 2, Sec. III-B")
+        "auto", "p~_c on the bridged gap nearest p_c: auto, the point as far along the jaws' axis as the grasp in "
+        "the camera's view (p_c + reconstruct's jaws offset; without one as below), gap-centre (its centre: the "
+        "paper's 'nearest cluster centre among the missing segments'), or nearest (its point nearest p_c: blind "
+        "to a drift along the cable)", "Alg. 2, Sec. III-B")
     symmetric_gap: float = field(
-        0.05, "auto: a gap up to this long is the jaws' (22 mm pads plus what the walks leave on each side), m; "
-        "a longer one is also hidden by the gripper's body on one side, and its centre is off the grasp")
+        0.05, "auto without a jaws offset: the centre of a gap up to this long (the jaws' alone: 22 mm pads plus "
+        "what the walks leave on each side), else its nearest point, m")
     match_radius: float = field(
         0.05, "only a bridged gap within this of p_c is where the jaws are; with none that near, p~_c is the "
         "nearest point of S~ (the grasp was in view), m")

@@ -261,6 +261,9 @@ class HeldShape(Artifact):
     grasp_centre: list[float] | None = None  # p_c: the grasp centre from touch and proprioception, world
     matched: list[float] | None = None  # p~_c: its counterpart on S~
     matched_on: str = ""  # "interpolated" (Algorithm 2) or "observed" (no gap in reach, see correct)
+    # where the inclined camera sees the jaws minus where proprioception puts them, m (reconstruct;
+    # None: too little of the gripper in view): locates the grasp along the cable for correct
+    jaws_offset: list[float] | None = None
     tactile_hash: str | None = None
     points: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 3)))  # N x 3, uniform spacing
     observed: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0, bool))  # per point; False: bridged

@@ -10,8 +10,7 @@ import numpy as np
 from dlo.errors import InputError
 from dlo.geometry import is_rigid
 from dlo.params import ReconstructConfig
-from dlo.schema import Frame, HeldShape
-from dlo.world import GripperSpec
+from dlo.schema import Frame, HeldShape, TactileFrame
 
 
 @dataclasses.dataclass
@@ -22,13 +21,16 @@ class Reconstruction:
     timings: dict[str, float]  # s per step
 
 
-def reconstruct(frame: Frame, T_world_tcp, gripper: GripperSpec, robot: str, config: ReconstructConfig,
+def reconstruct(frame: Frame, holder: TactileFrame, config: ReconstructConfig,
                 frame_hash: str | None = None) -> Reconstruction:
+    """``holder``: the holding gripper's state at the frame's instant (the TCP pose from its joint
+    encoders, its geometry and opening), as its tactile frame records it."""
     import time
 
     from dlo.perception import held, segmenter
 
-    T_world_tcp = np.asarray(T_world_tcp, float)
+    T_world_tcp = np.asarray(holder.T_world_tcp, float)
+    gripper, robot = holder.gripper, holder.robot
     if not is_rigid(T_world_tcp, 1e-4):
         raise InputError("the TCP pose is not a rigid transform (rotation not orthonormal or last row not 0 0 0 1)")
     if frame.depth.size == 0:
@@ -59,6 +61,9 @@ def reconstruct(frame: Frame, T_world_tcp, gripper: GripperSpec, robot: str, con
     mask = np.zeros((H, W), bool)
     for m in masks:
         mask |= m
+    # a walk may leave the region (onto the board, the table's edge): the held cable is within reach
+    dist = np.linalg.norm(np.nan_to_num(points, nan=np.inf) - T_world_tcp[:3, 3], axis=-1)
+    mask &= (dist < config.reach) & (np.nan_to_num(points[..., 2], nan=-np.inf) > config.table_clearance)
     mask = held.one_colour(frame.rgb, mask, seg_cfg.embedded.max_colour_delta)
     if mask.sum() < config.min_piece:
         raise InputError("no cable visible at the gripper in the inclined view (no mask reaches the jaws)")
@@ -68,9 +73,12 @@ def reconstruct(frame: Frame, T_world_tcp, gripper: GripperSpec, robot: str, con
                              min_pixels=config.min_piece)
     est = held.estimate(pieces, eps=config.dbscan_eps, min_samples=config.dbscan_min_samples,
                         gap_min=config.gap_min, order=config.poly_order, support=config.poly_support,
-                        fill=config.poly_fill, spacing=config.spacing, diameter=config.cable_diameter)
+                        fill=config.poly_fill, spacing=config.spacing, diameter=config.cable_diameter,
+                        max_bridge=config.max_bridge, anchor=T_world_tcp[:3, 3], run_spacing=config.run_spacing)
+    offset = held.jaws_offset(points, mask, T_world_tcp, gripper, search=config.gripper_margin + 0.01)
     t3 = time.perf_counter()
     shape = HeldShape(frame_hash=frame_hash, robot=robot, diameter=config.cable_diameter, clusters=est.clusters,
-                      points=est.points, observed=est.observed, raw=est.raw, raw_cluster=est.labels, mask=mask)
+                      points=est.points, observed=est.observed, raw=est.raw, raw_cluster=est.labels, mask=mask,
+                      jaws_offset=None if offset is None else offset.round(6).tolist())
     return Reconstruction(shape, prompt_xy, region,
                           {"prompts": t1 - t0, "segment": t2 - t1, "shape": t3 - t2, "total": t3 - t0})

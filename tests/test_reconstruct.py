@@ -31,7 +31,7 @@ def test_reconstruction_follows_the_true_centreline(held_cell):
     3 mm of the true centreline on average, bridged points where the jaws hide it."""
     world, tf, _ = held_cell
     cap = capture(world, "inclined", CaptureConfig(extrinsic_trans_sigma=0.0, extrinsic_rot_sigma_deg=0.0))
-    rec = reconstruct(cap.frame, tf.T_world_tcp, tf.gripper, "ur10e", ReconstructConfig())
+    rec = reconstruct(cap.frame, tf, ReconstructConfig())
     s, truth = rec.shape, cap.truth.centreline_of(0)
     observed = centreline_error(s.points[s.observed], truth)
     assert observed["mean"] < 0.003
@@ -49,7 +49,7 @@ def test_correction_removes_the_calibration_drift(held_cell):
     drift's size."""
     world, tf, tt = held_cell
     cap = capture(world, "inclined", CaptureConfig())
-    rec = reconstruct(cap.frame, tf.T_world_tcp, tf.gripper, "ur10e", ReconstructConfig())
+    rec = reconstruct(cap.frame, tf, ReconstructConfig())
     cor = correct(rec.shape, tf, CorrectConfig())
     truth = cap.truth.centreline_of(0)
     before = centreline_error(rec.shape.points, truth)["mean"]
@@ -59,6 +59,11 @@ def test_correction_removes_the_calibration_drift(held_cell):
     assert np.allclose(cor.points - rec.shape.points, cor.correction, atol=1e-6)
     # p_c from touch and proprioception lies on the true axis (within 3 mm)
     assert np.linalg.norm(np.asarray(cor.grasp_centre) - tt.axis_point) < 0.003
+    # the camera sees the jaws where the drift puts them along the cable (within 3 mm)
+    T_true, T_seen = np.asarray(cap.truth.T_world_camera_true), np.asarray(cap.frame.T_world_camera)
+    tcp = np.asarray(tt.T_world_tcp_true)
+    drift = (T_seen @ np.linalg.inv(T_true) @ np.r_[tcp[:3, 3], 1.0])[:3] - tcp[:3, 3]
+    assert abs((np.asarray(rec.shape.jaws_offset) - drift) @ tcp[:3, 1]) < 0.003
 
 
 def test_chain_joins_two_hanging_ends_at_the_jaws():
@@ -113,7 +118,7 @@ def test_no_cable_at_the_gripper_is_refused(held_cell):
     T = np.asarray(tf.T_world_tcp, float).copy()
     T[:3, 3] += [0.0, 0.0, 0.6]  # proprioception says the gripper is far above anything in view
     with pytest.raises(InputError, match="no cable visible"):
-        reconstruct(cap.frame, T, tf.gripper, "ur10e", ReconstructConfig())
+        reconstruct(cap.frame, dataclasses.replace(tf, T_world_tcp=T.tolist()), ReconstructConfig())
 
 
 def test_a_tcp_pose_that_is_not_rigid_is_refused(held_cell):
@@ -122,8 +127,8 @@ def test_a_tcp_pose_that_is_not_rigid_is_refused(held_cell):
     T = np.asarray(tf.T_world_tcp, float).copy()
     T[:3, :3] *= 1.1
     with pytest.raises(InputError, match="not a rigid transform"):
-        reconstruct(cap.frame, T, tf.gripper, "ur10e", ReconstructConfig())
-    rec = reconstruct(cap.frame, tf.T_world_tcp, tf.gripper, "ur10e", ReconstructConfig())
+        reconstruct(cap.frame, dataclasses.replace(tf, T_world_tcp=T.tolist()), ReconstructConfig())
+    rec = reconstruct(cap.frame, tf, ReconstructConfig())
     with pytest.raises(InputError, match="not a rigid transform"):
         correct(rec.shape, dataclasses.replace(tf, T_world_tcp=T.tolist()), CorrectConfig())
 
@@ -170,3 +175,17 @@ def test_cli_chain_and_bad_input(tmp_path):
                 "--out", tmp_path / "bad")
     assert r.returncode == 2 and "no cable visible" in r.stderr
     assert not (tmp_path / "bad.json").exists()
+
+
+def test_tracking_experiment_small(tmp_path):
+    """One trial of two random moves: every frame scored, the table and the Fig. 4a/b plots written."""
+    import json
+
+    r = run_dlo("experiment", "tracking", "--trials", "1", "--frames", "2", "--out", tmp_path)
+    assert r.returncode == 0, r.stderr
+    doc = json.loads((tmp_path / "tracking.json").read_text())
+    assert doc["summary"]["scored"] == 2 and len(doc["frames"]) == 2
+    for row in doc["frames"]:  # the calibration drift of this cell is ~15 mm
+        assert row["after_mean_mm"] < 6.0 < row["before_mean_mm"]
+    assert "mean correction" in (tmp_path / "tracking.md").read_text()
+    assert (tmp_path / "fig4_large_correction.png").stat().st_size > 1000

@@ -59,6 +59,9 @@ class EmbeddedConfig:
     short_hole: int = field(3, "a continuation this many steps ahead needs no occluder (noise, a depth hole)")
     max_section: float = field(1.6, "widest accepted cross-section, in cable widths")
     valley: float = field(0.002, "a cross-section is cut where it dips this much between two tops, m")
+    start_tolerance: float = field(
+        0.5, "at the prompt, the cable's pixels are those within this many diameters of its depth (its "
+        "direction and centre are found from them)")
     momentum: float = field(0.75, "weight of the previous direction in each new one (0..1)")
     edge_margin: float = field(0.4, "the mask stops this far inside the cable's edge, px: its centre line is good "
                                "to ~0.3 px, and a neighbour's pixel costs more purity than a missed edge pixel IoU")
@@ -437,7 +440,7 @@ class _Walker:
         y0, y1, x0, x1 = max(0, yi - r), min(self.H, yi + r + 1), max(0, xi - r), min(self.W, xi + r + 1)
         sel = img.foreground[y0:y1, x0:x1].copy()
         if img.depth is not None:
-            sel &= np.abs(img.depth[y0:y1, x0:x1] - z) < 0.5 * self.cfg.cable_diameter
+            sel &= np.abs(img.depth[y0:y1, x0:x1] - z) < self.cfg.start_tolerance * self.cfg.cable_diameter
         ys, xs = np.nonzero(sel)
         if len(xs) < 3:
             return np.array([1.0, 0.0])
@@ -458,7 +461,7 @@ def walk(img: Image, prompt, cfg: EmbeddedConfig) -> Walk | None:
     # Snap to the centre line across the cable's direction (a prompt may sit on an edge).
     z = float(img.depth[yi, xi]) if img.depth is not None else 0.0
     u = w.initial_direction((x, y), z)
-    c = w.recentre((x, y), u, z, None, np.inf if img.depth is None else 0.5 * cfg.cable_diameter)
+    c = w.recentre((x, y), u, z, None, np.inf if img.depth is None else cfg.start_tolerance * cfg.cable_diameter)
     if c is None:
         return None
     xi, yi = int(round(c[0])), int(round(c[1]))

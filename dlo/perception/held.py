@@ -29,6 +29,9 @@
    gripper is where the grasp is (Algorithm 2 matches the tactile grasp centre there).
 7. The joined shape S~ is resampled uniformly; every point records whether it was observed or
    bridged.
+8. **Where the jaws are seen** (``jaws_offset``): the middle of the gripper body's visible width
+   along the cable, against where proprioception puts it: how far along the cable the view has
+   drifted, which the cable's own shape cannot tell (stages/correct.py uses it).
 """
 
 from __future__ import annotations
@@ -115,17 +118,21 @@ def prompts(region: np.ndarray, n: int) -> np.ndarray:
 
 
 def one_colour(rgb: np.ndarray, mask: np.ndarray, max_delta: float) -> np.ndarray:
-    """The mask without its pixels whose colour (CIELAB) lies farther than ``max_delta`` from the
-    mask's median colour: a cable has one colour, and where the walk passes behind a finger the
-    mask took some of the finger's dark top with it."""
+    """The mask without the pixels whose colour (CIELAB) lies farther than ``max_delta`` from the
+    median colour of their own piece of the mask: a cable has one colour, and where the walk passes
+    behind a finger the mask took some of the finger's dark top with it. Per piece, because the
+    two ends of a held cable can be lit very differently."""
     import cv2
 
     if not mask.any():
         return mask
     lab = cv2.cvtColor(rgb, cv2.COLOR_RGB2LAB).astype(np.float32)
-    median = np.median(lab[mask], axis=0)
+    n, labels = cv2.connectedComponents(mask.astype(np.uint8), connectivity=8)
     out = mask.copy()
-    out[mask] = np.linalg.norm(lab[mask] - median, axis=1) <= max_delta
+    for k in range(1, n):
+        piece = labels == k
+        median = np.median(lab[piece], axis=0)
+        out[piece] = np.linalg.norm(lab[piece] - median, axis=1) <= max_delta
     return out
 
 
@@ -167,6 +174,17 @@ def raw_pieces(mask: np.ndarray, depth: np.ndarray, intrinsics: Intrinsics, T_wo
             continue
         pieces.append(lift(pixels[keep], z[keep], intrinsics, T_world_camera, diameter / 2))
     return pieces
+
+
+def _keep_part(ordered: list[np.ndarray], max_bridge: float, anchor) -> list[np.ndarray]:
+    """The stretch of consecutive runs with no gap over ``max_bridge`` nearest ``anchor``."""
+    cuts = [k for k in range(1, len(ordered)) if np.linalg.norm(ordered[k][0] - ordered[k - 1][-1]) > max_bridge]
+    parts = [ordered[a:b] for a, b in zip([0] + cuts, cuts + [len(ordered)])]
+    if len(parts) == 1:
+        return ordered
+    if anchor is None:
+        return max(parts, key=lambda p: sum(arc_length(r)[-1] for r in p))
+    return min(parts, key=lambda p: min(float(np.linalg.norm(r - anchor, axis=1).min()) for r in p))
 
 
 def runs_of(pieces: list[np.ndarray], labels: np.ndarray, min_points: int) -> list[np.ndarray]:
@@ -262,7 +280,12 @@ def bridge(a: np.ndarray, b: np.ndarray, order: int, support: int, fill: int) ->
 
 
 def estimate(pieces: list[np.ndarray], *, eps: float, min_samples: int, gap_min: float, order: int,
-             support: int, fill: int, spacing: float, diameter: float) -> Estimate:
+             support: int, fill: int, spacing: float, diameter: float, max_bridge: float = np.inf,
+             anchor=None, run_spacing: float = 0.002) -> Estimate:
+    """S~ from the raw pieces (module docstring, steps 4-7). A gap longer than ``max_bridge`` ends
+    the shape: of the chain's parts between such gaps the one nearest ``anchor`` (the jaws) is kept
+    (the longest without an anchor). The stretches are resampled at ``run_spacing`` before the
+    bridging, so ``support`` points reach that many times it into each side."""
     from sklearn.cluster import DBSCAN
 
     raw = np.concatenate(pieces) if pieces else np.zeros((0, 3))
@@ -278,11 +301,11 @@ def estimate(pieces: list[np.ndarray], *, eps: float, min_samples: int, gap_min:
         pitch = float(np.median(np.linalg.norm(np.diff(run, axis=0), axis=1)))
         run = smooth(run, max(1, int(round(diameter / max(pitch, 1e-6)))))
         if arc_length(run)[-1] > spacing:
-            runs.append(resample(run, spacing))
+            runs.append(resample(run, run_spacing))
     if not runs:
         raise InputError("no stretch of the held cable is long enough to reconstruct")
     parts, flags = [], []
-    ordered = chain(runs)
+    ordered = _keep_part(chain(runs), max_bridge, anchor)
     for k, run in enumerate(ordered):
         if k:
             gap = float(np.linalg.norm(run[0] - ordered[k - 1][-1]))
@@ -299,3 +322,27 @@ def estimate(pieces: list[np.ndarray], *, eps: float, min_samples: int, gap_min:
     observed = np.interp(arc_length(points), s, seen) > 0.5
     return Estimate(points, observed, raw, labels.astype(np.int32), clusters)
 
+
+
+
+def jaws_offset(points: np.ndarray, exclude: np.ndarray, T_world_tcp: np.ndarray, gripper: GripperSpec, *,
+                search: float, min_points: int = 100, tail: float = 2.0) -> np.ndarray | None:
+    """Where along the cable (the TCP's y: the fingers' width) the camera sees the jaws, minus
+    where proprioception puts them (world vector, m): the middle of the visible extent of the
+    gripper's body along that axis (its ``tail`` and ``100 - tail`` percentiles), from the depth
+    points within ``search`` of the body's volume (more than the calibration error), the cable's
+    pixels ``exclude``-d. The body is symmetric about the TCP, and a face seen from the front spans
+    its whole width: this is what the cable cannot tell, how far along itself the view has drifted
+    (``stages/correct.py``). None when fewer than ``min_points`` see the body."""
+    T = np.asarray(T_world_tcp, float)
+    valid = np.isfinite(points[..., 2]) & ~exclude
+    p = (points[valid] - T[:3, 3]) @ T[:3, :3]
+    root = -(gripper.finger_length - gripper.tcp_above_tips)
+    top = root - gripper.body_size[2]
+    bx, by = gripper.body_size[0] / 2, gripper.body_size[1] / 2
+    body = ((np.abs(p[:, 0]) < bx + search) & (np.abs(p[:, 1]) < by + search)
+            & (p[:, 2] < root - 0.005) & (p[:, 2] > top + 0.005))  # below the wrist, above the cable
+    if body.sum() < min_points:
+        return None
+    lo, hi = np.percentile(p[body, 1], [tail, 100 - tail])
+    return T[:3, 1] * float((lo + hi) / 2)
