@@ -42,7 +42,8 @@ def reconstruct(frame: Frame, holder: TactileFrame, config: ReconstructConfig,
     sam = segmenter.load_sam2(seg_cfg)
     T_wc = np.asarray(frame.T_world_camera, float)
     points = held.pixel_points(frame.depth, frame.intrinsics, T_wc)
-    region, zone = held.candidate_region(points, T_world_tcp, gripper, reach=config.reach,
+    p_tcp = held.in_tcp_frame(points, T_world_tcp)
+    region, zone = held.candidate_region(points, p_tcp, gripper, reach=config.reach,
                                          table_clearance=config.table_clearance,
                                          near_gripper=config.near_gripper, margin=config.gripper_margin)
     if region.sum() < config.min_piece:
@@ -62,8 +63,8 @@ def reconstruct(frame: Frame, holder: TactileFrame, config: ReconstructConfig,
     for m in masks:
         mask |= m
     # a walk may leave the region (onto the board, the table's edge): the held cable is within reach
-    dist = np.linalg.norm(np.nan_to_num(points, nan=np.inf) - T_world_tcp[:3, 3], axis=-1)
-    mask &= (dist < config.reach) & (np.nan_to_num(points[..., 2], nan=-np.inf) > config.table_clearance)
+    with np.errstate(invalid="ignore"):  # NaN compares False: no depth, not within reach
+        mask &= (np.linalg.norm(p_tcp, axis=-1) < config.reach) & (points[..., 2] > config.table_clearance)
     mask = held.one_colour(frame.rgb, mask, seg_cfg.embedded.max_colour_delta)
     if mask.sum() < config.min_piece:
         raise InputError("no cable visible at the gripper in the inclined view (no mask reaches the jaws)")
@@ -75,7 +76,7 @@ def reconstruct(frame: Frame, holder: TactileFrame, config: ReconstructConfig,
                         gap_min=config.gap_min, order=config.poly_order, support=config.poly_support,
                         fill=config.poly_fill, spacing=config.spacing, diameter=config.cable_diameter,
                         max_bridge=config.max_bridge, anchor=T_world_tcp[:3, 3], run_spacing=config.run_spacing)
-    offset = held.jaws_offset(points, mask, T_world_tcp, gripper, search=config.gripper_margin + 0.01)
+    offset = held.jaws_offset(p_tcp, ~mask, T_world_tcp, gripper, search=config.gripper_margin + 0.01)
     t3 = time.perf_counter()
     shape = HeldShape(frame_hash=frame_hash, robot=robot, diameter=config.cable_diameter, clusters=est.clusters,
                       points=est.points, observed=est.observed, raw=est.raw, raw_cluster=est.labels, mask=mask,

@@ -80,17 +80,23 @@ def gripper_zone(p_tcp: np.ndarray, gripper: GripperSpec, margin: float) -> np.n
     return fingers | body | wrist
 
 
-def candidate_region(points: np.ndarray, T_world_tcp: np.ndarray, gripper: GripperSpec, *, reach: float,
+def in_tcp_frame(points: np.ndarray, T_world_tcp: np.ndarray) -> np.ndarray:
+    """World points (... x 3) in the TCP frame (NaN stays NaN)."""
+    T = np.asarray(T_world_tcp, float)
+    return (points - T[:3, 3]) @ T[:3, :3]
+
+
+def candidate_region(points: np.ndarray, p_tcp: np.ndarray, gripper: GripperSpec, *, reach: float,
                      table_clearance: float, near_gripper: float, margin: float) -> tuple[np.ndarray, np.ndarray]:
-    """(pixels where the held cable may be, pixels of the gripper's volume)."""
+    """(pixels where the held cable may be, pixels of the gripper's volume); ``points`` are the
+    pixels' world points, ``p_tcp`` the same in the TCP frame."""
     import cv2
 
-    T = np.asarray(T_world_tcp, float)
     valid = np.isfinite(points[..., 2])
-    p_tcp = (np.nan_to_num(points) - T[:3, 3]) @ T[:3, :3]
-    dist = np.linalg.norm(p_tcp, axis=-1)
-    zone = valid & gripper_zone(p_tcp, gripper, margin)
-    region = valid & (dist < reach) & (points[..., 2] > table_clearance) & ~zone
+    p = np.where(valid[..., None], p_tcp, 1e3)
+    dist = np.linalg.norm(p, axis=-1)
+    zone = valid & gripper_zone(p, gripper, margin)
+    region = valid & (dist < reach) & (np.where(valid, points[..., 2], -np.inf) > table_clearance) & ~zone
     n, labels = cv2.connectedComponents(region.astype(np.uint8), connectivity=8)
     touching = np.unique(labels[region & (dist < near_gripper)])
     touching = touching[touching > 0]
@@ -126,13 +132,18 @@ def one_colour(rgb: np.ndarray, mask: np.ndarray, max_delta: float) -> np.ndarra
 
     if not mask.any():
         return mask
-    lab = cv2.cvtColor(rgb, cv2.COLOR_RGB2LAB).astype(np.float32)
-    n, labels = cv2.connectedComponents(mask.astype(np.uint8), connectivity=8)
-    out = mask.copy()
+    ys, xs = np.nonzero(mask)
+    y0, y1, x0, x1 = ys.min(), ys.max() + 1, xs.min(), xs.max() + 1
+    box = mask[y0:y1, x0:x1]
+    lab = cv2.cvtColor(np.ascontiguousarray(rgb[y0:y1, x0:x1]), cv2.COLOR_RGB2LAB).astype(np.float32)
+    n, labels = cv2.connectedComponents(box.astype(np.uint8), connectivity=8)
+    kept = box.copy()
     for k in range(1, n):
         piece = labels == k
-        median = np.median(lab[piece], axis=0)
-        out[piece] = np.linalg.norm(lab[piece] - median, axis=1) <= max_delta
+        colours = lab[piece]
+        kept[piece] = np.linalg.norm(colours - np.median(colours, axis=0), axis=1) <= max_delta
+    out = np.zeros_like(mask)
+    out[y0:y1, x0:x1] = kept
     return out
 
 
@@ -325,24 +336,23 @@ def estimate(pieces: list[np.ndarray], *, eps: float, min_samples: int, gap_min:
 
 
 
-def jaws_offset(points: np.ndarray, exclude: np.ndarray, T_world_tcp: np.ndarray, gripper: GripperSpec, *,
+def jaws_offset(p_tcp: np.ndarray, use: np.ndarray, T_world_tcp: np.ndarray, gripper: GripperSpec, *,
                 search: float, min_points: int = 100, tail: float = 2.0) -> np.ndarray | None:
     """Where along the cable (the TCP's y: the fingers' width) the camera sees the jaws, minus
     where proprioception puts them (world vector, m): the middle of the visible extent of the
     gripper's body along that axis (its ``tail`` and ``100 - tail`` percentiles), from the depth
-    points within ``search`` of the body's volume (more than the calibration error), the cable's
-    pixels ``exclude``-d. The body is symmetric about the TCP, and a face seen from the front spans
-    its whole width: this is what the cable cannot tell, how far along itself the view has drifted
-    (``stages/correct.py``). None when fewer than ``min_points`` see the body."""
-    T = np.asarray(T_world_tcp, float)
-    valid = np.isfinite(points[..., 2]) & ~exclude
-    p = (points[valid] - T[:3, 3]) @ T[:3, :3]
+    points (``p_tcp``: TCP frame, H x W x 3; ``use``: which, not the cable's) within ``search`` of
+    the body's volume (more than the calibration error). The body is symmetric about the TCP, and
+    a face seen from the front spans its whole width: this is what the cable cannot tell, how far
+    along itself the view has drifted (``stages/correct.py``). None when fewer than
+    ``min_points`` see the body."""
     root = -(gripper.finger_length - gripper.tcp_above_tips)
     top = root - gripper.body_size[2]
     bx, by = gripper.body_size[0] / 2, gripper.body_size[1] / 2
-    body = ((np.abs(p[:, 0]) < bx + search) & (np.abs(p[:, 1]) < by + search)
-            & (p[:, 2] < root - 0.005) & (p[:, 2] > top + 0.005))  # below the wrist, above the cable
+    x, y, z = p_tcp[..., 0], p_tcp[..., 1], p_tcp[..., 2]
+    with np.errstate(invalid="ignore"):  # NaN compares False: pixels without depth drop out
+        body = use & (np.abs(x) < bx + search) & (np.abs(y) < by + search) & (z < root - 0.005) & (z > top + 0.005)
     if body.sum() < min_points:
         return None
-    lo, hi = np.percentile(p[body, 1], [tail, 100 - tail])
-    return T[:3, 1] * float((lo + hi) / 2)
+    lo, hi = np.percentile(y[body], [tail, 100 - tail])
+    return np.asarray(T_world_tcp, float)[:3, 1] * float((lo + hi) / 2)
