@@ -208,6 +208,56 @@ def held_cable(truth, points) -> int:
     return min(cables, key=lambda c: centreline_error(points, truth.centreline_of(c))["mean"])
 
 
+def plan_handover_cmd(
+    world: Path = typer.Option(..., "--world", help="World artifact: the cell, its robots where they stand."),
+    shape: Path = typer.Option(..., "--shape", help="The held cable's (corrected) shape."),
+    out: Path = typer.Option(..., "--out", help="Handover plan to write (OUT.json + OUT.npz)."),
+    overlay: Path = typer.Option(None, "--overlay", help="Also write a PNG: the TCP's path to the co-grasp over "
+                                 "the cable, two views."),
+    l_g: float = typer.Option(None, "--l-g", help="Offset of the co-grasp along the cable, m (0.08-0.15)."),
+    planner: str = typer.Option(None, "--planner", help="OMPL planner (default RRTConnect)."),
+    time_limit: float = typer.Option(None, "--time-limit", help="Planner time per candidate, s."),
+    config: Path = ConfigOpt,
+    set_: list[str] = SetOpt,
+) -> None:
+    """The mounting Panda's co-grasp on the held cable (Eq. 3) and a collision-free trajectory there."""
+    from dlo import artifacts
+    from dlo.schema import HeldShape, World
+    from stages.plan_handover import PlanHandoverConfig, plan_handover
+
+    cfg = config_for(PlanHandoverConfig, config, set_, l_g=l_g, planner=planner, time_limit=time_limit)
+    t0 = time.perf_counter()
+    w = artifacts.load(World, world)
+    s = artifacts.load(HeldShape, shape)
+    plan = plan_handover(w, s, cfg, shape_hash=artifacts.content_hash(shape), world_hash=artifacts.content_hash(world))
+    path = artifacts.save(plan, out, provenance("plan-handover", cfg, inputs={"world": world, "shape": shape},
+                                                seed=cfg.seed, t0=t0))
+    if overlay is not None:
+        _plan_png(overlay, w, s, plan)
+    c = plan.candidates[plan.chosen]
+    feasible = sum(x.ik == "ok" for x in plan.candidates)
+    say(f"plan-handover: {plan.robot} co-grasp {100 * plan.l_g:.0f} cm along the cable, roll "
+        f"{__import__('math').degrees(c.roll):.0f} deg, {len(plan.waypoints)} waypoints, {plan.times[-1]:.1f} s, "
+        f"cost {plan.cost:.2f} rad ({plan.planner}); {feasible} of {len(plan.candidates)} candidates reachable; "
+        f"planned in {plan.planning_s:.2f} s -> {path}" + (f", overlay {overlay}" if overlay else ""))
+
+
+def _plan_png(path: Path, world, shape, plan) -> None:
+    import numpy as np
+
+    from dlo.planning.kinematics import Arm
+    from dlo.sim import assets
+    from dlo.viz import save_png, shape_views
+
+    spec = world.robot(plan.robot)
+    kin = Arm(assets.panda_urdf(), spec.T_world_base, 7, tcp_frame="panda_hand_tcp")
+    dense = [a + (b - a) * f for a, b in zip(plan.waypoints[:-1], plan.waypoints[1:]) for f in np.linspace(0, 1, 12)]
+    tcp = np.array([kin.fk(q)[:3, 3] for q in dense + [plan.waypoints[-1]]])
+    grasp = np.asarray(plan.T_world_grasp)[:3, 3]
+    save_png(path, shape_views([(shape.points, (255, 255, 255), "held cable"), (tcp, (0, 220, 255), "TCP path")],
+                               [(grasp, (255, 50, 50)), (tcp[0], (0, 220, 0))]))
+
+
 def register(app: typer.Typer, sim_app: typer.Typer, eval_app: typer.Typer) -> None:
     sim_app.command("new-held")(sim_new_held)
     sim_app.command("move")(sim_move)
@@ -215,3 +265,4 @@ def register(app: typer.Typer, sim_app: typer.Typer, eval_app: typer.Typer) -> N
     app.command("reconstruct")(reconstruct_cmd)
     app.command("correct")(correct_cmd)
     eval_app.command("held-shape")(eval_held_shape_cmd)
+    app.command("plan-handover")(plan_handover_cmd)

@@ -36,10 +36,12 @@ def _stage_configs() -> dict[str, type]:
     from stages.move import MoveConfig
     from stages.new_bin import NewBinConfig
     from stages.new_held import NewHeldConfig
+    from stages.plan_handover import PlanHandoverConfig
 
     return {"new-bin": NewBinConfig, "new-held": NewHeldConfig, "move": MoveConfig, "capture": CaptureConfig,
             "capture-tactile": TactileCaptureConfig, "segment": SegmentConfig, "select-grasp": SelectGraspConfig,
-            "pick": PickConfig, "reconstruct": ReconstructConfig, "correct": CorrectConfig}
+            "pick": PickConfig, "reconstruct": ReconstructConfig, "correct": CorrectConfig,
+            "plan-handover": PlanHandoverConfig}
 
 
 @sim_app.command("new-bin")

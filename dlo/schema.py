@@ -270,3 +270,40 @@ class HeldShape(Artifact):
     raw: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 3)))  # S^: the lifted points
     raw_cluster: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0, np.int32))  # DBSCAN label, -1 noise
     mask: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 0), bool))  # the held cable's pixels
+
+
+@dataclass
+class GraspCandidate:
+    """One candidate co-grasp (Eq. 3) and how far it got: IK, then the planner."""
+
+    roll: float  # rad about the tangent
+    tangent_sign: int
+    ik: str  # "ok" or why not
+    planned: bool = False
+    cost: float | None = None  # joint-space path length, rad
+    ik_iterations: int = 0
+    plan_s: float = 0.0
+
+
+@dataclass
+class HandoverPlan(Artifact):
+    """The mounting robot's collision-free trajectory to its co-grasp on the held cable (Sec. III-B)."""
+
+    KIND = "handover_plan"
+    VERSION = (1, 0)
+
+    robot: str
+    shape_hash: str | None
+    world_hash: str | None
+    l_g: float  # m along the shape from the holding grasp
+    grasp_index: int  # into the shape's points
+    T_world_grasp: list[list[float]]  # the TCP at the co-grasp
+    T_world_pregrasp: list[list[float]]  # ... backed off along its approach
+    chosen: int  # index into candidates
+    cost: float  # rad
+    planner: str
+    planning_s: float  # IK + planning + selection, wall
+    candidates: list[GraspCandidate] = dataclasses.field(default_factory=list)
+    stats: dict[str, float] = dataclasses.field(default_factory=dict)  # checks, planner states, ...
+    waypoints: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 0)))  # N x dof, rad
+    times: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))  # N, s
