@@ -76,3 +76,37 @@ def bench_reconstruct(worlds: int, repeats: int) -> Iterator[str]:
     rest, total = a[:, 1] + a[:, 2], a.sum(1)
     yield f"  reconstruct + correct without segmentation {np.median(rest):6.1f} / {rest.max():6.1f}  (target 50)"
     yield f"  reconstruct + correct with it              {np.median(total):6.1f} / {total.max():6.1f}  (target 150)"
+
+
+def bench_plan_handover(worlds: int, offsets: list[float], planner: str) -> Iterator[str]:
+    """Planning time per handover (scene, IK, OMPL, selection) on held cells, the shape corrected
+    from a captured frame; one line per plan and the median. Target (issue 7): median <= 1 s."""
+    from dlo.errors import DloError
+    from dlo.params import CorrectConfig, ReconstructConfig
+    from stages.capture import CaptureConfig, capture
+    from stages.capture_tactile import TactileCaptureConfig, capture_tactile
+    from stages.correct import correct
+    from stages.new_held import NewHeldConfig, new_held
+    from stages.plan_handover import PlanHandoverConfig, plan_handover
+    from stages.reconstruct import reconstruct
+
+    yield "cell  L_g_cm  planning_s  reachable  plans  collision_checks  planner     cost_rad"
+    times = []
+    for seed in range(worlds):
+        world = new_held(NewHeldConfig(seed=seed))
+        tf, _ = capture_tactile(world, "ur10e", TactileCaptureConfig())
+        frame = capture(world, "inclined", CaptureConfig()).frame
+        shape = correct(reconstruct(frame, tf, ReconstructConfig()).shape, tf, CorrectConfig())
+        for l_g in offsets:
+            t = time.perf_counter()
+            try:
+                p = plan_handover(world, shape, PlanHandoverConfig(l_g=l_g, planner=planner, seed=seed))
+            except DloError as e:
+                times.append(time.perf_counter() - t)
+                yield f"{seed:4d}  {100 * l_g:6.0f}  {times[-1]:10.2f}  failed: {e}"
+                continue
+            times.append(time.perf_counter() - t)
+            ok = sum(c.ik == "ok" for c in p.candidates)
+            yield (f"{seed:4d}  {100 * l_g:6.0f}  {times[-1]:10.2f}  {ok:4d}/{len(p.candidates):<4d}  "
+                   f"{p.stats['plans']:5.0f}  {p.stats['collision_checks']:16.0f}  {p.planner:10s}  {p.cost:8.2f}")
+    yield f"median planning time {np.median(times):.2f} s, max {np.max(times):.2f} s over {len(times)} handovers"

@@ -638,6 +638,23 @@ def bench_reconstruct_cmd(
         print(line, flush=True)
 
 
+@bench_app.command("plan-handover")
+def bench_plan_handover_cmd(
+    worlds: int = typer.Option(3, "--worlds", help="Held cells (seeds 0..N-1)."),
+    offsets: str = typer.Option("0.08,0.10,0.12,0.15", "--offsets", help="L_g values, m, comma-separated."),
+    planner: str = typer.Option("RRTConnect", "--planner"),
+) -> None:
+    """Time plan-handover (scene + IK + OMPL + selection) per handover."""
+    from cli.bench import bench_plan_handover
+
+    try:
+        values = [float(x) for x in offsets.split(",") if x.strip()]
+    except ValueError:
+        raise InputError(f"--offsets {offsets!r}: expected comma-separated numbers") from None
+    for line in bench_plan_handover(worlds, values, planner):
+        print(line, flush=True)
+
+
 def main() -> None:
     try:
         app()  # usage errors are typer's: one message, exit code 2

@@ -3,7 +3,9 @@
 The state space is the arm's joint box; a state is valid when the scene reports no contact;
 motions are checked at ``resolution`` of the space's extent (OMPL's discrete motion validator).
 RRTConnect by default; any geometric planner OMPL ships can be named. The solution is simplified
-(shortcutting, B-spline smoothing) and its cost is the joint-space path length (rad).
+(shortcutting, B-spline smoothing) and its cost is the joint-space path length (rad). OMPL's
+sampler takes one seed per process (the first plan's): a command plans reproducibly, plans
+later in the same process draw on.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ import numpy as np
 
 from dlo.errors import InputError
 
+_SEEDED = False
 PLANNERS = ("RRTConnect", "RRT", "RRTstar", "PRM", "BITstar", "AORRTC", "KPIECE1")
 
 
@@ -49,8 +52,11 @@ def plan(scene, q_start, q_goal, *, planner: str = "RRTConnect", time_limit: flo
 
     if planner not in PLANNERS:
         raise InputError(f"unknown planner {planner!r}; one of {', '.join(PLANNERS)}")
+    global _SEEDED
     ou.setLogLevel(ou.LogLevel.LOG_WARN)
-    ou.RNG.setSeed(int(seed) + 1)
+    if not _SEEDED:  # OMPL takes one seed per process, before its first sample
+        ou.RNG.setSeed(int(seed) + 1)
+        _SEEDED = True
     n = scene.model.nq
     space = ob.RealVectorStateSpace(n)
     bounds = ob.RealVectorBounds(n)
