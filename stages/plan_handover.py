@@ -32,7 +32,7 @@ class PlanHandoverConfig:
     pregrasp: float = field(0.08, "the pre-grasp backs off this far along the approach, m")
     planner: str = field("RRTConnect", "OMPL planner (RRTConnect, RRT, RRTstar, PRM, BITstar, AORRTC, KPIECE1)")
     time_limit: float = field(0.5, "planner time per candidate, s")
-    resolution: float = field(0.005, "motion checking resolution, fraction of the joint space's extent")
+    resolution: float = field(0.01, "motions are checked for collision every this much joint-space distance, rad")
     ik_restarts: int = field(8, "random restarts of the pre-grasp's IK (the Panda's redundancy needs them)")
     keep_clear: float = field(0.03, "the cable within this of the grasp point is not an obstacle, m")
     cable_margin: float = field(0.005, "the cable's capsules are this much thicker than the cable, m")

@@ -55,7 +55,7 @@ def test_plan_reaches_the_co_grasp_without_collision(handover_cell, l_g):
     scene = PlanningScene(world, cfg.robot, cable=shape.points, cable_radius=shape.diameter / 2,
                           grasp_point=T_goal[:3, 3], keep_clear=cfg.keep_clear)
     for a, b in zip(plan.waypoints[:-1], plan.waypoints[1:]):
-        assert motion.segment_free(scene, a, b, step=0.01)
+        assert motion.segment_free(scene, a, b, step=0.005)
     assert plan.candidates[plan.chosen].planned
     assert plan.cost == pytest.approx(min(c.cost for c in plan.candidates if c.cost is not None), abs=1e-3)
 
@@ -71,7 +71,7 @@ def test_planner_finds_a_way_around_an_obstacle(handover_cell):
     assert scene.collides([0.0, 1.7, 0.0, -0.1, 0.0, 1.571, 0.785])  # a finger in the bench
     r = motion.plan(scene, q0, q1, time_limit=2.0)
     assert r.path is not None and np.allclose(r.path[0], q0) and np.allclose(r.path[-1], q1)
-    assert all(motion.segment_free(scene, a, b) for a, b in zip(r.path[:-1], r.path[1:]))
+    assert all(motion.segment_free(scene, a, b, step=0.005) for a, b in zip(r.path[:-1], r.path[1:]))
     assert r.cost >= np.linalg.norm(q1 - q0)
 
 

@@ -1,7 +1,9 @@
 """Collision-free joint paths with OMPL (2.x, nanobind bindings), checked on a PlanningScene.
 
 The state space is the arm's joint box; a state is valid when the scene reports no contact;
-motions are checked at ``resolution`` of the space's extent (OMPL's discrete motion validator).
+motions are checked every ``resolution`` rad of joint-space distance (OMPL's discrete motion
+validator takes a fraction of the space's extent, ~13 rad for a 7-joint arm: its default 1 %
+stepped 0.13 rad between checks, and a path through a finger's width of the bench passed).
 RRTConnect by default; any geometric planner OMPL ships can be named. The solution is simplified
 (shortcutting, B-spline smoothing) and its cost is the joint-space path length (rad). OMPL's
 sampler takes one seed per process (the first plan's): a command plans reproducibly, plans
@@ -37,7 +39,7 @@ def path_cost(path) -> float:
     return float(sum(np.linalg.norm(np.asarray(b) - np.asarray(a)) for a, b in zip(path[:-1], path[1:])))
 
 
-def segment_free(scene, a, b, step: float = 0.02) -> bool:
+def segment_free(scene, a, b, step: float = 0.01) -> bool:
     """The straight joint segment a -> b, checked every ``step`` rad on the largest joint."""
     a, b = np.asarray(a, float), np.asarray(b, float)
     n = max(1, int(np.ceil(np.abs(b - a).max() / step)))
@@ -45,7 +47,7 @@ def segment_free(scene, a, b, step: float = 0.02) -> bool:
 
 
 def plan(scene, q_start, q_goal, *, planner: str = "RRTConnect", time_limit: float = 1.0,
-         resolution: float = 0.005, seed: int = 0) -> PathResult:
+         resolution: float = 0.01, seed: int = 0) -> PathResult:
     import time
 
     from ompl import base as ob, geometric as og, util as ou
@@ -71,7 +73,7 @@ def plan(scene, q_start, q_goal, *, planner: str = "RRTConnect", time_limit: flo
         return not scene.collides([state[i] for i in range(n)])
 
     ss.setStateValidityChecker(valid)
-    ss.getSpaceInformation().setStateValidityCheckingResolution(resolution)
+    ss.getSpaceInformation().setStateValidityCheckingResolution(resolution / space.getMaximumExtent())
     start, goal = space.allocState(), space.allocState()
     for i in range(n):
         start[i], goal[i] = float(q_start[i]), float(q_goal[i])
