@@ -32,11 +32,16 @@ test: setup setup-sam2
 	$(VENV)/bin/python -m pytest -q
 
 # The main job on the simulated cell: a bin of cables, settled, seen by the top camera, segmented,
-# and a grasp chosen; each stage scored against the simulator's truth.
-run: $(OUT)/grasp.png
+# and a grasp chosen; and the handover area: a held cable seen by the inclined camera and the
+# ViTac finger, reconstructed, corrected, and the Panda's co-grasp planned. Each stage is scored
+# against the simulator's truth.
+run: $(OUT)/grasp.png $(OUT)/plan.png
 	@$(DLO) eval segment --seg $(OUT)/seg --truth $(OUT)/top.truth --out $(OUT)/seg.eval.json | tail -1
 	@$(DLO) eval select-grasp --grasp $(OUT)/grasp --truth $(OUT)/top.truth --out $(OUT)/grasp.eval.json
+	@$(DLO) eval held-shape --shape $(OUT)/held.raw --truth $(OUT)/inclined.truth --out $(OUT)/held.raw.eval.json
+	@$(DLO) eval held-shape --shape $(OUT)/held --truth $(OUT)/inclined.truth --out $(OUT)/held.eval.json
 	@echo "run: world $(OUT)/world.json, frame $(OUT)/top.json (truth overlay $(OUT)/top.png), segmentation $(OUT)/seg.json (overlay $(OUT)/seg.png), grasp $(OUT)/grasp.json (overlay $(OUT)/grasp.png)"
+	@echo "run: held cable $(OUT)/held/world.json, inclined frame $(OUT)/inclined.json, tactile $(OUT)/tactile.json (overlay $(OUT)/tactile.png), shape $(OUT)/held.raw.json (overlay $(OUT)/held.raw.png), corrected $(OUT)/held.json (overlay $(OUT)/held.png), co-grasp plan $(OUT)/plan.json (overlay $(OUT)/plan.png)"
 
 $(OUT)/world.json: | setup
 	$(DLO) sim new-bin --cables $(CABLES) --seed $(SEED) --out $(OUT)
@@ -49,6 +54,24 @@ $(OUT)/seg.json $(OUT)/seg.png &: $(OUT)/top.json
 
 $(OUT)/grasp.json $(OUT)/grasp.png &: $(OUT)/seg.json $(OUT)/top.json
 	$(DLO) select-grasp --seg $(OUT)/seg --frame $(OUT)/top --out $(OUT)/grasp --overlay $(OUT)/grasp.png
+
+$(OUT)/held/world.json: | setup
+	$(DLO) sim new-held --seed $(SEED) --out $(OUT)/held
+
+$(OUT)/inclined.json $(OUT)/inclined.truth.json &: $(OUT)/held/world.json
+	$(DLO) capture --world $< --camera inclined --out $(OUT)/inclined --truth $(OUT)/inclined.truth
+
+$(OUT)/tactile.json $(OUT)/tactile.png &: $(OUT)/held/world.json
+	$(DLO) capture-tactile --world $< --out $(OUT)/tactile --truth $(OUT)/tactile.truth --overlay $(OUT)/tactile.png
+
+$(OUT)/held.raw.json $(OUT)/held.raw.png &: $(OUT)/inclined.json $(OUT)/tactile.json
+	$(DLO) reconstruct --frame $(OUT)/inclined.json --tactile $(OUT)/tactile.json --out $(OUT)/held.raw --overlay $(OUT)/held.raw.png
+
+$(OUT)/held.json $(OUT)/held.png &: $(OUT)/held.raw.json $(OUT)/tactile.json
+	$(DLO) correct --shape $(OUT)/held.raw --tactile $(OUT)/tactile --out $(OUT)/held --overlay $(OUT)/held.png
+
+$(OUT)/plan.json $(OUT)/plan.png &: $(OUT)/held/world.json $(OUT)/held.json
+	$(DLO) plan-handover --world $(OUT)/held/world.json --shape $(OUT)/held --out $(OUT)/plan --overlay $(OUT)/plan.png
 
 bench: setup
 	$(DLO) bench sim --cables 6,12,31
