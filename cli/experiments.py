@@ -221,8 +221,6 @@ def select_grasp_on_depth_images(folder: Path, out: Path, import_options: dict, 
                                  read_depth: Callable, progress: Callable[[str], None]) -> Iterator[str]:
     """Every depth image of a folder: import -> segment -> select-grasp, with the overlays side by
     side (segmentation | grasp) in OUT/NAME.png for a person to judge; nothing to score against."""
-    import cv2
-
     from dlo import artifacts
     from dlo.artifacts import Provenance
     from dlo.errors import DloError, InputError

@@ -145,6 +145,8 @@ def correct_cmd(
     set_: list[str] = SetOpt,
 ) -> None:
     """Algorithm 2's correction: S~ translated so that its grasp point meets the tactile one."""
+    import numpy as np
+
     from dlo import artifacts
     from dlo.params import CorrectConfig
     from dlo.schema import HeldShape, TactileFrame
@@ -163,8 +165,6 @@ def correct_cmd(
                                        (result.points, (255, 50, 50), "S corrected")],
                                       [(result.grasp_centre, (60, 120, 255)), (result.matched, (255, 230, 0))]))
         _tactile_png(overlay.with_name(overlay.stem + "-tactile" + overlay.suffix), tf, cfg.tactile)
-    import numpy as np
-
     say(f"correct: moved by {1000 * float(np.linalg.norm(result.correction)):.1f} mm (p~_c on the "
         f"{result.matched_on} part) -> {path}" + (f", overlay {overlay}" if overlay else ""))
 
@@ -221,6 +221,8 @@ def plan_handover_cmd(
     set_: list[str] = SetOpt,
 ) -> None:
     """The mounting Panda's co-grasp on the held cable (Eq. 3) and a collision-free trajectory there."""
+    import math
+
     from dlo import artifacts
     from dlo.schema import HeldShape, World
     from stages.plan_handover import PlanHandoverConfig, plan_handover
@@ -237,7 +239,7 @@ def plan_handover_cmd(
     c = plan.candidates[plan.chosen]
     feasible = sum(x.ik == "ok" for x in plan.candidates)
     say(f"plan-handover: {plan.robot} co-grasp {100 * plan.l_g:.0f} cm along the cable, roll "
-        f"{__import__('math').degrees(c.roll):.0f} deg, {len(plan.waypoints)} waypoints, {plan.times[-1]:.1f} s, "
+        f"{math.degrees(c.roll):.0f} deg, {len(plan.waypoints)} waypoints, {plan.times[-1]:.1f} s, "
         f"cost {plan.cost:.2f} rad ({plan.planner}); {feasible} of {len(plan.candidates)} candidates reachable; "
         f"planned in {plan.planning_s:.2f} s -> {path}" + (f", overlay {overlay}" if overlay else ""))
 
