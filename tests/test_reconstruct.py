@@ -189,3 +189,30 @@ def test_tracking_experiment_small(tmp_path):
         assert row["after_mean_mm"] < 6.0 < row["before_mean_mm"]
     assert "mean correction" in (tmp_path / "tracking.md").read_text()
     assert (tmp_path / "fig4_large_correction.png").stat().st_size > 1000
+
+
+def test_move_carries_the_held_cable(tmp_path):
+    """sim move: the TCP ends at the pose, the cable still in the jaws and moved along; a pose out of
+    reach is exit 1 with nothing written."""
+    from dlo.planning.kinematics import Arm
+    from dlo.schema import World
+    from dlo.sim import assets
+    from dlo.geometry import resample
+    from dlo.sim.cable import world_centrelines
+
+    r = run_dlo("sim", "new-held", "--out", tmp_path / "h", "--seed", "1")
+    assert r.returncode == 0, r.stderr
+    r = run_dlo("sim", "move", "--world", tmp_path / "h" / "world.json", "--to", "0.85", "-0.55", "0.60",
+                "--yaw", "0.3", "--out", tmp_path / "moved")
+    assert r.returncode == 0, r.stderr
+    before, after = artifacts.load(World, tmp_path / "h" / "world"), artifacts.load(World, tmp_path / "moved")
+    ur = after.robot("ur10e")
+    tcp = Arm(assets.ur10e_urdf(ur.gripper), ur.T_world_base, 6).fk(after.robot_q["ur10e"])
+    assert np.linalg.norm(tcp[:3, 3] - [0.85, -0.55, 0.60]) < 0.01
+    assert after.gripper_opening["ur10e"] > 0.5 * after.cables[0].diameter
+    near = lambda w, p: np.linalg.norm(resample(world_centrelines(w)[0], 0.001) - p, axis=1).min()  # noqa: E731
+    assert near(after, tcp[:3, 3]) < 0.01  # the cable came along
+    r = run_dlo("sim", "move", "--world", tmp_path / "h" / "world.json", "--to", "3.0", "0.0", "0.5",
+                "--out", tmp_path / "far")
+    assert r.returncode == 1 and "out of the ur10e's reach" in r.stderr and not (tmp_path / "far.json").exists()
+    assert near(before, tcp[:3, 3]) > 0.03  # and it was elsewhere before
