@@ -491,7 +491,7 @@ def experiment_tracking(
 
     if trials < 1 or frames < 1:
         raise InputError("--trials and --frames must be at least 1")
-    for line in run(TrackingConfig(trials=trials, frames=frames, seed=seed), out, say):
+    for line in run(TrackingConfig(trials=trials, frames=frames, seed=seed), out):
         print(line, flush=True)
 
 

@@ -42,7 +42,7 @@ def random_pose(rng: np.random.Generator, centre, cfg: TrackingConfig) -> np.nda
     return T
 
 
-def run(cfg: TrackingConfig, out: Path | None, progress, rec_cfg=None, cor_cfg=None) -> list[str]:
+def run(cfg: TrackingConfig, out: Path | None, rec_cfg=None, cor_cfg=None) -> list[str]:
     from cli.common import progress_bar
     from dlo.params import CorrectConfig, ReconstructConfig
     from dlo.perception.evaluate import centreline_error
