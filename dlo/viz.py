@@ -136,17 +136,18 @@ def tactile_overlay(image, reference, contact, sensing_area) -> np.ndarray:
     if contact is not None:
         contours, _ = cv2.findContours(contact.region.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
         cv2.drawContours(heat, contours, -1, (0, 255, 0), 1)
+        from dlo.perception.tactile import gel_pitch, gel_px
+
         H, W = image.shape[:2]
-        sx, sy = sensing_area[0] / W, sensing_area[1] / H
-        c = np.array([contact.centre[0] / sx + (W - 1) / 2, contact.centre[1] / sy + (H - 1) / 2])
-        a = np.array([contact.axis[0] / sx, contact.axis[1] / sy])
+        c = gel_px(contact.centre, sensing_area, W, H)
+        a = contact.axis / gel_pitch(sensing_area, W, H)
         a = a / np.linalg.norm(a) * 0.35 * W
         cv2.line(heat, tuple(np.round(c - a).astype(int)), tuple(np.round(c + a).astype(int)), (255, 230, 0), 1,
                  cv2.LINE_AA)
         cv2.drawMarker(heat, tuple(np.round(c).astype(int)), (255, 0, 0), cv2.MARKER_CROSS, 12, 2)
         # the TCP's projection on the gel: the yellow arrow of the paper's Fig. 3b points from it
         # to the grasp centre
-        o = np.array([(W - 1) / 2, (H - 1) / 2])
+        o = gel_px([0.0, 0.0], sensing_area, W, H)
         cv2.arrowedLine(heat, tuple(np.round(o).astype(int)), tuple(np.round(c).astype(int)), (255, 255, 0), 1,
                         cv2.LINE_AA, tipLength=0.2)
     return np.hstack([image, reference, heat])

@@ -48,6 +48,22 @@ class Contact:
     contrast: float  # strongest difference over the noise level
 
 
+def gel_pitch(sensing_area, width: int, height: int) -> np.ndarray:
+    """Metres per pixel of a tactile image, along its columns and rows."""
+    return np.array([sensing_area[0] / width, sensing_area[1] / height])
+
+
+def gel_xy(px: np.ndarray, sensing_area, width: int, height: int) -> np.ndarray:
+    """Pixel coordinates (... x 2, x y) -> gel-frame x y, m (origin at the image centre). The one
+    convention the simulated sensor, this estimator and the overlays share."""
+    return (np.asarray(px, float) - [(width - 1) / 2, (height - 1) / 2]) * gel_pitch(sensing_area, width, height)
+
+
+def gel_px(xy: np.ndarray, sensing_area, width: int, height: int) -> np.ndarray:
+    """Gel-frame x y, m -> pixel coordinates (the inverse of ``gel_xy``)."""
+    return np.asarray(xy, float) / gel_pitch(sensing_area, width, height) + [(width - 1) / 2, (height - 1) / 2]
+
+
 def find_contact(image: np.ndarray, reference: np.ndarray, sensing_area: tuple[float, float],
                  config: TactileConfig) -> Contact:
     import cv2
@@ -83,9 +99,7 @@ def find_contact(image: np.ndarray, reference: np.ndarray, sensing_area: tuple[f
         raise InputError(f"the tactile image shows no contact (the largest imprint covers {100 * area:.2f} % "
                          f"of the gel, less than {100 * config.min_area:.1f} %)")
     ys, xs = np.nonzero(region)
-    sx, sy = sensing_area[0] / W, sensing_area[1] / H
-    gx = (xs - (W - 1) / 2) * sx
-    gy = (ys - (H - 1) / 2) * sy
+    gx, gy = gel_xy(np.column_stack([xs, ys]), sensing_area, W, H).T
     centre = np.array([gx.mean(), gy.mean()])
     cov = np.cov(np.stack([gx - centre[0], gy - centre[1]]))
     evals, evecs = np.linalg.eigh(cov)

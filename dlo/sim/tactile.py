@@ -26,6 +26,7 @@ import dataclasses
 import numpy as np
 
 from dlo.config import field
+from dlo.perception.tactile import gel_pitch, gel_xy
 from dlo.world import TactileSpec
 
 LIGHTS = np.array([  # unit directions towards the lights, gel frame (z into the finger: light comes from -z)
@@ -58,9 +59,8 @@ def gel_pose(spec: TactileSpec, opening: float) -> np.ndarray:
 def pixel_grid(spec: TactileSpec) -> tuple[np.ndarray, np.ndarray]:
     """Gel-frame x and y (m) of every pixel centre, H x W each."""
     W, H = spec.resolution
-    sx, sy = spec.sensing_area
-    x = (np.arange(W) - (W - 1) / 2) * sx / W
-    y = (np.arange(H) - (H - 1) / 2) * sy / H
+    x = gel_xy(np.column_stack([np.arange(W), np.zeros(W)]), spec.sensing_area, W, H)[:, 0]
+    y = gel_xy(np.column_stack([np.zeros(H), np.arange(H)]), spec.sensing_area, W, H)[:, 1]
     return np.meshgrid(x, y)
 
 
@@ -123,7 +123,7 @@ def markers(spec: TactileSpec, noise: TactileNoise, shift_x: np.ndarray, shift_y
     dx = gx - p * np.round(gx / p)
     dy = gy - p * np.round(gy / p)
     d = np.hypot(dx, dy)
-    pitch = spec.sensing_area[0] / spec.resolution[0]
+    pitch = gel_pitch(spec.sensing_area, *spec.resolution)[0]
     return np.clip((noise.marker_radius - d) / pitch + 0.5, 0.0, 1.0)
 
 
@@ -131,8 +131,7 @@ def render(spec: TactileSpec, noise: TactileNoise, height: np.ndarray | None,
            rng: np.random.Generator) -> np.ndarray:
     """A tactile image (uint8 H x W x 3) of an imprint height map (None: no contact)."""
     img = reference_image(spec, noise)
-    pitch_x = spec.sensing_area[0] / spec.resolution[0]
-    pitch_y = spec.sensing_area[1] / spec.resolution[1]
+    pitch_x, pitch_y = gel_pitch(spec.sensing_area, *spec.resolution)
     shift_x = shift_y = np.zeros(img.shape[:2])
     if height is not None and height.any():
         gy, gx = np.gradient(height, pitch_y, pitch_x)
