@@ -143,6 +143,11 @@ class GripperSpec:
         0.0, "contact stiffness of the finger pads, N/m (0: pybullet's default soft contact, under which a "
         "squeezed 11 mm cable sinks ~2 mm into each pad)")
     pad_damping: float = field(0.0, "contact damping of the finger pads, N s/m (with pad_stiffness)")
+    pad_spinning_friction: float = field(
+        0.0055, "torsional friction of a pad's contact, m (pybullet's spinning friction; Bullet multiplies it by "
+        "the cable's friction, 0.5). A flat pad touches a cable along a line as long as the pad is wide, which "
+        "resists twisting by mu F l / 4 (22 mm pad, mu 1: 5.5 mm); pybullet's point contacts have none, and a held "
+        "cable pivoted about the pinch until its short end pointed up")
     vitac_finger: bool = field(False, "the left finger's pad is a ViTac sensor, described by `vitac`")
     vitac: TactileSpec = field(TactileSpec(), "the ViTac sensor (when `vitac_finger`)")
 
@@ -193,6 +198,21 @@ class SimParams:
     )
 
 
+# A gel pad wraps round the cable it presses on (the imprint is ~5 mm wide along the pad's whole
+# width), so it resists twisting more than a flat pad's line contact: at the flat pad's value a
+# cable held at 70 % of its length turned in the jaws by 4 deg/s and never came to rest; at this one
+# it turned by less than 1 deg/s (seeds 0-7), the rest being the cable's slow sway (the 0.02 the
+# physics suggests still let one turn 4 deg/s).
+GEL_PAD_SPINNING_FRICTION = 0.04
+
+# The Pandas' jaws (Sec. IV: each robot carries a GelSight Mini in one jaw): custom jaws on the
+# Franka Hand's place, with its stroke, continuous force and TCP height (0.1034 m from the flange).
+PANDA_JAWS = GripperSpec(
+    model="franka_hand_vitac", stroke=0.08, finger_width=0.024, finger_thickness=0.020, finger_length=0.057,
+    body_size=(0.204, 0.063, 0.0584), force_limit=70.0, tcp_above_tips=0.012, pad_stiffness=1e5, pad_damping=1e3,
+    pad_spinning_friction=GEL_PAD_SPINNING_FRICTION, vitac_finger=True,
+)
+
 # UR10e joint angles with the arm upright over its base ("candle"): clear of the bin, the cameras and the Pandas.
 UR10E_HOME = [0.0, -1.5708, 0.0, -1.5708, 0.0, 0.0]
 PANDA_HOME = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]
@@ -206,8 +226,8 @@ def default_cell(bin_spec: BinSpec) -> tuple[list[RobotSpec], list[CameraSpec], 
             "ur10e", "ur10e", _T(rot_z(np.pi / 2), [bx, by - 0.62, 0.0]), UR10E_HOME,
             gripper=GripperSpec(), ft_sensor="bota_sensone",
         ),
-        RobotSpec("panda_a", "panda", _T(rot_z(np.pi), [bx + 1.30, by - 1.00, 0.0]), PANDA_HOME, gripper=None),
-        RobotSpec("panda_b", "panda", _T(rot_z(np.pi), [bx + 1.30, by - 0.20, 0.0]), PANDA_HOME, gripper=None),
+        RobotSpec("panda_a", "panda", _T(rot_z(np.pi), [bx + 1.30, by - 1.00, 0.0]), PANDA_HOME, gripper=PANDA_JAWS),
+        RobotSpec("panda_b", "panda", _T(rot_z(np.pi), [bx + 1.30, by - 0.20, 0.0]), PANDA_HOME, gripper=PANDA_JAWS),
     ]
     # rc_visard 65c: 61 x 48 deg field of view; depth at 640 x 480. 0.80 m above the bin (Sec. IV).
     top = CameraSpec(

@@ -23,7 +23,6 @@ class MoveConfig:
 
 def move(world: World, robot: str, T_world_tcp, config: MoveConfig) -> World:
     from dlo.planning.kinematics import Arm
-    from dlo.sim import assets
     from dlo.sim.cell import SimCell
     from dlo.sim.robot import SimArm
 
@@ -33,7 +32,7 @@ def move(world: World, robot: str, T_world_tcp, config: MoveConfig) -> World:
     spec = world.robot(robot)
     if spec.model != "ur10e" or spec.gripper is None:
         raise ActionError(f"robot {robot!r}: only the UR10e with its gripper moves here")
-    kin = Arm(assets.ur10e_urdf(spec.gripper), spec.T_world_base, 6)
+    kin = Arm.for_robot(spec)
     q0 = np.asarray(world.robot_q.get(robot, spec.home), float)
     r = kin.ik(T, q0)
     if r.q is None:

@@ -17,7 +17,7 @@ import numpy as np
 from dlo.config import field
 from dlo.errors import ActionError, InputError
 from dlo.schema import World
-from dlo.world import BinSpec, CableSpec, SimParams, default_cell
+from dlo.world import GEL_PAD_SPINNING_FRICTION, BinSpec, CableSpec, SimParams, default_cell
 
 # A softer cable than the bin's (EI 0.015 N m^2): the paper's tracking experiment uses "a more
 # flexible DLO with lower stiffness" so that random moves deform it.
@@ -39,14 +39,19 @@ class NewHeldConfig:
         "one laid at the TCP or below slipped out in 3 of 6 seeds")
     in_hand_offset: float = field(
         0.003, "... plus a uniform random offset up to this, m: where a bin grasp leaves it varies")
-    settle_time: float = field(2.0, "simulated time for the cable to sag and stop swinging, s")
+    settle_time: float = field(2.0, "simulated time for the cable to sag in the jaws, s")
+    still_time: float = field(
+        6.0, "then at most this long for it to come to rest, s: a held cable is perceived and grasped at rest; "
+        "after 2 s alone its long end still swung 7 cm")
+    still_motion: float = field(0.002, "at rest: no point of the cable moves more than this in 0.5 s, m")
+    still_damping: tuple[float, float] = field(
+        (0.3, 1.0), "linear and angular damping of the cable while it comes to rest (the world's otherwise)")
     bin: BinSpec = field(BinSpec(), "the load carrier (part of the cell, empty here)")
     sim: SimParams = field(SimParams(), "physics engine settings")
 
 
 def new_held(config: NewHeldConfig, progress: Callable[[str], None] | None = None) -> World:
     from dlo.planning.kinematics import Arm, top_down_tcp
-    from dlo.sim import assets
     from dlo.sim.cell import SimCell
     from dlo.sim.robot import SimArm
 
@@ -58,14 +63,15 @@ def new_held(config: NewHeldConfig, progress: Callable[[str], None] | None = Non
     ur = robots[0]
     # The gel pads take the squeeze stiffly: under pybullet's soft default a cable held by its
     # middle sank 2 mm into each pad and pivoted 30-40 deg under the weight of its longer side.
-    gripper = dataclasses.replace(ur.gripper, vitac_finger=True, pad_stiffness=1e5, pad_damping=1e3)
+    gripper = dataclasses.replace(ur.gripper, vitac_finger=True, pad_stiffness=1e5, pad_damping=1e3,
+                                  pad_spinning_friction=GEL_PAD_SPINNING_FRICTION)
     if config.cable.diameter >= gripper.stroke:
         raise InputError(f"a {1000 * config.cable.diameter:.0f} mm cable does not fit the {1000 * gripper.stroke:.0f} mm jaws")
     robots[0] = dataclasses.replace(ur, gripper=gripper)
     world = World(backend="sim", seed=config.seed, bin=config.bin, cables=[dataclasses.replace(config.cable)],
                   robots=robots, cameras=cameras, board=board, clips=clips, sim=config.sim,
                   gripper_opening={ur.name: min(gripper.stroke, config.cable.diameter + 0.004)})
-    kin = Arm(assets.ur10e_urdf(gripper), ur.T_world_base, 6)
+    kin = Arm.for_robot(robots[0])
     T_tcp = top_down_tcp(np.asarray(config.tcp, float), config.yaw)
     r = kin.ik(T_tcp, ur.home, restarts=16, seed=config.seed)
     if r.q is None:
@@ -87,7 +93,9 @@ def new_held(config: NewHeldConfig, progress: Callable[[str], None] | None = Non
         if progress:
             progress(f"settling {config.settle_time:.1f} s")
         arm.hold(config.settle_time)
-        out = cell.to_world(settle={"sim_time": arm.steps * config.sim.timestep, "in_hand_offset": float(offset)})
+        still = arm.wait_still(config.still_time, config.still_motion, damping=config.still_damping)
+        out = cell.to_world(settle={"sim_time": arm.steps * config.sim.timestep, "in_hand_offset": float(offset),
+                                    "still_after": still})
         opening = arm.opening()
     if opening < 0.3 * config.cable.diameter:
         raise ActionError("the cable slipped out of the jaws while settling")

@@ -24,7 +24,6 @@ RAISED = 0.05  # truth: a cable with a node this far above the rim was lifted of
 def pick(world: World, grasp: Grasp, config: PickConfig, world_hash: str, grasp_hash: str | None = None,
          robot: str = "ur10e") -> tuple[World, PickLog, PickTruth]:
     from dlo.planning.kinematics import Arm, top_down_tcp
-    from dlo.sim import assets
     from dlo.sim.cell import SimCell
     from dlo.sim.robot import SimArm
 
@@ -37,7 +36,7 @@ def pick(world: World, grasp: Grasp, config: PickConfig, world_hash: str, grasp_
     yaw = grasp.chosen.yaw
     if not world.bin.inside(p_g[:2])[0]:
         raise ActionError(f"the grasp ({p_g[0]:.3f}, {p_g[1]:.3f}) m lies outside the bin")
-    kin = Arm(assets.ur10e_urdf(spec.gripper), spec.T_world_base, 6)
+    kin = Arm.for_robot(spec)
     q0 = np.asarray(world.robot_q.get(robot, spec.home), float)
     rim = world.bin.rim_z
     poses = {

@@ -61,17 +61,19 @@ def plan_handover(world: World, shape: HeldShape, config: PlanHandoverConfig, ho
         held_at = np.asarray(shape.grasp_centre, float)
     else:
         h = world.robot(holder)
-        held_at = Arm(assets.ur10e_urdf(h.gripper), h.T_world_base, 6).fk(world.robot_q.get(holder, h.home))[:3, 3]
+        held_at = Arm.for_robot(h).fk(world.robot_q.get(holder, h.home))[:3, 3]
     k, p_g = handover.grasp_on_shape(shape.points, held_at, config.l_g, config.toward)
     scene = PlanningScene(world, config.robot, cable=shape.points, cable_radius=shape.diameter / 2, grasp_point=p_g,
                           keep_clear=config.keep_clear, cable_margin=config.cable_margin)
     q_start = np.asarray(world.robot_q.get(config.robot, spec.home), float)
     if scene.collides(q_start):
         raise ActionError(f"the {config.robot}'s start configuration is in collision ({scene.first_contact(q_start)})")
-    kin = Arm(assets.panda_urdf(), spec.T_world_base, 7, tcp_frame="panda_hand_tcp")
+    kin = Arm.for_robot(spec)
     rolls = [np.radians(r) for r in config.rolls_deg]
     candidates, feasible = [], []
-    for i, (T, roll, sign) in enumerate(handover.candidate_poses(shape.points, k, rolls)):
+    closing = assets.closing_axis(spec)
+    for i, (T_eq3, roll, sign) in enumerate(handover.candidate_poses(shape.points, k, rolls)):
+        T = handover.tcp_pose(T_eq3, closing)
         pre = T.copy()
         pre[:3, 3] -= config.pregrasp * T[:3, 2]
         r_pre = kin.ik(pre, q_start, restarts=config.ik_restarts, seed=config.seed + i)

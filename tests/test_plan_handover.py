@@ -12,7 +12,6 @@ from dlo.params import CorrectConfig, ReconstructConfig
 from dlo.planning import motion
 from dlo.planning.kinematics import Arm
 from dlo.planning.scene import PlanningScene
-from dlo.sim import assets
 from stages.capture import CaptureConfig, capture
 from stages.capture_tactile import TactileCaptureConfig, capture_tactile
 from stages.correct import correct
@@ -40,17 +39,19 @@ def test_plan_reaches_the_co_grasp_without_collision(handover_cell, l_g):
     assert np.allclose(plan.waypoints[0], world.robot_q.get(cfg.robot, spec.home))
     assert np.all(np.diff(plan.times) > 0)
     # the last waypoint puts the TCP on the co-grasp, which lies L_g along the cable
-    kin = Arm(assets.panda_urdf(), spec.T_world_base, 7, tcp_frame="panda_hand_tcp")
+    kin = Arm.for_robot(spec)
     T = kin.fk(plan.waypoints[-1])
     T_goal = np.asarray(plan.T_world_grasp)
     assert np.linalg.norm(T[:3, 3] - T_goal[:3, 3]) < 1e-3
     s = arc_length(shape.points)
     k0 = int(np.argmin(np.linalg.norm(shape.points - shape.grasp_centre, axis=1)))
     assert abs(abs(s[plan.grasp_index] - s[k0]) - l_g) < 0.006
-    # Eq. 3: the hand's x along the tangent, its fingers (y) across it, z = x cross y
+    # Eq. 3: o_x along the tangent, o_y (the normal) the direction the fingers close, o_z = o_x x o_y
+    # the approach; the Panda's jaws close along their TCP's x, so the tangent is the TCP's -y
     t = tangents(shape.points)[plan.grasp_index]
-    assert abs(abs(T_goal[:3, 0] @ t) - 1) < 1e-6 and abs(T_goal[:3, 1] @ t) < 1e-6
-    assert np.allclose(np.cross(T_goal[:3, 0], T_goal[:3, 1]), T_goal[:3, 2])
+    o_x, o_y, o_z = -T_goal[:3, 1], T_goal[:3, 0], T_goal[:3, 2]
+    assert abs(abs(o_x @ t) - 1) < 1e-6 and abs(o_y @ t) < 1e-6
+    assert np.allclose(np.cross(o_x, o_y), o_z)
     # every leg is free on the planner's model, the cable near the grasp aside
     scene = PlanningScene(world, cfg.robot, cable=shape.points, cable_radius=shape.diameter / 2,
                           grasp_point=T_goal[:3, 3], keep_clear=cfg.keep_clear)

@@ -196,7 +196,6 @@ def test_move_carries_the_held_cable(tmp_path):
     reach is exit 1 with nothing written."""
     from dlo.planning.kinematics import Arm
     from dlo.schema import World
-    from dlo.sim import assets
     from dlo.geometry import resample
     from dlo.sim.cable import world_centrelines
 
@@ -207,7 +206,7 @@ def test_move_carries_the_held_cable(tmp_path):
     assert r.returncode == 0, r.stderr
     before, after = artifacts.load(World, tmp_path / "h" / "world"), artifacts.load(World, tmp_path / "moved")
     ur = after.robot("ur10e")
-    tcp = Arm(assets.ur10e_urdf(ur.gripper), ur.T_world_base, 6).fk(after.robot_q["ur10e"])
+    tcp = Arm.for_robot(ur).fk(after.robot_q["ur10e"])
     assert np.linalg.norm(tcp[:3, 3] - [0.85, -0.55, 0.60]) < 0.01
     assert after.gripper_opening["ur10e"] > 0.5 * after.cables[0].diameter
     near = lambda w, p: np.linalg.norm(resample(world_centrelines(w)[0], 0.001) - p, axis=1).min()  # noqa: E731

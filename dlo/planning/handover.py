@@ -58,3 +58,14 @@ def candidate_poses(shape: np.ndarray, k: int, rolls) -> list[tuple[np.ndarray, 
             T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = t, n, np.cross(t, n), S[k]
             out.append((T, float(roll), sign))
     return out
+
+
+def tcp_pose(T_eq3: np.ndarray, closing_axis: str) -> np.ndarray:
+    """T_world_tcp of an Eq. 3 grasp frame for a hand whose fingers close along ``closing_axis``
+    of its TCP frame. Eq. 3 closes them along its y (the normal n_g, as the Franka Hand does); a
+    hand closing along x takes the frame turned a quarter about the approach (x = n_g, y = -t_g)."""
+    if closing_axis == "y":
+        return np.asarray(T_eq3, float)
+    turn = np.eye(4)
+    turn[:2, :2] = [[0.0, -1.0], [1.0, 0.0]]
+    return np.asarray(T_eq3, float) @ turn

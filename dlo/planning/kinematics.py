@@ -40,6 +40,13 @@ class Arm:
         self.upper = np.minimum(self.model.upperPositionLimit, 2 * np.pi)
         self.n = self.model.nq
 
+    @classmethod
+    def for_robot(cls, spec) -> "Arm":
+        """The arm of a robot of the world, on the URDF the simulated cell loads, placed at its base."""
+        from dlo.sim import assets
+
+        return cls(assets.robot_urdf(spec), spec.T_world_base, len(spec.home), tcp_frame=assets.tcp_frame(spec))
+
     def fk(self, q) -> np.ndarray:
         """T_world_tcp."""
         import pinocchio as pin

@@ -37,7 +37,7 @@ def robot_models(spec, world: World):
 
     from dlo.sim import assets
 
-    text = assets.ur10e_urdf(spec.gripper) if spec.model == "ur10e" else assets.panda_urdf()
+    text = assets.robot_urdf(spec)
     path = assets.urdf_file(text, spec.model)
     model, collision, _ = pin.buildModelsFromUrdf(str(path), geometry_types=[pin.GeometryType.COLLISION,
                                                                              pin.GeometryType.VISUAL])
@@ -73,9 +73,9 @@ class PlanningScene:
         T_base_world = invert(self.T_world_base)
         own = len(self.collision.geometryObjects)
         self.collision.addAllCollisionPairs()
-        if self.spec.model == "panda":
-            pin.removeCollisionPairs(self.model, self.collision,
-                                     str(assets.robots_dir() / "panda_description/srdf/panda.srdf"))
+        srdf = assets.srdf_text(self.spec)
+        if srdf is not None:
+            pin.removeCollisionPairsFromXML(self.model, self.collision, srdf)
         self_pairs = [(p.first, p.second) for p in self.collision.collisionPairs]
         self.collision.removeAllCollisionPairs()
         obstacles, spheres = [], []

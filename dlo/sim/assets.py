@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import functools
 import hashlib
+import math
 import tempfile
 import xml.etree.ElementTree as ET
 from importlib import metadata
@@ -109,9 +110,9 @@ def _inertial(link: ET.Element, mass: float, size) -> None:
     )
 
 
-def _fixed(root, name, parent, child, xyz) -> None:
+def _fixed(root, name, parent, child, xyz, yaw: float = 0.0) -> None:
     j = ET.SubElement(root, "joint", name=name, type="fixed")
-    ET.SubElement(j, "origin", xyz=" ".join(map(str, xyz)), rpy="0 0 0")
+    ET.SubElement(j, "origin", xyz=" ".join(map(str, xyz)), rpy=f"0 0 {yaw!r}")
     ET.SubElement(j, "parent", link=parent)
     ET.SubElement(j, "child", link=child)
 
@@ -121,7 +122,8 @@ def gripper_tcp_offset(g: GripperSpec) -> float:
     return FT_SENSOR_SIZE[1] + g.body_size[2] + g.finger_length - g.tcp_above_tips
 
 
-def _add_ft_and_gripper(root: ET.Element, g: GripperSpec) -> None:
+def _add_ft_sensor(root: ET.Element, parent: str) -> str:
+    """A Bota SensONE-sized F/T sensor on ``parent``; returns the link the tool mounts on."""
     r, h = FT_SENSOR_SIZE
     ft = ET.SubElement(root, "link", name="ft_sensor")
     for tag in ("visual", "collision"):
@@ -132,12 +134,16 @@ def _add_ft_and_gripper(root: ET.Element, g: GripperSpec) -> None:
             ET.SubElement(ET.SubElement(el, "material", name="ft"), "color", rgba="0.8 0.1 0.1 1")
     _inertial(ft, 0.3, (2 * r, 2 * r, h))
     # The F/T sensor measures the wrench across this joint (pybullet joint force/torque sensing).
-    _fixed(root, "ft_sensor_joint", "tool0", "ft_sensor", (0, 0, 0))
+    _fixed(root, "ft_sensor_joint", parent, "ft_sensor", (0, 0, 0))
+    return "ft_sensor"
 
+
+def _add_gripper(root: ET.Element, g: GripperSpec, parent: str, z: float = 0.0, yaw: float = 0.0) -> None:
+    """Two prismatic fingers closing along the body's (and the TCP's) x, pads facing each other."""
     body = ET.SubElement(root, "link", name="gripper_body")
     _box(body, g.body_size, (0, 0, g.body_size[2] / 2))
     _inertial(body, 0.9, g.body_size)
-    _fixed(root, "gripper_mount", "ft_sensor", "gripper_body", (0, 0, h))
+    _fixed(root, "gripper_mount", parent, "gripper_body", (0, 0, z), yaw)
 
     for side, sign in (("left", 1.0), ("right", -1.0)):
         finger = ET.SubElement(root, "link", name=f"{side}_finger")
@@ -171,14 +177,62 @@ def ur10e_urdf(gripper: GripperSpec | None) -> str:
     _set_xyz(_joint(root, "wrist_3_link-tool0_fixed_joint"), y=dh["d6"])
     _resolve_meshes(root, UR_COLOUR)
     if gripper is not None:
-        _add_ft_and_gripper(root, gripper)
+        _add_gripper(root, gripper, _add_ft_sensor(root, "tool0"), z=FT_SENSOR_SIZE[1])
     return ET.tostring(root, encoding="unicode")
 
 
-def panda_urdf() -> str:
+# The Franka Hand's links, which custom jaws replace, and what takes their place (self-collision
+# pairs of example-robot-data's SRDF are renamed accordingly).
+FRANKA_HAND_LINKS = {"panda_hand": "gripper_body", "panda_leftfinger": "left_finger",
+                     "panda_rightfinger": "right_finger", "panda_hand_tcp": "tcp"}
+
+
+def panda_urdf(gripper: GripperSpec | None = None) -> str:
+    """The Panda with its Franka Hand, or (``gripper``) with custom jaws on the hand's place: the
+    paper's ViTac jaws. They keep the Hand's mounting (45 deg on the flange, fingers closing along
+    the Hand's y) and its TCP height; the TCP frame follows this package's gripper convention
+    (fingers close along TCP x, as the UR's), a quarter turn from the Hand's ``panda_hand_tcp``."""
     root = ET.parse(robots_dir() / "panda_description/urdf/panda.urdf").getroot()
+    if gripper is not None:
+        for el in list(root):
+            if (el.tag == "link" and el.get("name") in FRANKA_HAND_LINKS) or (
+                    el.tag == "joint" and el.find("child").get("link") in FRANKA_HAND_LINKS):
+                root.remove(el)
     _resolve_meshes(root, PANDA_COLOUR)
+    if gripper is not None:
+        _add_gripper(root, gripper, "panda_link8", yaw=-math.pi / 4 + math.pi / 2)
     return ET.tostring(root, encoding="unicode")
+
+
+def robot_urdf(spec) -> str:
+    """The URDF text of a robot of the world (its model and gripper), as the cell loads it."""
+    if spec.model == "ur10e":
+        return ur10e_urdf(spec.gripper)
+    if spec.model == "panda":
+        return panda_urdf(spec.gripper)
+    raise DloError(f"robot {spec.name!r}: unknown model {spec.model!r}")
+
+
+def tcp_frame(spec) -> str:
+    """The TCP frame's name in ``robot_urdf(spec)``."""
+    return "panda_hand_tcp" if spec.model == "panda" and spec.gripper is None else "tcp"
+
+
+def closing_axis(spec) -> str:
+    """The TCP axis along which the robot's fingers close: y for the Franka Hand, x for this
+    package's jaws."""
+    return "y" if spec.model == "panda" and spec.gripper is None else "x"
+
+
+def srdf_text(spec) -> str | None:
+    """Self-collision pairs that never or always touch (example-robot-data's SRDF), for planning."""
+    if spec.model != "panda":
+        return None
+    text = (robots_dir() / "panda_description/srdf/panda.srdf").read_text()
+    if spec.gripper is not None:
+        for old, new in FRANKA_HAND_LINKS.items():
+            text = text.replace(f'"{old}"', f'"{new}"')
+    return text
 
 
 @functools.lru_cache(maxsize=None)

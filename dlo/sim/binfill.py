@@ -77,12 +77,6 @@ def inside_bin(nodes: list[np.ndarray], bin_spec: BinSpec, radius_of: list[float
     return True
 
 
-def kinetic_energy(cell: SimCell) -> float:
-    _, _, lin, _ = cell.read_bodies()
-    masses = np.concatenate([[g.mass for g in c.geometry] for c in cell.cables])
-    return float(0.5 * (masses * (lin**2).sum(1)).sum())
-
-
 def fill_and_settle(
     cell: SimCell, config: SettleConfig, rng: np.random.Generator, progress: Callable[[str], None] | None = None
 ) -> dict[str, float]:
@@ -111,7 +105,7 @@ def fill_and_settle(
     for k in range(int(np.ceil(config.max_time / 0.1))):
         cell.step(check_every)
         steps += check_every
-        ke = kinetic_energy(cell)
+        ke = cell.kinetic_energy()
         if ke < config.ke_per_cable * n:
             settled_time = (k + 1) * 0.1
             break

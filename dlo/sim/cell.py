@@ -29,11 +29,6 @@ BENCH_COLOUR = (0.62, 0.60, 0.56, 1.0)
 CLIP_POST = (0.006, 0.016)  # thickness across the slot, length along the cable
 FINGER_FRICTION = 1.0
 MIRROR_FORCE = 2000.0  # N: the mirrored finger follows whatever the grip force is
-# Torsional friction of a pad's contact, m (torque per newton of grip): a flat pad touches a
-# cable along a line as long as the pad is wide, which resists twisting by mu F l / 4 (22 mm pad,
-# mu 1: 5.5 mm). pybullet's point contacts have none, and a held cable pivoted about the pinch
-# until its short end pointed up.
-FINGER_SPINNING_FRICTION = 0.0055
 
 
 @dataclasses.dataclass
@@ -77,6 +72,8 @@ class SimCell:
         self.static_ids: dict[str, int] = {}
         self._shape_cache: dict[tuple, tuple[int, int]] = {}
         self.gripper_command: dict[str, float] = {}
+        # called after every physics step (e.g. dlo/sim/contacts.py watching for collisions)
+        self.after_step: list = []
         # (body, driven finger, mirrored finger) per gripper: the 2F-85's fingers are one linkage,
         # so a grasped cable sits midway. Two servos each at its force limit left it anywhere in
         # between (1.5-2 mm off-centre, measured); here the right finger follows the left stiffly.
@@ -142,12 +139,7 @@ class SimCell:
     def _build_robots(self) -> None:
         p, kw = self.p, self._kw
         for spec in self.world.robots:
-            if spec.model == "ur10e":
-                path = assets.urdf_file(assets.ur10e_urdf(spec.gripper), "ur10e")
-            elif spec.model == "panda":
-                path = assets.urdf_file(assets.panda_urdf(), "panda")
-            else:
-                raise InputError(f"robot {spec.name!r}: unknown model {spec.model!r}")
+            path = assets.urdf_file(assets.robot_urdf(spec), spec.model)
             T = np.asarray(spec.T_world_base)
             body = p.loadURDF(
                 str(path), T[:3, 3].tolist(), matrix_to_quat(T[:3, :3]).tolist(), useFixedBase=True, **kw
@@ -174,7 +166,7 @@ class SimCell:
                 for j in fingers:
                     p.resetJointState(body, j, opening / 2, **kw)
                     p.changeDynamics(body, j, lateralFriction=FINGER_FRICTION,
-                                     spinningFriction=FINGER_SPINNING_FRICTION, **pads, **kw)
+                                     spinningFriction=spec.gripper.pad_spinning_friction, **pads, **kw)
                 self._mirrored.append((body, fingers[0], fingers[1]))
                 self.command_gripper(spec.name, command)
 
@@ -346,6 +338,20 @@ class SimCell:
                 for b, t in zip(self.body_ids, self.springs.torques(quat, ang)):
                     p.applyExternalTorque(b, -1, t.tolist(), torque_frame, **kw)
             p.stepSimulation(**kw)
+            for hook in self.after_step:
+                hook()
+
+    def kinetic_energy(self) -> float:
+        """Translational kinetic energy of the cables, J."""
+        if not self.cables:
+            return 0.0
+        _, _, lin, _ = self.read_bodies()
+        masses = np.concatenate([[g.mass for g in c.geometry] for c in self.cables])
+        return float(0.5 * (masses * (lin**2).sum(1)).sum())
+
+    def set_cable_damping(self, linear: float, angular: float) -> None:
+        for b in self.body_ids:
+            self.p.changeDynamics(b, -1, linearDamping=linear, angularDamping=angular, **self._kw)
 
     def cable_nodes(self) -> list[np.ndarray]:
         """Each cable's centreline: its (n_segments + 1) joint nodes, world frame."""

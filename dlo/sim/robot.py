@@ -26,7 +26,7 @@ class SimArm:
         self.joints = cell.arm_joints(robot)
         self.spec = cell.world.robot(robot)
         self.fingers = [cell.joint_index(robot, "left_finger_joint"), cell.joint_index(robot, "right_finger_joint")]
-        self.ft_joint = cell.joint_index(robot, "ft_sensor_joint")
+        self.ft_joint = cell.joint_index(robot, "ft_sensor_joint") if self.spec.ft_sensor else None
         self.kin = kinematics
         self.rng = rng
         self.joint_speed, self.linear_speed = joint_speed, linear_speed
@@ -46,6 +46,8 @@ class SimArm:
 
     def wrench(self, samples: int = 60) -> np.ndarray:
         """Mean wrench over ``samples`` steps (the arm holding still), sensor frame, with noise."""
+        if self.ft_joint is None:
+            raise RuntimeError(f"{self.name} has no F/T sensor")
         acc = np.zeros(6)
         for _ in range(samples):
             self._step()
@@ -138,6 +140,31 @@ class SimArm:
             if still >= 12 or abs(now - 2 * self.finger_target) < 2e-4:
                 break
         return self.opening()
+
+    def wait_still(self, max_time: float, motion: float, window: float = 0.5,
+                   damping: tuple[float, float] | None = None) -> float:
+        """Hold until no cable node moves more than ``motion`` (m) in ``window`` s, at most
+        ``max_time`` s; returns the time waited. ``damping`` (linear, angular) damps the cables
+        harder meanwhile, then the world's values return: the same rest as waiting out the
+        simulated cable's lightly damped swing, sooner — if not so hard that it creeps there
+        (overdamped, a cable at angular damping 3 still crept 4 mm/s towards its rest)."""
+        sim = self.cell.world.sim
+        if damping is not None:
+            self.cell.set_cable_damping(*damping)
+        waited = 0.0
+        try:
+            before = self.cell.cable_nodes()
+            while waited < max_time:
+                self.hold(window)
+                waited += window
+                now = self.cell.cable_nodes()
+                if max(float(np.linalg.norm(a - b, axis=1).max()) for a, b in zip(now, before)) < motion:
+                    break
+                before = now
+        finally:
+            if damping is not None:
+                self.cell.set_cable_damping(sim.linear_damping, sim.angular_damping)
+        return waited
 
     def hold(self, seconds: float) -> None:
         self._command(getattr(self, "q_cmd", self.q()))
