@@ -33,15 +33,15 @@ test: setup setup-sam2
 
 # The main job on the simulated cell: a bin of cables, settled, seen by the top camera, segmented,
 # and a grasp chosen; and the handover area: a held cable seen by the inclined camera and the
-# ViTac finger, reconstructed, corrected, and the Panda's co-grasp planned. Each stage is scored
-# against the simulator's truth.
-run: $(OUT)/grasp.png $(OUT)/plan.png
+# ViTac finger, reconstructed, corrected, the Panda's co-grasp planned and executed (ViTac
+# re-grasps, the UR lets go). Each stage is scored against the simulator's truth.
+run: $(OUT)/grasp.png $(OUT)/handover/handover.json
 	@$(DLO) eval segment --seg $(OUT)/seg --truth $(OUT)/top.truth --out $(OUT)/seg.eval.json | tail -1
 	@$(DLO) eval select-grasp --grasp $(OUT)/grasp --truth $(OUT)/top.truth --out $(OUT)/grasp.eval.json
 	@$(DLO) eval held-shape --shape $(OUT)/held.raw --truth $(OUT)/inclined.truth --out $(OUT)/held.raw.eval.json
 	@$(DLO) eval held-shape --shape $(OUT)/held --truth $(OUT)/inclined.truth --out $(OUT)/held.eval.json
 	@echo "run: world $(OUT)/world.json, frame $(OUT)/top.json (truth overlay $(OUT)/top.png), segmentation $(OUT)/seg.json (overlay $(OUT)/seg.png), grasp $(OUT)/grasp.json (overlay $(OUT)/grasp.png)"
-	@echo "run: held cable $(OUT)/held/world.json, inclined frame $(OUT)/inclined.json, tactile $(OUT)/tactile.json (overlay $(OUT)/tactile.png), shape $(OUT)/held.raw.json (overlay $(OUT)/held.raw.png), corrected $(OUT)/held.json (overlay $(OUT)/held.png), co-grasp plan $(OUT)/plan.json (overlay $(OUT)/plan.png)"
+	@echo "run: held cable $(OUT)/held/world.json, inclined frame $(OUT)/inclined.json, tactile $(OUT)/tactile.json (overlay $(OUT)/tactile.png), shape $(OUT)/held.raw.json (overlay $(OUT)/held.raw.png), corrected $(OUT)/held.json (overlay $(OUT)/held.png), co-grasp plan $(OUT)/plan.json (overlay $(OUT)/plan.png), handover $(OUT)/handover/handover.json (the Panda's ViTac $(OUT)/handover.png, truth $(OUT)/handover.truth.json)"
 
 $(OUT)/world.json: | setup
 	$(DLO) sim new-bin --cables $(CABLES) --seed $(SEED) --out $(OUT)
@@ -72,6 +72,9 @@ $(OUT)/held.json $(OUT)/held.png &: $(OUT)/held.raw.json $(OUT)/tactile.json
 
 $(OUT)/plan.json $(OUT)/plan.png &: $(OUT)/held/world.json $(OUT)/held.json
 	$(DLO) plan-handover --world $(OUT)/held/world.json --shape $(OUT)/held --out $(OUT)/plan --overlay $(OUT)/plan.png
+
+$(OUT)/handover/handover.json $(OUT)/handover/world.json $(OUT)/handover.png &: $(OUT)/held/world.json $(OUT)/plan.json
+	$(DLO) handover --world $(OUT)/held/world.json --plan $(OUT)/plan --out $(OUT)/handover --truth $(OUT)/handover.truth --overlay $(OUT)/handover.png
 
 bench: setup
 	$(DLO) bench sim --cables 6,12,31

@@ -3,6 +3,7 @@ scores. Registered on the `dlo` app by cli/main.py."""
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from pathlib import Path
 
@@ -248,16 +249,63 @@ def _plan_png(path: Path, world, shape, plan) -> None:
     import numpy as np
 
     from dlo.planning.kinematics import Arm
-    from dlo.sim import assets
     from dlo.viz import save_png, shape_views
 
     spec = world.robot(plan.robot)
-    kin = Arm(assets.panda_urdf(), spec.T_world_base, 7, tcp_frame="panda_hand_tcp")
+    kin = Arm.for_robot(spec)
     dense = [a + (b - a) * f for a, b in zip(plan.waypoints[:-1], plan.waypoints[1:]) for f in np.linspace(0, 1, 12)]
     tcp = np.array([kin.fk(q)[:3, 3] for q in dense + [plan.waypoints[-1]]])
     grasp = np.asarray(plan.T_world_grasp)[:3, 3]
     save_png(path, shape_views([(shape.points, (255, 255, 255), "held cable"), (tcp, (0, 220, 255), "TCP path")],
                                [(grasp, (255, 50, 50)), (tcp[0], (0, 220, 0))]))
+
+
+def handover_cmd(
+    world: Path = typer.Option(..., "--world", help="World artifact: the holder has the cable."),
+    plan: Path = typer.Option(..., "--plan", help="Handover plan (dlo plan-handover) on this world."),
+    out: Path = typer.Option(..., "--out", help="Output folder: OUT/world.json + .npz and OUT/handover.json."),
+    truth: Path = typer.Option(None, "--truth", help="Also write the simulator's truth (true gaps, collisions)."),
+    overlay: Path = typer.Option(None, "--overlay", help="Also write a PNG of the last ViTac image."),
+    holder: str = typer.Option("ur10e", "--holder", help="The robot that holds the cable now."),
+    no_correction: bool = typer.Option(False, "--no-correction", help="No re-grasp: the first grasp stands."),
+    seed: int = typer.Option(None, "--seed", help="Seed of the sensor noise."),
+    config: Path = ConfigOpt,
+    set_: list[str] = SetOpt,
+) -> None:
+    """The mounting Panda takes the cable over: the planned trajectory, the grasp, ViTac re-grasps
+    while the gap exceeds 0.93 cm (up to 3), then the holder lets go."""
+    from dlo import artifacts
+    from dlo.schema import HandoverPlan, World
+    from stages.handover import HandoverConfig, handover
+
+    cfg = config_for(HandoverConfig, config, set_, seed=seed, correction=False if no_correction else None)
+    t0 = time.perf_counter()
+    w = artifacts.load(World, world)
+    p = artifacts.load(HandoverPlan, plan)
+    world_hash = artifacts.content_hash(world)
+    if p.world_hash is not None and p.world_hash != world_hash:
+        raise InputError(f"{plan} was planned on another world than {world}")
+    new_world, log, true = handover(w, p, cfg, holder=holder, world_hash=world_hash,
+                                    plan_hash=artifacts.content_hash(plan))
+    prov = provenance("handover", cfg, inputs={"world": world, "plan": plan}, seed=cfg.seed, t0=t0)
+    artifacts.save(new_world, out / "world", prov)
+    path = artifacts.save(log, out / "handover", prov)
+    if truth is not None:
+        artifacts.save(dataclasses.replace(true, log_hash=artifacts.content_hash(path)), truth, prov)
+    if overlay is not None and log.tries:
+        from dlo.sim.tactile import sense
+
+        frame, _ = sense(new_world, p.robot, cfg.sensing)
+        _tactile_png(overlay, frame, cfg.tactile)
+    gaps = ", ".join("-" if t.gap is None else f"{1000 * t.gap:.1f}" for t in log.tries)
+    line = (f"handover: {log.outcome}, {len(log.tries)} grasp(s), ViTac gaps [{gaps}] mm"
+            + (f"; the {holder} let go" if log.released else ""))
+    if truth is not None:
+        line += (f"; true gap {1000 * true.gaps[-1]:.1f} mm at the grasp, {1000 * true.gap:.1f} mm at the end, "
+                 f"{len(true.collisions)} collision(s)")
+    say(line + f" -> {path}")
+    if log.outcome != "held":
+        raise typer.Exit(1)
 
 
 def register(app: typer.Typer, sim_app: typer.Typer, eval_app: typer.Typer) -> None:
@@ -268,3 +316,4 @@ def register(app: typer.Typer, sim_app: typer.Typer, eval_app: typer.Typer) -> N
     app.command("correct")(correct_cmd)
     eval_app.command("held-shape")(eval_held_shape_cmd)
     app.command("plan-handover")(plan_handover_cmd)
+    app.command("handover")(handover_cmd)

@@ -9,6 +9,8 @@ from pathlib import Path
 
 import typer
 
+from cli import bag
+from cli import cell
 from cli import handover
 from cli.common import ConfigOpt, SetOpt, config_for, provenance, say
 from dlo.errors import DloError, InputError
@@ -27,6 +29,8 @@ app.add_typer(sim_app, name="sim")
 app.add_typer(artifact_app, name="artifact")
 app.add_typer(config_app, name="config")
 app.add_typer(bench_app, name="bench")
+app.add_typer(bag.app, name="bag")
+app.add_typer(cell.app, name="cell")
 
 
 def _stage_configs() -> dict[str, type]:
@@ -492,6 +496,30 @@ def experiment_tracking(
     if trials < 1 or frames < 1:
         raise InputError("--trials and --frames must be at least 1")
     for line in run(TrackingConfig(trials=trials, frames=frames, seed=seed), out):
+        print(line, flush=True)
+
+
+@experiment_app.command("handover")
+def experiment_handover(
+    seed: int = typer.Option(0, "--seed", help="Seed of the first trial; trial i uses seed + i."),
+    trials: int = typer.Option(8, "--trials", help="Trials per configuration (L_g evenly from 8 to 15 cm)."),
+    configurations: int = typer.Option(4, "--configurations", help="How many of the 4 configurations."),
+    out: Path = typer.Option(None, "--out", help="Folder for handover.json/.md and the Fig. 4c-like plot."),
+) -> None:
+    """The handover experiment (Sec. IV-B, Fig. 4c): 4 configurations x 8 trials, each handed over
+    without and with correction; gaps and collisions from the simulator's truth."""
+    import dataclasses
+
+    import numpy as np
+
+    from cli.handover_experiment import HandoverExperimentConfig, run
+
+    if trials < 1 or not 1 <= configurations <= 4:
+        raise InputError("--trials must be at least 1 and --configurations 1 to 4")
+    base = HandoverExperimentConfig(seed=seed)
+    l_gs = tuple(round(float(v), 4) for v in np.linspace(0.08, 0.15, trials)) if trials > 1 else (0.10,)
+    cfg = dataclasses.replace(base, configurations=base.configurations[:configurations], l_gs=l_gs)
+    for line in run(cfg, out):
         print(line, flush=True)
 
 

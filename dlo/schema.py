@@ -307,3 +307,105 @@ class HandoverPlan(Artifact):
     stats: dict[str, float] = dataclasses.field(default_factory=dict)  # checks, planner states, ...
     waypoints: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 0)))  # N x dof, rad
     times: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))  # N, s
+
+
+@dataclass
+class GraspTry:
+    """One closing of the mounting robot's jaws on the cable and what its ViTac sensor read."""
+
+    T_world_tcp: list[list[float]]  # from the joint encoders
+    opening: float  # jaw opening after closing, m
+    contact: bool  # the cable's imprint is on the gel
+    gap: float | None = None  # m: the cable's axis from the TCP, across the cable (ViTac + TCP)
+    centre_in_tcp: list[float] | None = None  # tcp_p_g, m
+    move: list[float] | None = None  # the displacement commanded before the next try, TCP frame, m
+
+
+@dataclass
+class HandoverLog(Artifact):
+    """What the mounting robot did and sensed taking the cable over (Sec. III-B, IV-B): the planned
+    trajectory, each grasp try with its ViTac gap and the re-grasp moves, the holder letting go."""
+
+    KIND = "handover_log"
+    VERSION = (1, 0)
+
+    robot: str
+    holder: str
+    world_hash: str | None
+    plan_hash: str | None
+    correction: bool  # re-grasps from the ViTac gap were allowed
+    outcome: str  # held | missed (nothing between the jaws) | off-gel | dropped (after the holder let go)
+    tries: list[GraspTry] = dataclasses.field(default_factory=list)
+    transitions: list[Transition] = dataclasses.field(default_factory=list)
+    gap: float | None = None  # the last try's ViTac gap, m
+    released: bool = False  # the holder opened its jaws and backed off
+    sim_steps: int = 0
+
+
+@dataclass
+class HandoverTruth(Artifact):
+    """What only the simulator knows about a handover: the true gap at every try and at the end,
+    whether the cable stayed in the mounting robot's hand, and every contact that was not part of
+    the task (dlo/sim/contacts.py)."""
+
+    KIND = "handover_truth"
+    VERSION = (1, 0)
+
+    log_hash: str | None = None  # the handover log this is the truth of
+    gaps: list[float] = dataclasses.field(default_factory=list)  # per try: TCP to the cable's true axis, m
+    gap: float | None = None  # at the end (after the holder let go), m
+    held: bool = False  # the cable between the mounting robot's fingers at the end
+    collisions: list[dict] = dataclasses.field(default_factory=list)
+
+
+@dataclass
+class ShapeSeries(Artifact):
+    """DLO shapes over time as recorded, e.g. a tracker's rope points from a bag's PointCloud2 topic.
+    Entry i is ``points[offsets[i]:offsets[i + 1]]``: N_i x 3, m, in the order published, in the
+    frame ``frame_id`` as published (not moved to the world), stamped ``stamps_ns[i]``."""
+
+    KIND = "shape_series"
+    VERSION = (1, 0)
+
+    source: str  # "bag", "sim" or "real"
+    frame_id: str  # the frame the points are given in ("" = unknown)
+    topic: str = ""  # where they were recorded
+    # int64 ns, not float s: a float64 holds an epoch time only to ~0.2 us, and stamps pair messages
+    stamps_ns: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0, np.int64))
+    offsets: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(1, np.int64))  # M + 1
+    points: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 3)))
+    dropped: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0, np.int64))  # per entry: NaN points
+
+    def shape(self, i: int) -> np.ndarray:
+        return self.points[self.offsets[i]:self.offsets[i + 1]]
+
+
+@dataclass
+class WrenchSeries(Artifact):
+    """Force/torque readings over time, e.g. a wrist F/T sensor's geometry_msgs/WrenchStamped."""
+
+    KIND = "wrench_series"
+    VERSION = (1, 0)
+
+    source: str  # "bag", "sim" or "real"
+    frame_id: str  # the frame the wrench is expressed in (the sensor's)
+    topic: str = ""
+    stamps_ns: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0, np.int64))  # as ShapeSeries
+    force: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 3)))  # M x 3, N
+    torque: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 3)))  # M x 3, N m
+
+
+@dataclass
+class JointSeries(Artifact):
+    """Joint readings over time, e.g. sensor_msgs/JointState. NaN: that message had no value."""
+
+    KIND = "joint_series"
+    VERSION = (1, 0)
+
+    source: str  # "bag", "sim" or "real"
+    names: list[str]  # the columns
+    topic: str = ""
+    stamps_ns: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0, np.int64))  # as ShapeSeries
+    position: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 0)))  # M x J, rad or m
+    velocity: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 0)))  # M x J, rad/s or m/s
+    effort: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 0)))  # M x J, N m or N

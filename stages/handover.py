@@ -1,0 +1,223 @@
+"""handover: the mounting robot takes the held cable over, with local grasp correction (paper,
+Sec. III-B end, Sec. IV-B).
+
+world (the holder has the cable) + handover plan -> new world + handover log (+ truth):
+
+1. **transfer**: the Panda follows the planned joint trajectory to the pre-grasp, jaws open; then
+   the straight approach to the co-grasp, slowly;
+2. **grasp**: it closes under its force limit; its ViTac finger (dlo/sim/tactile.py) and its joint
+   encoders give the cable's in-hand position ``tcp_p_g`` (dlo/perception/tactile.py), whose
+   distance from the TCP across the cable is the **gap**;
+3. **re-grasp** (with correction): while the gap exceeds ``regrasp_above`` (0.93 cm: the gel's
+   field of view, Sec. IV-B) and tries are left (3), it opens a little, moves the TCP by the
+   measured displacement (the yellow arrow of Fig. 2b: from the TCP to the grasped point) along a
+   straight line, and closes again. Two readings make it re-grasp below the threshold too: an
+   imprint cut by the gel's end (the cable's axis may lie beyond what is seen, so the gap reads
+   short), and jaws closed on the cable with no imprint at all (the cable on the finger's blind
+   part towards the palm: the hand backs off by half the gel's length);
+4. **release**: once the Panda holds the cable, the holder opens its jaws and backs off along its
+   approach; the Panda holds on alone for ``hold_s`` and the cable must stay in its hand.
+
+Without correction (``correction = false``) the first grasp stands: the handover experiment runs
+each trial both ways (together with planning on the raw or the corrected shape).
+
+The simulator's truth (``HandoverTruth``): the true gap at every try and at the end, whether the
+cable stayed between the Panda's fingers, and every contact of either robot that is not part of the
+task (dlo/sim/contacts.py) — the executed trajectory's collision check.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from dlo.config import field
+from dlo.errors import InputError
+from dlo.perception.tactile import TactileConfig
+from dlo.schema import GraspTry, HandoverLog, HandoverPlan, HandoverTruth, Transition, World
+from dlo.sim.tactile import TactileCaptureConfig
+
+HANDOVER_GAP = 0.0093  # m: half the GelSight Mini's long side, the paper's success gap (Sec. IV-B)
+
+
+@dataclasses.dataclass
+class HandoverConfig:
+    correction: bool = field(True, "re-grasp from the ViTac gap (off: the first grasp stands)", "Sec. III-B")
+    regrasp_above: float = field(HANDOVER_GAP, "re-grasp while the ViTac gap exceeds this, m", "Sec. IV-B")
+    max_regrasps: int = field(3, "re-grasps after the first grasp", "Sec. IV-B")
+    joint_speed: float = field(1.0, "fastest joint speed along the planned trajectory, rad/s")
+    approach_speed: float = field(0.25, "fastest joint speed on the last, straight approach, rad/s")
+    regrasp_opening: float = field(0.012, "for a re-grasp the jaws open this much wider than the cable, m")
+    settle_s: float = field(0.3, "after closing, the jaws settle this long before the ViTac is read, s")
+    release: bool = field(True, "the holder lets go once the mounting robot holds the cable")
+    release_opening: float = field(0.015, "the holder opens this much wider than the cable to let go, m")
+    retreat: float = field(0.12, "after letting go, the holder backs off this far along its approach, m")
+    hold_s: float = field(1.0, "the mounting robot holds the cable alone this long before the end, s")
+    tactile: TactileConfig = field(TactileConfig(), "contact detection in the ViTac image")
+    sensing: TactileCaptureConfig = field(TactileCaptureConfig(), "the ViTac sensor and joint encoder model")
+    seed: int = field(0, "seed of the sensor noise")
+
+
+def handover(world: World, plan: HandoverPlan, config: HandoverConfig, holder: str = "ur10e",
+             world_hash: str | None = None, plan_hash: str | None = None,
+             ) -> tuple[World, HandoverLog, HandoverTruth]:
+    from dlo.geometry import transform
+    from dlo.perception.tactile import axis_in_tcp, find_contact, grasp_centre_in_tcp
+    from dlo.planning.kinematics import Arm
+    from dlo.sim.cable import world_centrelines
+    from dlo.sim.cell import SimCell
+    from dlo.sim.contacts import ContactWatch
+    from dlo.sim.robot import SimArm
+    from dlo.sim.tactile import sense
+
+    spec = world.robot(plan.robot)
+    if spec.gripper is None or not spec.gripper.vitac_finger:
+        raise InputError(f"robot {plan.robot!r} has no ViTac jaws: nothing measures the gap")
+    holder_spec = world.robot(holder)
+    if holder_spec.gripper is None:
+        raise InputError(f"the holder {holder!r} has no gripper")
+    stroke = holder_spec.gripper.stroke
+    held = [i for i in _cables_in_jaws(world, holder) if i not in world.removed]
+    if world.gripper_command.get(holder, stroke) >= stroke or not held:
+        raise InputError(f"the {holder} holds no cable in this world")
+    cable = world.cables[held[0]]
+    q_now = np.asarray(world.robot_q.get(plan.robot, spec.home), float)
+    if len(plan.waypoints) < 2 or plan.waypoints.shape[1] != len(q_now):
+        raise InputError(f"the plan has {plan.waypoints.shape} waypoints for a {len(q_now)}-joint {plan.robot}")
+    if np.max(np.abs(plan.waypoints[0] - q_now)) > 1e-3:
+        raise InputError(f"the plan starts where the {plan.robot} is not (planned on another world?)")
+
+    rng = np.random.default_rng([world.seed, config.seed, 21])
+    log: list[Transition] = []
+    tries: list[GraspTry] = []
+    true_gaps: list[float] = []
+    with SimCell(world) as cell:
+        panda = SimArm(cell, plan.robot, Arm.for_robot(spec), rng, joint_speed=config.joint_speed)
+        holding = SimArm(cell, holder, Arm.for_robot(holder_spec), rng)
+        holding.finger_target = world.gripper_command.get(holder, 0.0) / 2
+        watch = ContactWatch(cell, [plan.robot, holder])
+        watch.grasping = {holder}
+        dt = world.sim.timestep
+
+        def note(state: str, text: str = "") -> None:
+            log.append(Transition(state, round(panda.steps * dt, 4),
+                                  [round(float(v), 5) for v in panda.tcp()[:3, 3]], round(panda.opening(), 5),
+                                  note=text))
+
+        def true_gap() -> float:
+            axis = world_centrelines(cell.to_world())[held[0]]
+            return _distance_to_axis(panda.tcp()[:3, 3], axis)
+
+        panda.grip(spec.gripper.stroke)
+        watch.phase = "transfer"
+        note("transfer", f"{len(plan.waypoints)} waypoints, planned cost {plan.cost:.2f} rad")
+        panda.follow(list(plan.waypoints[:-1]))
+        watch.phase, watch.grasping = "approach", {holder, plan.robot}
+        note("approach")
+        panda.follow([plan.waypoints[-1]], speed=config.approach_speed)
+        half_gel = spec.gripper.vitac.sensing_area[1] / 2
+        outcome = "held"
+        for attempt in range(1 + config.max_regrasps):
+            watch.phase = "grasp" if attempt == 0 else f"re-grasp {attempt}"
+            panda.grip(0.0)
+            panda.hold(config.settle_s)
+            opening = panda.opening()
+            true_gaps.append(round(true_gap(), 6))
+            frame, _ = sense(cell.to_world(), plan.robot,
+                             dataclasses.replace(config.sensing, seed=config.sensing.seed + 100 * config.seed + attempt))
+            T_tcp = np.asarray(frame.T_world_tcp, float)
+            attempt_log = GraspTry(T_world_tcp=T_tcp.round(9).tolist(), opening=round(opening, 6), contact=False)
+            tries.append(attempt_log)
+            last = attempt == config.max_regrasps or not config.correction
+            if opening < 0.3 * cable.diameter:
+                outcome = "missed"
+                note("closed", f"jaws closed to {1000 * opening:.1f} mm: nothing between them")
+                break
+            try:
+                contact = find_contact(frame.image, frame.reference, tuple(spec.gripper.vitac.sensing_area),
+                                       config.tactile)
+            except InputError:
+                outcome = "off-gel"
+                note("closed", f"jaws at {1000 * opening:.1f} mm, no imprint on the gel")
+                if last:
+                    break
+                # Held, yet not on the gel: the gel covers the finger to within a few millimetres of
+                # its tip, so the cable lies on the blind part towards the palm. Back off by half the
+                # gel and look again.
+                move = np.array([0.0, 0.0, -half_gel])
+            else:
+                outcome = "held"
+                T_tcp_gel = np.asarray(frame.T_tcp_gel, float)
+                centre = grasp_centre_in_tcp(contact, T_tcp_gel)
+                along = axis_in_tcp(contact, T_tcp_gel)
+                move = centre - (centre @ along) * along  # from the TCP to the cable's axis
+                gap = float(np.linalg.norm(move))
+                # an imprint cut by the gel's end along the finger: the cable's axis may lie beyond
+                # it, and the centroid of what is seen reads the gap short (8.4 mm read, 10.2 true)
+                clipped = bool(contact.region[0].any() or contact.region[-1].any())
+                attempt_log.contact, attempt_log.gap = True, round(gap, 6)
+                attempt_log.centre_in_tcp = centre.round(6).tolist()
+                note("closed", f"ViTac gap {1000 * gap:.1f} mm" + (", the imprint cut by the gel's end" if clipped else ""))
+                if last or (gap <= config.regrasp_above and not clipped):
+                    break
+            attempt_log.move = move.round(6).tolist()
+            panda.grip(min(spec.gripper.stroke, cable.diameter + config.regrasp_opening))
+            # the move is measured from the encoders' TCP; the arm's own kinematics carry it out
+            T_target = panda.tcp() @ transform(None, move)
+            path = panda.line_waypoints(T_target, spacing=0.002)
+            if path is None:
+                note("re-grasp", "the re-grasp move is out of reach")
+                break
+            note("re-grasp", f"move {1000 * np.linalg.norm(move):.1f} mm towards the cable")
+            panda.line_to(T_target, path)
+        released = False
+        if outcome == "held" and config.release:
+            watch.phase, watch.letting_go = "release", {holder}
+            # opened only a little: a cable that springs or swings up as it comes free stays between
+            # the fingers instead of meeting the gripper's body (seen with the jaws opened fully)
+            holding.grip(min(stroke, cable.diameter + config.release_opening))
+            T_ur = holding.tcp()
+            back = T_ur @ transform(None, [0.0, 0.0, -config.retreat])
+            path = holding.line_waypoints(back, spacing=0.005)
+            if path is not None:
+                holding.line_to(back, path)
+            watch.grasping, watch.letting_go = {plan.robot}, set()
+            released = True
+            note("released", f"the {holder} opened and backed off {100 * config.retreat:.0f} cm")
+            panda.hold(config.hold_s)
+        final_gap = true_gap()
+        in_hand = panda.opening() > 0.3 * cable.diameter and final_gap < spec.gripper.finger_length
+        if outcome == "held" and released and not in_hand:
+            outcome = "dropped"
+        note(outcome)
+        new_world = cell.to_world()
+        steps = panda.steps
+        collisions = [dataclasses.asdict(c) for c in watch.collisions()]
+    last = tries[-1].gap if tries else None
+    return (
+        new_world,
+        HandoverLog(robot=plan.robot, holder=holder, world_hash=world_hash, plan_hash=plan_hash,
+                    correction=config.correction, outcome=outcome, tries=tries, transitions=log, gap=last,
+                    released=released, sim_steps=steps),
+        HandoverTruth(gaps=true_gaps, gap=round(final_gap, 6), held=bool(in_hand), collisions=collisions),
+    )
+
+
+def _distance_to_axis(point: np.ndarray, axis: np.ndarray) -> float:
+    """Distance from a point to a polyline (its nearest segment)."""
+    a, b = axis[:-1], axis[1:]
+    ab = b - a
+    t = np.clip(np.einsum("ij,ij->i", point - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-12), 0, 1)
+    return float(np.min(np.linalg.norm(a + t[:, None] * ab - point, axis=1)))
+
+
+def _cables_in_jaws(world: World, robot: str) -> list[int]:
+    """Cables whose true axis passes within the jaws' reach of the robot's TCP."""
+    from dlo.planning.kinematics import Arm
+    from dlo.sim.cable import world_centrelines
+
+    spec = world.robot(robot)
+    tcp = Arm.for_robot(spec).fk(world.robot_q.get(robot, spec.home))[:3, 3]
+    reach = spec.gripper.finger_length / 2
+    return [i for i, axis in enumerate(world_centrelines(world)) if _distance_to_axis(tcp, axis) < reach]

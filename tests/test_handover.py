@@ -1,0 +1,128 @@
+"""handover: the Panda takes the held cable over — the planned trajectory executed in the simulated
+cell, the ViTac gap measured against the simulator's truth, re-grasps that close the gap, the
+holder letting go, collisions seen on the simulator's contacts; bad input refused."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from dlo.errors import InputError
+from dlo.params import CorrectConfig, ReconstructConfig
+from dlo.planning.kinematics import Arm
+from dlo.sim.cell import SimCell
+from dlo.sim.contacts import ContactWatch
+from dlo.sim.robot import SimArm
+from stages.capture import CaptureConfig, capture
+from stages.capture_tactile import TactileCaptureConfig, capture_tactile
+from stages.correct import correct
+from stages.handover import HANDOVER_GAP, HandoverConfig, handover
+from stages.new_held import NewHeldConfig, new_held
+from stages.plan_handover import PlanHandoverConfig, plan_handover
+from stages.reconstruct import reconstruct
+from tests.conftest import run_dlo
+
+
+@pytest.fixture(scope="module")
+def held():
+    world = new_held(NewHeldConfig(seed=1))
+    tf, _ = capture_tactile(world, "ur10e", TactileCaptureConfig())
+    frame = capture(world, "inclined", CaptureConfig()).frame
+    raw = reconstruct(frame, tf, ReconstructConfig()).shape
+    return world, raw, correct(raw, tf, CorrectConfig())
+
+
+def test_handover_with_correction_holds_the_cable_at_the_tcp(held):
+    world, _, shape = held
+    plan = plan_handover(world, shape, PlanHandoverConfig(l_g=0.10))
+    after, log, truth = handover(world, plan, HandoverConfig())
+    assert log.outcome == "held" and log.released and truth.held
+    assert truth.gaps[-1] < HANDOVER_GAP
+    # the ViTac's gap is the true one, to the tactile estimate's accuracy
+    assert log.tries[-1].contact and abs(log.tries[-1].gap - truth.gaps[-1]) < 0.003
+    assert truth.collisions == []
+    # the new world: the Panda's jaws on the cable, the UR's open
+    assert after.gripper_opening["panda_a"] < world.cables[0].diameter
+    assert after.gripper_command["ur10e"] > world.cables[0].diameter
+    assert [t.state for t in log.transitions][:3] == ["transfer", "approach", "closed"]
+
+
+def _plan_beside(world, shape, offset):
+    """A plan aimed ``offset`` m short of the cable along the approach (the shape shifted against it)."""
+    first = plan_handover(world, shape, PlanHandoverConfig(l_g=0.10))
+    approach = np.asarray(first.T_world_grasp)[:3, 2]
+    off = dataclasses.replace(shape, points=shape.points - offset * approach,
+                              grasp_centre=(np.asarray(shape.grasp_centre) - offset * approach).tolist())
+    return plan_handover(world, off, PlanHandoverConfig(l_g=0.10))
+
+
+def test_regrasp_moves_the_tcp_onto_the_cable(held):
+    """A plan aimed 12 mm short of the cable: the first grasp holds it deep in the jaws, and the
+    re-grasps, each moved by the ViTac's displacement, bring it back to the TCP (measured: 8.9,
+    4.4, 1.8 mm)."""
+    world, _, shape = held
+    plan = _plan_beside(world, shape, 0.012)
+    _, log, truth = handover(world, plan, HandoverConfig(regrasp_above=0.003, release=False))
+    assert len(log.tries) >= 2 and truth.gaps[0] > 0.006
+    assert truth.gaps[-1] < 0.5 * truth.gaps[0] and truth.gaps[-1] < 0.004
+    moved = [t for t in log.tries if t.move is not None]
+    assert len(moved) == len(log.tries) - 1 and all(np.linalg.norm(t.move) > 0 for t in moved)
+    # without correction the same plan keeps its first grasp
+    _, log0, truth0 = handover(world, plan, HandoverConfig(correction=False, release=False))
+    assert len(log0.tries) == 1 and truth0.gaps[0] == pytest.approx(truth.gaps[0], abs=0.002)
+
+
+def test_a_cable_off_the_gel_is_found_towards_the_palm(held):
+    """Aimed 8 mm beyond the cable: the jaws close on it off the gel (13 mm deep, no imprint); the
+    hand backs off by half the gel and the re-grasps end at the TCP (measured: 13.2 -> 1.5 mm)."""
+    world, _, shape = held
+    plan = _plan_beside(world, shape, -0.008)
+    _, log, truth = handover(world, plan, HandoverConfig(regrasp_above=0.003, release=False))
+    assert not log.tries[0].contact and truth.gaps[0] > HANDOVER_GAP
+    assert log.tries[0].move == pytest.approx([0.0, 0.0, -world.robot("panda_a").gripper.vitac.sensing_area[1] / 2])
+    assert log.outcome == "held" and log.tries[-1].contact and truth.gaps[-1] < 0.004
+
+
+def test_contact_watch_sees_a_finger_in_the_bench(held):
+    """The executed-motion check is the simulator's: an arm driven into the bench is a collision
+    (the planner's model agrees: tests/test_plan_handover.py), whatever the plan said."""
+    world, _, _ = held
+    spec = world.robot("panda_a")
+    with SimCell(world) as cell:
+        watch = ContactWatch(cell, ["panda_a"])
+        watch.phase = "transfer"
+        arm = SimArm(cell, "panda_a", Arm.for_robot(spec), np.random.default_rng(0))
+        arm.follow([np.array([0.0, 1.7, 0.0, -0.1, 0.0, 1.571, 0.785])])
+        hits = watch.collisions()
+    assert any(h.other == "bench" and h.phase == "transfer" and h.robot == "panda_a" for h in hits)
+    # and standing still there is none
+    with SimCell(world) as cell:
+        watch = ContactWatch(cell, ["panda_a", "ur10e"])
+        watch.grasping = {"ur10e"}
+        cell.step(60)
+        assert watch.collisions() == []
+
+
+def test_bad_input(held, tmp_path):
+    from dlo import artifacts
+
+    world, _, shape = held
+    plan = plan_handover(world, shape, PlanHandoverConfig(l_g=0.10))
+    empty = dataclasses.replace(world, gripper_command={**world.gripper_command, "ur10e": 0.085})
+    with pytest.raises(InputError, match="holds no cable"):
+        handover(empty, plan, HandoverConfig())
+    elsewhere = dataclasses.replace(world, robot_q={**world.robot_q, "panda_a": [0.3] * 7})
+    with pytest.raises(InputError, match="plan starts where"):
+        handover(elsewhere, plan, HandoverConfig())
+    prov = artifacts.Provenance(stage="test")
+    artifacts.save(world, tmp_path / "world", prov)
+    artifacts.save(elsewhere, tmp_path / "other", prov)
+    artifacts.save(dataclasses.replace(plan, world_hash=artifacts.content_hash(tmp_path / "world.json")),
+                   tmp_path / "plan", prov)
+    r = run_dlo("handover", "--world", tmp_path / "other.json", "--plan", tmp_path / "plan", "--out", tmp_path / "o")
+    assert r.returncode == 2 and "planned on another world" in r.stderr and not (tmp_path / "o").exists()
+    r = run_dlo("handover", "--world", tmp_path / "world.json", "--plan", tmp_path / "plan", "--out",
+                tmp_path / "ok", "--truth", tmp_path / "ok.truth", "--overlay", tmp_path / "vitac.png")
+    assert r.returncode == 0, r.stderr
+    assert "handover: held" in r.stderr and "0 collision(s)" in r.stderr
+    assert (tmp_path / "ok" / "world.json").exists() and (tmp_path / "vitac.png").stat().st_size > 1000
