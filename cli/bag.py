@@ -1,0 +1,124 @@
+"""Commands of ROS bags: recorded data in (`dlo bag import`), stage outputs out (`dlo bag export`).
+Registered on the `dlo` app by cli/main.py."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import typer
+
+from cli.common import ConfigOpt, SetOpt, config_for, say
+from dlo.errors import InputError
+
+app = typer.Typer(help="ROS bags (ROS1 .bag files, ROS2 bag folders): recordings in, stage outputs out.",
+                  no_args_is_help=True)
+
+
+@app.command("import")
+def import_cmd(
+    bag: Path = typer.Option(..., "--bag", help="A ROS1 .bag file, or a ROS2 bag folder (or its .mcap / .db3 file)."),
+    out: Path = typer.Option(..., "--out", help="Artifact to write (OUT.json + OUT.npz)."),
+    what: str = typer.Option(None, "--as", help="frame, shapes (PointCloud2), wrench (WrenchStamped) or joints "
+                             "(JointState); default: what the topics given, or the bag, hold."),
+    topic: list[str] = typer.Option([], "--topic", help="A topic to read; repeat for a frame (colour image, depth "
+                                    "image, camera info). Default: found by message type and image encoding."),
+    index: int = typer.Option(None, "--index", help="Take only this message of the (colour) topic, in recorded "
+                              "order, negative from the end. Default: a frame takes the first, a series all."),
+    camera: str = typer.Option(None, "--camera", help="frame: the camera's name (default: the image's frame_id "
+                               "without _optical_frame)."),
+    world_frame: str = typer.Option(None, "--world-frame", help="frame: the tf frame T_world_camera is looked up "
+                                    "from (default world)."),
+    camera_height: float = typer.Option(None, "--camera-height", help="frame without tf to the camera: it looks "
+                                        "straight down from this height, m (default 1)."),
+    config: Path = ConfigOpt,
+    set_: list[str] = SetOpt,
+) -> None:
+    """Read a ROS1 or ROS2 bag into a frame, shape, wrench or joint artifact.
+
+    A frame pairs the colour image with the depth image nearest in stamp (sync_tolerance) and the
+    camera info beside it; its pose comes from /tf and /tf_static. Shapes keep every PointCloud2
+    message of the topic (one entry each, points as published, in their frame); NaN points are
+    left out and counted."""
+    from dlo import artifacts, bags
+    from dlo.config import to_dict
+    from stages.bag_import import BagImportConfig, bag_import
+
+    cfg = config_for(BagImportConfig, config, set_, world_frame=world_frame, camera_height=camera_height)
+    t0 = time.perf_counter()
+    with bags.BagReader(bag) as b:
+        result = bag_import(b, cfg, what, list(topic), index, camera)
+    settings = {**to_dict(cfg), "as": result.what, "topics": result.topics, "index": index, "camera": camera}
+    prov = artifacts.Provenance(stage="bag import", config=settings, config_hash=artifacts.config_hash(settings),
+                                inputs={"bag": bags.bag_sha256(bag)}, wall_s=round(time.perf_counter() - t0, 3))
+    path = artifacts.save(result.artifact, out, prov)
+    say(f"bag import: {_summary(result)} -> {path}" + "".join(f"; {n}" for n in result.notes))
+
+
+def _summary(result) -> str:
+    a = result.artifact
+    if result.what == "frame":
+        i = a.intrinsics
+        return (f"frame {i.width}x{i.height} of camera {a.camera!r} at {a.stamp:.6f} s from "
+                f"{', '.join(result.topics)}")
+    n = len(a.stamps_ns)
+    span = f"{a.stamps_ns[0] / 1e9:.6f}..{a.stamps_ns[-1] / 1e9:.6f} s"
+    if result.what == "shapes":
+        counts = sorted({int(c) for c in a.offsets[1:] - a.offsets[:-1]})
+        sizes = f"{counts[0]}" if len(counts) == 1 else f"{counts[0]}-{counts[-1]}"
+        return f"{n} shape{'s' * (n != 1)} of {sizes} points in {a.frame_id!r}, {span}, from {a.topic}"
+    if result.what == "wrench":
+        return f"{n} wrench{'es' * (n != 1)} in {a.frame_id!r}, {span}, from {a.topic}"
+    return f"{n} joint state{'s' * (n != 1)} of {len(a.names)} joints, {span}, from {a.topic}"
+
+
+@app.command("export")
+def export_cmd(
+    inputs: list[Path] = typer.Argument(..., help="Artifacts: frame, shape_series, held_shape, grasp, "
+                                        "handover_plan, wrench_series, joint_series."),
+    out: Path = typer.Option(..., "--out", help="The bag to write: OUT.bag is ROS1, any other name a ROS2 bag "
+                             "folder. Never overwritten."),
+    storage: str = typer.Option("mcap", "--storage", help="ROS2: mcap (default) or sqlite3."),
+    prefix: str = typer.Option(None, "--prefix", help="Namespace of the topics (default /dlo)."),
+    stamp: float = typer.Option(None, "--stamp", help="Stamp of what has none (grasps, shapes, plans), s."),
+    joint_names: str = typer.Option(None, "--joint-names", help="Trajectories: comma-separated joint names "
+                                    "(default: the Panda's panda_joint1..7)."),
+    config: Path = ConfigOpt,
+    set_: list[str] = SetOpt,
+) -> None:
+    """Write stage outputs to a bag that ROS tools open (ROS1 .bag, or a ROS2 folder).
+
+    Frames become Image + CameraInfo + /tf_static, shapes PointCloud2, grasp poses PoseStamped,
+    plans JointTrajectory; the topics are listed in stages/bag_export.py."""
+    import dataclasses
+    import datetime as dt
+    import json
+
+    from dlo import artifacts, bags
+    from dlo.config import to_dict
+    from stages.bag_export import EXPORTED, BagExportConfig, bag_export
+
+    names = None if joint_names is None else [n.strip() for n in joint_names.split(",") if n.strip()]
+    cfg = config_for(BagExportConfig, config, set_, prefix=prefix, stamp=stamp, joint_names=names)
+    t0 = time.perf_counter()
+    writer = bags.BagWriter(out, storage)  # an impossible --storage fails before anything is read
+    if out.exists():
+        raise InputError(f"{out} exists already; bags are not overwritten")
+    classes = {c.KIND: c for c in EXPORTED}
+    items = []
+    for p in inputs:
+        doc, _ = artifacts.read_document(p)
+        kind = doc["schema"].split("/")[0].removeprefix("dlo.")
+        if kind not in classes:
+            raise InputError(f"{p}: a dlo.{kind} artifact has no ROS message here; bag export writes "
+                             f"{', '.join(classes)}")
+        items.append((str(p), artifacts.load(classes[kind], p)))
+    prov = artifacts.Provenance(
+        stage="bag export", config=to_dict(cfg), config_hash=artifacts.config_hash(to_dict(cfg)),
+        inputs={str(p): artifacts.content_hash(p) for p in inputs}, git_rev=artifacts.git_revision(),
+        created=dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"))
+    with writer:
+        counts = bag_export(writer, items, cfg, json.dumps(dataclasses.asdict(prov), sort_keys=True))
+    kind = "ROS1 bag" if writer.ros1 else f"ROS2 bag ({storage})"
+    say(f"bag export: {len(items)} artifacts, {sum(counts.values())} messages on {len(counts)} topics "
+        f"({time.perf_counter() - t0:.2f} s) -> {kind} {out}")
