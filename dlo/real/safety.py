@@ -1,0 +1,211 @@
+"""The one gate every outgoing motion of the real cell passes through.
+
+A driver turns a request (joint waypoints, a straight line, a jaw opening) into a
+``PlannedMotion`` with one of the ``Gate`` checks, then hands it to ``Gate.send`` together with
+the function that talks to the robot. The checks run first and refuse (``Refused``, exit 2)
+before anything reaches a vendor API:
+
+* every waypoint inside the robot model's joint limits, less ``joint_margin``;
+* the TCP inside the workspace box all along each joint-space leg, sampled every
+  ``check_step`` rad of joint distance (the robots interpolate linearly in joint space between
+  waypoints: UR moveJ with zero blend; servoJ between the dense IK points of a line);
+* the joints of a straight line moving at most ``max_line_step`` between its IK points;
+* the speed that would be sent (asked x ``speed_scale``) within the configured maximum, and
+  that maximum within the model's rated joint speed;
+* a jaw opening within the stroke, force and speed within the gripper's range.
+
+``send`` calls the driver's function with the checked motion (the values it sends are the ones
+checked, never the raw request) only when the gate was made with ``execute=True``; otherwise it
+prints the motion and returns None. A driver creates its vendor control handle inside that
+function, so without ``--execute`` no command channel is even opened.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Callable, TypeVar
+
+import numpy as np
+
+from dlo.errors import InputError
+from dlo.real.config import Box, SafetyConfig
+
+R = TypeVar("R")
+
+LINE_END_TOLERANCE = (0.001, 0.01)  # m, rad: the IK waypoints of a line must end at its target
+
+
+class Refused(InputError):
+    """A motion the safety checks refuse: nothing was sent."""
+
+
+@dataclasses.dataclass
+class PlannedMotion:
+    robot: str
+    kind: str  # "joints", "line", "gripper", "gripper-activation"
+    start: np.ndarray | None = None  # joint angles the motion starts from, rad
+    waypoints: np.ndarray | None = None  # K x n joint angles, rad (the start not included)
+    tcp: np.ndarray | None = None  # K x 3 TCP positions at the waypoints, world, m
+    joint_speed: float = 0.0  # leading joint, rad/s, as sent
+    acceleration: float = 0.0  # rad/s^2
+    tcp_speed: float = 0.0  # m/s, as sent (lines)
+    leg_times: np.ndarray | None = None  # s per leg (lines: the time each servo leg takes)
+    opening: float | None = None  # m (gripper)
+    gripper_speed: float | None = None  # m/s
+    force: float | None = None  # N
+    duration: float = 0.0  # estimate, s
+
+    def describe(self) -> list[str]:
+        if self.kind == "gripper-activation":
+            return [f"{self.robot}: activate the gripper (the jaws open and close once)"]
+        if self.kind == "gripper":
+            return [f"{self.robot}: jaws to {1000 * self.opening:.1f} mm at {1000 * self.gripper_speed:.0f} mm/s, "
+                    f"force limit {self.force:.0f} N"]
+        head = (f"{self.robot}: {'joint' if self.kind == 'joints' else self.kind} motion, "
+                f"{len(self.waypoints)} waypoint(s), "
+                + (f"leading joint {self.joint_speed:.3f} rad/s, {self.acceleration:.2f} rad/s^2"
+                   if self.kind == "joints" else f"TCP {1000 * self.tcp_speed:.0f} mm/s")
+                + f", about {self.duration:.1f} s")
+        lines = [head, "  start q [" + " ".join(f"{v:+.4f}" for v in self.start) + "]"]
+        shown = range(len(self.waypoints)) if len(self.waypoints) <= 12 else [0, 1, len(self.waypoints) - 1]
+        for i in shown:
+            p = self.tcp[i]
+            lines.append(f"  {i + 1:3d} q [" + " ".join(f"{v:+.4f}" for v in self.waypoints[i]) + "]"
+                         f"  TCP ({p[0]:+.3f}, {p[1]:+.3f}, {p[2]:+.3f}) m")
+        if len(self.waypoints) > 12:
+            lines.insert(4, f"  ... {len(self.waypoints) - 3} more")
+        return lines
+
+
+class Gate:
+    def __init__(self, execute: bool, safety: SafetyConfig, report: Callable[[str], None] = print):
+        self.execute = execute
+        self.safety = safety
+        self.report = report
+        self.planned: list[PlannedMotion] = []
+        self.sent: list[PlannedMotion] = []
+
+    # -- checks --------------------------------------------------------------------------------
+
+    def _joints(self, robot: str, kin, q_now, waypoints) -> tuple[np.ndarray, np.ndarray]:
+        start = np.asarray(q_now, float)
+        try:
+            W = np.atleast_2d(np.asarray(waypoints, float))
+        except (TypeError, ValueError):
+            raise Refused(f"{robot}: waypoints are not numbers") from None
+        if W.size == 0:
+            raise Refused(f"{robot}: no waypoints")
+        if start.shape != (kin.n,) or W.shape[1] != kin.n:
+            raise Refused(f"{robot}: expected {kin.n} joint values per configuration, got "
+                          f"{start.shape[-1] if start.ndim else 1} (start) and {W.shape[1]} (waypoints)")
+        if not (np.all(np.isfinite(W)) and np.all(np.isfinite(start))):
+            raise Refused(f"{robot}: a joint value is not finite")
+        m = self.safety.joint_margin
+        lo, hi = kin.lower + m, kin.upper - m
+        for i, q in enumerate(W):
+            bad = np.flatnonzero((q < lo) | (q > hi))
+            if len(bad):
+                j = int(bad[0])
+                raise Refused(f"{robot}: waypoint {i + 1}: joint {j + 1} at {q[j]:+.4f} rad lies outside its "
+                              f"limits [{lo[j]:+.4f}, {hi[j]:+.4f}] (model limits less {m} rad)")
+        return start, W
+
+    def _workspace(self, robot: str, kin, box: Box, start: np.ndarray, W: np.ndarray) -> np.ndarray:
+        step = self.safety.check_step
+        q = start
+        for i, target in enumerate(W):
+            n = max(1, int(math.ceil(float(np.max(np.abs(target - q))) / step)))
+            for s in np.linspace(0.0, 1.0, n + 1)[1:]:
+                p = kin.fk(q + s * (target - q))[:3, 3]
+                if not box.contains(p):
+                    where = "at" if s == 1.0 else f"{100 * s:.0f} % of the way to"
+                    raise Refused(f"{robot}: TCP ({p[0]:+.3f}, {p[1]:+.3f}, {p[2]:+.3f}) m {where} waypoint {i + 1} "
+                                  f"leaves the workspace box {tuple(box.lower)} - {tuple(box.upper)}")
+            q = target
+        return np.array([kin.fk(w)[:3, 3] for w in W])
+
+    def _rated(self, robot: str, kin) -> float:
+        rated = float(np.min(kin.model.velocityLimit))
+        if self.safety.max_joint_speed > rated:
+            raise Refused(f"{robot}: safety.max_joint_speed {self.safety.max_joint_speed} rad/s exceeds the "
+                          f"slowest joint's rated {rated:.3f} rad/s")
+        return rated
+
+    def joint_path(self, robot: str, kin, box: Box, q_now, waypoints, speed: float) -> PlannedMotion:
+        """Joint waypoints from ``q_now``, straight in joint space, the leading joint at ``speed`` x scale."""
+        self._rated(robot, kin)
+        start, W = self._joints(robot, kin, q_now, waypoints)
+        if not (speed > 0 and math.isfinite(speed)):
+            raise Refused(f"{robot}: joint speed must be positive, got {speed}")
+        sent = speed * self.safety.speed_scale
+        if sent > self.safety.max_joint_speed:
+            raise Refused(f"{robot}: joint speed {speed:.3f} rad/s x speed_scale {self.safety.speed_scale} = "
+                          f"{sent:.3f} rad/s exceeds safety.max_joint_speed {self.safety.max_joint_speed}")
+        tcp = self._workspace(robot, kin, box, start, W)
+        acc = self.safety.joint_acceleration
+        legs = np.max(np.abs(np.diff(np.vstack([start, W]), axis=0)), axis=1)
+        duration = float(np.sum(legs / sent) + len(W) * sent / acc)  # cruise + one ramp up and down per leg
+        return PlannedMotion(robot, "joints", start, W, tcp, joint_speed=sent, acceleration=acc, duration=duration)
+
+    def line_path(self, robot: str, kin, box: Box, q_now, waypoints, T_target, tcp_speed: float) -> PlannedMotion:
+        """Dense IK waypoints of a straight TCP line, timed so that neither the TCP speed nor any
+        joint speed exceeds its limit."""
+        self._rated(robot, kin)
+        start, W = self._joints(robot, kin, q_now, waypoints)
+        if not (tcp_speed > 0 and math.isfinite(tcp_speed)):
+            raise Refused(f"{robot}: TCP speed must be positive, got {tcp_speed}")
+        sent = tcp_speed * self.safety.speed_scale
+        if sent > self.safety.max_tcp_speed:
+            raise Refused(f"{robot}: TCP speed {tcp_speed:.3f} m/s x speed_scale {self.safety.speed_scale} = "
+                          f"{sent:.3f} m/s exceeds safety.max_tcp_speed {self.safety.max_tcp_speed}")
+        steps = np.abs(np.diff(np.vstack([start, W]), axis=0))
+        max_step = self.safety.max_line_step
+        if np.max(steps) > max_step:
+            i = int(np.argmax(np.max(steps, axis=1)))
+            raise Refused(f"{robot}: line waypoint {i + 1} is {np.max(steps[i]):.3f} rad from the one before "
+                          f"(at most {max_step}): not a straight line")
+        T_end = kin.fk(W[-1])
+        T_target = np.asarray(T_target, float)
+        dp = float(np.linalg.norm(T_end[:3, 3] - T_target[:3, 3]))
+        dr = float(np.arccos(np.clip((np.trace(T_end[:3, :3].T @ T_target[:3, :3]) - 1) / 2, -1, 1)))
+        if dp > LINE_END_TOLERANCE[0] or dr > LINE_END_TOLERANCE[1]:
+            raise Refused(f"{robot}: the line's IK waypoints end {1000 * dp:.1f} mm / {dr:.3f} rad from its target")
+        tcp = self._workspace(robot, kin, box, start, W)
+        path = np.vstack([kin.fk(start)[:3, 3], tcp])
+        lengths = np.linalg.norm(np.diff(path, axis=0), axis=1)
+        leg_times = np.maximum(lengths / sent, np.max(steps, axis=1) / self.safety.max_joint_speed)
+        return PlannedMotion(robot, "line", start, W, tcp, tcp_speed=sent, leg_times=leg_times,
+                             duration=float(np.sum(leg_times)))
+
+    def gripper(self, robot: str, opening: float, stroke: float, speed: float, speed_range: tuple[float, float],
+                force: float, force_limit: float, force_range: tuple[float, float]) -> PlannedMotion:
+        if not (math.isfinite(opening) and 0.0 <= opening <= stroke):
+            raise Refused(f"{robot}: jaw opening {opening} m outside the stroke [0, {stroke}]")
+        if not speed_range[0] <= speed <= speed_range[1]:
+            raise Refused(f"{robot}: jaw speed {speed} m/s outside the gripper's {speed_range[0]}-{speed_range[1]}")
+        if force > force_limit:
+            raise Refused(f"{robot}: grip force {force} N exceeds the world's force limit {force_limit} N")
+        if not force_range[0] <= force <= force_range[1]:
+            raise Refused(f"{robot}: grip force {force} N outside the gripper's {force_range[0]}-{force_range[1]} N")
+        return PlannedMotion(robot, "gripper", opening=float(opening), gripper_speed=float(speed), force=float(force))
+
+    def gripper_activation(self, robot: str) -> PlannedMotion:
+        return PlannedMotion(robot, "gripper-activation")
+
+    # -- sending -------------------------------------------------------------------------------
+
+    def send(self, motion: PlannedMotion, sender: Callable[[PlannedMotion], R]) -> R | None:
+        """Send a checked motion with ``sender`` (execute), or print it (dry run)."""
+        self.planned.append(motion)
+        lines = motion.describe()
+        if not self.execute:
+            for line in lines:
+                self.report(line)
+            self.report("  not sent: dry run (add --execute to move the robot)")
+            return None
+        for line in lines:
+            self.report(line)
+        self.report("  sending")
+        self.sent.append(motion)
+        return sender(motion)
