@@ -2,12 +2,15 @@
 PYTHON ?= python3
 VENV   := .venv
 DLO    := $(VENV)/bin/dlo
-OUT    ?= out/run
+OUT    ?= out/bin
 CABLES ?= 31
 SEED   ?= 7
 
+# a stage whose output is piped into its log still fails the recipe when it fails
+SHELL := /bin/bash
+.SHELLFLAGS := -o pipefail -c
 .DELETE_ON_ERROR:
-.PHONY: setup setup-sam2 test run bench fixtures clean
+.PHONY: setup setup-sam2 test run bench fixtures clean pipeline pipeline-sim pipeline-real
 
 $(VENV)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -31,50 +34,92 @@ setup-sam2: $(VENV)/.sam2
 test: setup setup-sam2
 	$(VENV)/bin/python -m pytest -q
 
-# The main job on the simulated cell: a bin of cables, settled, seen by the top camera, segmented,
-# and a grasp chosen; and the handover area: a held cable seen by the inclined camera and the
-# ViTac finger, reconstructed, corrected, the Panda's co-grasp planned and executed (ViTac
-# re-grasps, the UR lets go). Each stage is scored against the simulator's truth.
-run: $(OUT)/grasp.png $(OUT)/handover/handover.json
-	@$(DLO) eval segment --seg $(OUT)/seg --truth $(OUT)/top.truth --out $(OUT)/seg.eval.json | tail -1
-	@$(DLO) eval select-grasp --grasp $(OUT)/grasp --truth $(OUT)/top.truth --out $(OUT)/grasp.eval.json
-	@$(DLO) eval held-shape --shape $(OUT)/held.raw --truth $(OUT)/inclined.truth --out $(OUT)/held.raw.eval.json
-	@$(DLO) eval held-shape --shape $(OUT)/held --truth $(OUT)/inclined.truth --out $(OUT)/held.eval.json
-	@echo "run: world $(OUT)/world.json, frame $(OUT)/top.json (truth overlay $(OUT)/top.png), segmentation $(OUT)/seg.json (overlay $(OUT)/seg.png), grasp $(OUT)/grasp.json (overlay $(OUT)/grasp.png)"
-	@echo "run: held cable $(OUT)/held/world.json, inclined frame $(OUT)/inclined.json, tactile $(OUT)/tactile.json (overlay $(OUT)/tactile.png), shape $(OUT)/held.raw.json (overlay $(OUT)/held.raw.png), corrected $(OUT)/held.json (overlay $(OUT)/held.png), co-grasp plan $(OUT)/plan.json (overlay $(OUT)/plan.png), handover $(OUT)/handover/handover.json (the Panda's ViTac $(OUT)/handover.png, truth $(OUT)/handover.truth.json)"
+# The main job on the simulated cell: the pipeline below on the embedded default, the full-run
+# scene (18 cables in the bin): every stage from the top camera to the handover, scored against
+# the simulator's truth, ending with a summary of every stage and the paths of its overlays.
+run: pipeline
 
+# Fixture scenes' rules (make fixtures): a settled bin and its top-camera frame in $(OUT).
 $(OUT)/world.json: | setup
 	$(DLO) sim new-bin --cables $(CABLES) --seed $(SEED) --out $(OUT)
 
 $(OUT)/top.json $(OUT)/top.truth.json $(OUT)/top.png &: $(OUT)/world.json
 	$(DLO) capture --world $< --camera top --out $(OUT)/top --truth $(OUT)/top.truth --overlay $(OUT)/top.png
 
-$(OUT)/seg.json $(OUT)/seg.png &: $(OUT)/top.json
-	$(DLO) segment --frame $< --out $(OUT)/seg --overlay $(OUT)/seg.png
+# ---------------------------------------------------------------------------------------------
+# The pipeline over artifacts: bin -> capture -> segment -> select-grasp -> pick (held) -> carry ->
+# inclined + ViTac capture -> reconstruct -> correct -> plan-handover -> handover, on fixture
+# scenes. One pattern rule per artifact, the scene name the stem: $(PIPE)/<scene>/... from
+# $(SCENES)/<scene>/world.json. Each stage's config file is a prerequisite, so touching one
+# re-runs that stage and those after it, and no other; `make -j2 pipeline SCENE="a b"` runs
+# scenes side by side. Each stage's report line is kept in its .log beside its artifact.
+#   make pipeline TARGET=sim SCENE=fullrun [CONF=fixtures/configs/fullrun]
+SCENE    ?= fullrun
+SCENES   ?= fixtures/scenes
+CONF     ?= fixtures/configs/fullrun
+PIPE     ?= out
+TARGET   ?= sim
+HANDOVER_TCP ?= 0.80 -0.60 0.55
+P := $(PIPE)/%
 
-$(OUT)/grasp.json $(OUT)/grasp.png &: $(OUT)/seg.json $(OUT)/top.json
-	$(DLO) select-grasp --seg $(OUT)/seg --frame $(OUT)/top --out $(OUT)/grasp --overlay $(OUT)/grasp.png
+pipeline: pipeline-$(TARGET)
 
-$(OUT)/held/world.json: | setup
-	$(DLO) sim new-held --seed $(SEED) --out $(OUT)/held
+# Named explicitly, so that make keeps them (the chain's intermediate files would be deleted) and
+# remakes any that is missing: each stage is re-run and debugged from them.
+ARTIFACTS := top.json seg.json grasp.json picked.json carried.json inclined.json tactile.json held.raw.json \
+             held.json plan.json handover/handover.json summary.txt
 
-$(OUT)/inclined.json $(OUT)/inclined.truth.json &: $(OUT)/held/world.json
-	$(DLO) capture --world $< --camera inclined --out $(OUT)/inclined --truth $(OUT)/inclined.truth
+pipeline-sim: $(foreach s,$(SCENE),$(addprefix $(PIPE)/$(s)/,$(ARTIFACTS)))
+	@cat $(foreach s,$(SCENE),$(PIPE)/$(s)/summary.txt)
 
-$(OUT)/tactile.json $(OUT)/tactile.png &: $(OUT)/held/world.json
-	$(DLO) capture-tactile --world $< --out $(OUT)/tactile --truth $(OUT)/tactile.truth --overlay $(OUT)/tactile.png
+pipeline-real:
+	@echo "TARGET=real: the real cell's drivers are in dlo/real (dlo cell check, dlo cell move); its capture and pick stages are not built yet, so the chain cannot run on it" >&2; exit 2
 
-$(OUT)/held.raw.json $(OUT)/held.raw.png &: $(OUT)/inclined.json $(OUT)/tactile.json
-	$(DLO) reconstruct --frame $(OUT)/inclined.json --tactile $(OUT)/tactile.json --out $(OUT)/held.raw --overlay $(OUT)/held.raw.png
+$(P)/top.json $(P)/top.truth.json $(P)/top.png: $(SCENES)/%/world.json $(CONF)/capture.toml | setup
+	@mkdir -p $(PIPE)/$*
+	$(DLO) capture --world $< --camera top --config $(CONF)/capture.toml --out $(PIPE)/$*/top --truth $(PIPE)/$*/top.truth --overlay $(PIPE)/$*/top.png 2>&1 | tee $(PIPE)/$*/top.log
 
-$(OUT)/held.json $(OUT)/held.png &: $(OUT)/held.raw.json $(OUT)/tactile.json
-	$(DLO) correct --shape $(OUT)/held.raw --tactile $(OUT)/tactile --out $(OUT)/held --overlay $(OUT)/held.png
+$(P)/seg.json $(P)/seg.png: $(P)/top.json $(CONF)/segment.toml
+	$(DLO) segment --frame $< --config $(CONF)/segment.toml --out $(PIPE)/$*/seg --overlay $(PIPE)/$*/seg.png 2>&1 | tee $(PIPE)/$*/seg.log
 
-$(OUT)/plan.json $(OUT)/plan.png &: $(OUT)/held/world.json $(OUT)/held.json
-	$(DLO) plan-handover --world $(OUT)/held/world.json --shape $(OUT)/held --out $(OUT)/plan --overlay $(OUT)/plan.png
+$(P)/grasp.json $(P)/grasp.png: $(P)/seg.json $(P)/top.json $(CONF)/select-grasp.toml
+	$(DLO) select-grasp --seg $(PIPE)/$*/seg --frame $(PIPE)/$*/top --config $(CONF)/select-grasp.toml --out $(PIPE)/$*/grasp --overlay $(PIPE)/$*/grasp.png 2>&1 | tee $(PIPE)/$*/grasp.log
 
-$(OUT)/handover/handover.json $(OUT)/handover/world.json $(OUT)/handover.png &: $(OUT)/held/world.json $(OUT)/plan.json
-	$(DLO) handover --world $(OUT)/held/world.json --plan $(OUT)/plan --out $(OUT)/handover --truth $(OUT)/handover.truth --overlay $(OUT)/handover.png
+$(P)/picked.json $(P)/pick.json $(P)/pick.truth.json: $(SCENES)/%/world.json $(P)/grasp.json $(CONF)/pick.toml
+	$(DLO) pick --world $< --grasp $(PIPE)/$*/grasp --config $(CONF)/pick.toml --out $(PIPE)/$*/picked --log $(PIPE)/$*/pick --truth $(PIPE)/$*/pick.truth 2>&1 | tee $(PIPE)/$*/pick.log
+
+$(P)/carried.json: $(P)/picked.json $(CONF)/move.toml
+	$(DLO) sim move --world $< --to $(HANDOVER_TCP) --config $(CONF)/move.toml --out $(PIPE)/$*/carried 2>&1 | tee $(PIPE)/$*/carried.log
+
+$(P)/inclined.json $(P)/inclined.truth.json $(P)/inclined.png: $(P)/carried.json $(CONF)/capture.toml
+	$(DLO) capture --world $< --camera inclined --config $(CONF)/capture.toml --out $(PIPE)/$*/inclined --truth $(PIPE)/$*/inclined.truth --overlay $(PIPE)/$*/inclined.png 2>&1 | tee $(PIPE)/$*/inclined.log
+
+$(P)/tactile.json $(P)/tactile.truth.json $(P)/tactile.png: $(P)/carried.json $(CONF)/capture-tactile.toml
+	$(DLO) capture-tactile --world $< --config $(CONF)/capture-tactile.toml --out $(PIPE)/$*/tactile --truth $(PIPE)/$*/tactile.truth --overlay $(PIPE)/$*/tactile.png 2>&1 | tee $(PIPE)/$*/tactile.log
+
+$(P)/held.raw.json $(P)/held.raw.png: $(P)/inclined.json $(P)/tactile.json $(CONF)/reconstruct.toml
+	$(DLO) reconstruct --frame $(PIPE)/$*/inclined.json --tactile $(PIPE)/$*/tactile.json --config $(CONF)/reconstruct.toml --out $(PIPE)/$*/held.raw --overlay $(PIPE)/$*/held.raw.png 2>&1 | tee $(PIPE)/$*/held.raw.log
+
+$(P)/held.json $(P)/held.png: $(P)/held.raw.json $(P)/tactile.json $(CONF)/correct.toml
+	$(DLO) correct --shape $(PIPE)/$*/held.raw --tactile $(PIPE)/$*/tactile --config $(CONF)/correct.toml --out $(PIPE)/$*/held --overlay $(PIPE)/$*/held.png 2>&1 | tee $(PIPE)/$*/held.log
+
+$(P)/plan.json $(P)/plan.png: $(P)/carried.json $(P)/held.json $(CONF)/plan-handover.toml
+	$(DLO) plan-handover --world $(PIPE)/$*/carried.json --shape $(PIPE)/$*/held --config $(CONF)/plan-handover.toml --out $(PIPE)/$*/plan --overlay $(PIPE)/$*/plan.png 2>&1 | grep -v "leaked" | tee $(PIPE)/$*/plan.log
+
+$(P)/handover/handover.json $(P)/handover/world.json $(P)/handover.truth.json $(P)/handover.png: $(P)/carried.json $(P)/plan.json $(CONF)/handover.toml
+	$(DLO) handover --world $(PIPE)/$*/carried.json --plan $(PIPE)/$*/plan --config $(CONF)/handover.toml --out $(PIPE)/$*/handover --truth $(PIPE)/$*/handover.truth --overlay $(PIPE)/$*/handover.png 2>&1 | tee $(PIPE)/$*/handover.log
+
+# Every stage's report and its score against the simulator's truth, with the paths to look at.
+$(P)/summary.txt: $(P)/handover/handover.json
+	{ echo "== pipeline $(SCENES)/$*/world.json -> $(PIPE)/$* (configs $(CONF))"; \
+	  for s in top seg grasp pick carried inclined tactile held.raw held plan handover; do tail -n 1 $(PIPE)/$*/$$s.log; done; \
+	  echo "-- scored against the simulator's truth"; \
+	  $(DLO) eval segment --seg $(PIPE)/$*/seg --truth $(PIPE)/$*/top.truth --out $(PIPE)/$*/seg.eval.json | tail -n 1; \
+	  $(DLO) eval select-grasp --grasp $(PIPE)/$*/grasp --truth $(PIPE)/$*/top.truth --out $(PIPE)/$*/grasp.eval.json; \
+	  $(DLO) eval held-shape --shape $(PIPE)/$*/held.raw --truth $(PIPE)/$*/inclined.truth --out $(PIPE)/$*/held.raw.eval.json; \
+	  $(DLO) eval held-shape --shape $(PIPE)/$*/held --truth $(PIPE)/$*/inclined.truth --out $(PIPE)/$*/held.eval.json; \
+	  echo "-- overlays: $(PIPE)/$*/top.png $(PIPE)/$*/seg.png $(PIPE)/$*/grasp.png $(PIPE)/$*/inclined.png $(PIPE)/$*/tactile.png $(PIPE)/$*/held.raw.png $(PIPE)/$*/held.png $(PIPE)/$*/plan.png $(PIPE)/$*/handover.png"; \
+	} > $@.tmp && mv $@.tmp $@
 
 bench: setup
 	$(DLO) bench sim --cables 6,12,31
@@ -84,6 +129,7 @@ fixtures: setup
 	$(MAKE) --no-print-directory OUT=fixtures/scenes/small  CABLES=6  SEED=1 fixtures/scenes/small/top.png
 	$(MAKE) --no-print-directory OUT=fixtures/scenes/medium CABLES=12 SEED=2 fixtures/scenes/medium/top.png
 	$(MAKE) --no-print-directory OUT=fixtures/scenes/paper  CABLES=31 SEED=7 fixtures/scenes/paper/top.png
+	$(DLO) sim new-bin --config fixtures/configs/fullrun/new-bin.toml --out fixtures/scenes/fullrun
 
 clean:
 	rm -rf out

@@ -35,8 +35,11 @@ app.add_typer(cell.app, name="cell")
 
 def _stage_configs() -> dict[str, type]:
     from dlo.params import CorrectConfig, PickConfig, ReconstructConfig, SegmentConfig, SelectGraspConfig
+    from stages.bag_export import BagExportConfig
+    from stages.bag_import import BagImportConfig
     from stages.capture import CaptureConfig
     from stages.capture_tactile import TactileCaptureConfig
+    from stages.handover import HandoverConfig
     from stages.move import MoveConfig
     from stages.new_bin import NewBinConfig
     from stages.new_held import NewHeldConfig
@@ -45,7 +48,8 @@ def _stage_configs() -> dict[str, type]:
     return {"new-bin": NewBinConfig, "new-held": NewHeldConfig, "move": MoveConfig, "capture": CaptureConfig,
             "capture-tactile": TactileCaptureConfig, "segment": SegmentConfig, "select-grasp": SelectGraspConfig,
             "pick": PickConfig, "reconstruct": ReconstructConfig, "correct": CorrectConfig,
-            "plan-handover": PlanHandoverConfig}
+            "plan-handover": PlanHandoverConfig, "handover": HandoverConfig, "bag-import": BagImportConfig,
+            "bag-export": BagExportConfig}
 
 
 @sim_app.command("new-bin")

@@ -205,6 +205,15 @@ class SimParams:
 # physics suggests still let one turn 4 deg/s).
 GEL_PAD_SPINNING_FRICTION = 0.04
 
+def vitac_jaws(gripper: GripperSpec) -> GripperSpec:
+    """A gripper with a ViTac sensor in its left jaw (the UR10e's for the handover, Sec. IV-B; for
+    bin picking alone the paper uses 3D-printed jaws instead). The gel pads take the squeeze
+    stiffly: under pybullet's soft default a cable held by its middle sank 2 mm into each pad and
+    pivoted 30-40 deg under the weight of its longer side."""
+    return dataclasses.replace(gripper, vitac_finger=True, pad_stiffness=1e5, pad_damping=1e3,
+                               pad_spinning_friction=GEL_PAD_SPINNING_FRICTION)
+
+
 # The Pandas' jaws (Sec. IV: each robot carries a GelSight Mini in one jaw): custom jaws on the
 # Franka Hand's place, with its stroke, continuous force and TCP height (0.1034 m from the flange).
 PANDA_JAWS = GripperSpec(

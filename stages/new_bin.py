@@ -12,7 +12,7 @@ from dlo.errors import InputError
 from dlo.sim.binfill import SettleConfig, fill_and_settle
 from dlo.sim.cell import SimCell
 from dlo.schema import World
-from dlo.world import BinSpec, CableSpec, SimParams, default_cell
+from dlo.world import BinSpec, CableSpec, SimParams, default_cell, vitac_jaws
 
 
 @dataclasses.dataclass
@@ -23,6 +23,9 @@ class NewBinConfig:
     bin: BinSpec = field(BinSpec(), "the load carrier")
     settle: SettleConfig = field(SettleConfig(), "dropping and settling")
     sim: SimParams = field(SimParams(), "physics engine settings")
+    handling_jaws: str = field(
+        "printed", "the UR10e's jaws: printed (3D-printed, for the bin-picking experiment alone) or vitac (a ViTac "
+        "sensor in the left jaw, for a run that goes on to the handover)", "Sec. IV")
 
 
 def new_bin(config: NewBinConfig, progress: Callable[[str], None] | None = None) -> World:
@@ -30,7 +33,11 @@ def new_bin(config: NewBinConfig, progress: Callable[[str], None] | None = None)
         raise InputError(f"--cables must be at least 1, got {config.cables}")
     if config.cable.length <= 0 or config.cable.diameter <= 0 or config.cable.mass <= 2 * config.cable.connector_mass:
         raise InputError("cable length, diameter and mass must be positive, and the mass above the connectors'")
+    if config.handling_jaws not in ("printed", "vitac"):
+        raise InputError(f"handling_jaws {config.handling_jaws!r}: expected printed or vitac")
     robots, cameras, board, clips = default_cell(config.bin)
+    if config.handling_jaws == "vitac":
+        robots[0] = dataclasses.replace(robots[0], gripper=vitac_jaws(robots[0].gripper))
     world = World(
         backend="sim",
         seed=config.seed,

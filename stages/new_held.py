@@ -17,7 +17,7 @@ import numpy as np
 from dlo.config import field
 from dlo.errors import ActionError, InputError
 from dlo.schema import World
-from dlo.world import GEL_PAD_SPINNING_FRICTION, BinSpec, CableSpec, SimParams, default_cell
+from dlo.world import BinSpec, CableSpec, SimParams, default_cell, vitac_jaws
 
 # A softer cable than the bin's (EI 0.015 N m^2): the paper's tracking experiment uses "a more
 # flexible DLO with lower stiffness" so that random moves deform it.
@@ -61,10 +61,7 @@ def new_held(config: NewHeldConfig, progress: Callable[[str], None] | None = Non
         raise InputError("cable length and diameter must be positive")
     robots, cameras, board, clips = default_cell(config.bin)
     ur = robots[0]
-    # The gel pads take the squeeze stiffly: under pybullet's soft default a cable held by its
-    # middle sank 2 mm into each pad and pivoted 30-40 deg under the weight of its longer side.
-    gripper = dataclasses.replace(ur.gripper, vitac_finger=True, pad_stiffness=1e5, pad_damping=1e3,
-                                  pad_spinning_friction=GEL_PAD_SPINNING_FRICTION)
+    gripper = vitac_jaws(ur.gripper)
     if config.cable.diameter >= gripper.stroke:
         raise InputError(f"a {1000 * config.cable.diameter:.0f} mm cable does not fit the {1000 * gripper.stroke:.0f} mm jaws")
     robots[0] = dataclasses.replace(ur, gripper=gripper)

@@ -1,0 +1,85 @@
+"""The Makefile pipeline on the full-run fixture scene: the whole simulated chain runs and ends with
+a summary of every stage; a touched config re-runs that stage and those after it, no others; a
+stage re-run by hand from the saved artifacts reproduces its output."""
+
+import os
+import re
+import shutil
+import subprocess
+import sys
+import time
+
+import pytest
+
+from tests.conftest import ROOT, run_dlo
+
+def make(*args, timeout=600):
+    return subprocess.run(["make", "--no-print-directory", *args], capture_output=True, text=True, cwd=ROOT,
+                          timeout=timeout)
+
+
+@pytest.fixture(scope="module")
+def pipeline(tmp_path_factory):
+    if not (ROOT / ".venv" / ".installed").exists():
+        pytest.skip("the Makefile's venv is not set up (make setup)")
+    tmp = tmp_path_factory.mktemp("pipeline")
+    conf = tmp / "conf"
+    shutil.copytree(ROOT / "fixtures" / "configs" / "fullrun", conf)
+    old = time.time() - 3600
+    for f in conf.iterdir():
+        os.utime(f, (old, old))
+    args = [f"PIPE={tmp / 'out'}", f"CONF={conf}", f"DLO={sys.executable} -m cli.main"]
+    r = make("pipeline", *args)
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+    return tmp, conf, args, r.stdout
+
+
+def commands(dry_run: str) -> list[str]:
+    """The dlo stage commands a `make -n` would run, in order (the summary's evals left out)."""
+    out = []
+    for line in dry_run.splitlines():
+        m = re.search(r"cli\.main (sim move|capture-tactile|[a-z-]+)", line)
+        if not m or m.group(1) == "eval":
+            continue
+        camera = re.search(r"--camera (\w+)", line)
+        out.append(m.group(1) + (f" {camera.group(1)}" if m.group(1) == "capture" else ""))
+    return out
+
+
+def test_the_whole_chain_runs_and_reports_every_stage(pipeline):
+    tmp, _, _, stdout = pipeline
+    summary = (tmp / "out" / "fullrun" / "summary.txt").read_text()
+    assert stdout.strip().endswith(summary.strip().splitlines()[-1])
+    for word in ("capture: top", "segment:", "select-grasp:", "pick: held", "move: ur10e", "capture: inclined",
+                 "capture-tactile:", "reconstruct:", "correct:", "plan-handover:", "handover:"):
+        assert word in summary, word
+    assert "top-layer cable hit True" in summary and "corrected shape of cable" in summary
+    for png in re.search(r"-- overlays: (.*)", summary).group(1).split():
+        assert os.path.getsize(png) > 1000, png
+
+
+def test_a_touched_config_reruns_that_stage_and_the_ones_after(pipeline):
+    tmp, conf, args, _ = pipeline
+    assert commands(make("-n", "pipeline", *args).stdout) == []  # all up to date
+    os.utime(conf / "reconstruct.toml")
+    assert commands(make("-n", "pipeline", *args).stdout) == ["reconstruct", "correct", "plan-handover", "handover"]
+    os.utime(conf / "segment.toml")
+    assert commands(make("-n", "pipeline", *args).stdout) == [
+        "segment", "select-grasp", "pick", "sim move", "capture inclined", "capture-tactile", "reconstruct", "correct",
+        "plan-handover", "handover"]
+
+
+def test_a_stage_rerun_by_hand_reproduces_its_output(pipeline):
+    tmp, conf, _, _ = pipeline
+    d = tmp / "out" / "fullrun"
+    r = run_dlo("correct", "--shape", d / "held.raw", "--tactile", d / "tactile", "--config", conf / "correct.toml",
+                "--out", tmp / "again")
+    assert r.returncode == 0, r.stderr
+    h = run_dlo("artifact", "hash", d / "held.json", tmp / "again.json")
+    first, second = [line.split()[0] for line in h.stdout.strip().splitlines()]
+    assert first == second
+
+
+def test_the_real_target_says_what_is_missing():
+    r = make("pipeline", "TARGET=real")
+    assert r.returncode != 0 and "not built yet" in r.stderr
