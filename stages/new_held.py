@@ -34,9 +34,10 @@ class NewHeldConfig:
     yaw: float = field(
         0.0, "direction of the held cable in the XY plane, rad (0: along x, across the inclined camera's view)")
     in_hand_centre: float = field(
-        -0.003, "the cable is laid this far from the TCP along the fingers (negative: towards the palm), m: "
-        "under pybullet's friction a squeezed cable creeps ~4 mm towards the fingertips while it settles, and "
-        "one laid at the TCP or below slipped out in 3 of 6 seeds")
+        -0.005, "the cable is laid this far from the TCP along the fingers (negative: towards the palm), m: "
+        "under pybullet's friction a squeezed cable creeps towards the fingertips while it settles (by 5.2 mm on "
+        "average over the handover experiment's 32 cells, 0-12 mm), so it is laid this far back to come to rest "
+        "on the gel's centre; laid at -3 mm one in 32 ended 8.7 mm down the gel, half its imprint off it")
     in_hand_offset: float = field(
         0.003, "... plus a uniform random offset up to this, m: where a bin grasp leaves it varies")
     settle_time: float = field(2.0, "simulated time for the cable to sag in the jaws, s")

@@ -57,11 +57,11 @@ def _plan_beside(world, shape, offset):
 
 
 def test_regrasp_moves_the_tcp_onto_the_cable(held):
-    """A plan aimed 12 mm short of the cable: the first grasp holds it deep in the jaws, and the
-    re-grasps, each moved by the ViTac's displacement, bring it back to the TCP (measured: 8.9,
-    4.4, 1.8 mm)."""
+    """A plan aimed 6 mm short of the cable: the first grasp holds it deep in the jaws, and the
+    re-grasps, each moved by the ViTac's displacement, bring it back to the TCP (measured: 9.9,
+    1.8 mm)."""
     world, _, shape = held
-    plan = _plan_beside(world, shape, 0.012)
+    plan = _plan_beside(world, shape, 0.006)
     _, log, truth = handover(world, plan, HandoverConfig(regrasp_above=0.003, release=False))
     assert len(log.tries) >= 2 and truth.gaps[0] > 0.006
     assert truth.gaps[-1] < 0.5 * truth.gaps[0] and truth.gaps[-1] < 0.004
@@ -73,10 +73,10 @@ def test_regrasp_moves_the_tcp_onto_the_cable(held):
 
 
 def test_a_cable_off_the_gel_is_found_towards_the_palm(held):
-    """Aimed 8 mm beyond the cable: the jaws close on it off the gel (13 mm deep, no imprint); the
-    hand backs off by half the gel and the re-grasps end at the TCP (measured: 13.2 -> 1.5 mm)."""
+    """Aimed 18 mm beyond the cable: the jaws close on it off the gel (13 mm deep, no imprint); the
+    hand backs off by half the gel and the re-grasps end at the TCP (measured: 12.9, 9.3, 2.8 mm)."""
     world, _, shape = held
-    plan = _plan_beside(world, shape, -0.008)
+    plan = _plan_beside(world, shape, -0.018)
     _, log, truth = handover(world, plan, HandoverConfig(regrasp_above=0.003, release=False))
     assert not log.tries[0].contact and truth.gaps[0] > HANDOVER_GAP
     assert log.tries[0].move == pytest.approx([0.0, 0.0, -world.robot("panda_a").gripper.vitac.sensing_area[1] / 2])
