@@ -51,7 +51,7 @@ def run(cfg: TrackingConfig, out: Path | None, rec_cfg=None, cor_cfg=None) -> li
     from stages.capture_tactile import TactileCaptureConfig, capture_tactile
     from stages.correct import correct
     from stages.move import MoveConfig, move
-    from stages.new_held import SOFT_BENDING_STIFFNESS, NewHeldConfig, new_held
+    from stages.new_held import SOFT_BENDING_STIFFNESS, SOFT_IN_HAND_CENTRE, NewHeldConfig, new_held
     from stages.reconstruct import reconstruct
 
     rec_cfg, cor_cfg = rec_cfg or ReconstructConfig(), cor_cfg or CorrectConfig()
@@ -61,7 +61,7 @@ def run(cfg: TrackingConfig, out: Path | None, rec_cfg=None, cor_cfg=None) -> li
     for trial in range(cfg.trials):
         seed = cfg.seed + trial
         held_cfg = NewHeldConfig(seed=seed)
-        held_cfg = dataclasses.replace(held_cfg, cable=dataclasses.replace(
+        held_cfg = dataclasses.replace(held_cfg, in_hand_centre=SOFT_IN_HAND_CENTRE, cable=dataclasses.replace(
             held_cfg.cable, bending_stiffness=SOFT_BENDING_STIFFNESS, torsion_stiffness=SOFT_BENDING_STIFFNESS))
         world = new_held(held_cfg)
         rng = np.random.default_rng([seed, 17])

@@ -199,11 +199,12 @@ class SimParams:
 
 
 # A gel pad wraps round the cable it presses on (the imprint is ~5 mm wide along the pad's whole
-# width), so it resists twisting more than a flat pad's line contact: at the flat pad's value a
-# cable held at 70 % of its length turned in the jaws by 4 deg/s and never came to rest; at this one
-# it turned by less than 1 deg/s (seeds 0-7), the rest being the cable's slow sway (the 0.02 the
-# physics suggests still let one turn 4 deg/s).
-GEL_PAD_SPINNING_FRICTION = 0.04
+# width), so it resists twisting more than a flat pad's line contact. Measured on the handover
+# experiment (stiff cable) and the tracking experiment (soft cable, random moves): at the flat
+# pad's 0.0055 the stiff cable turned in the UR's jaws (4 deg/s) and 24 of 32 handovers succeeded;
+# at 0.04 the soft cable kept its angle in the jaws, its short end often hidden behind them, and
+# only 316 of 400 tracking frames could be scored; 0.02 serves both (handover 32 of 32).
+GEL_PAD_SPINNING_FRICTION = 0.02
 
 def vitac_jaws(gripper: GripperSpec) -> GripperSpec:
     """A gripper with a ViTac sensor in its left jaw (the UR10e's for the handover, Sec. IV-B; for

@@ -22,6 +22,10 @@ from dlo.world import BinSpec, CableSpec, SimParams, default_cell, vitac_jaws
 # A softer cable than the bin's (EI 0.015 N m^2): the paper's tracking experiment uses "a more
 # flexible DLO with lower stiffness" so that random moves deform it.
 SOFT_BENDING_STIFFNESS = 0.002
+# ... which creeps less down the jaws while it settles: laid 5 mm back (the stiff cable's value) it
+# came to rest towards the gel's palm end and slid off it in the random moves (192 of 400 frames
+# without an imprint); laid 3 mm back, 28 of the same 30 frames were read.
+SOFT_IN_HAND_CENTRE = -0.003
 
 
 @dataclasses.dataclass
@@ -37,7 +41,8 @@ class NewHeldConfig:
         -0.005, "the cable is laid this far from the TCP along the fingers (negative: towards the palm), m: "
         "under pybullet's friction a squeezed cable creeps towards the fingertips while it settles (by 5.2 mm on "
         "average over the handover experiment's 32 cells, 0-12 mm), so it is laid this far back to come to rest "
-        "on the gel's centre; laid at -3 mm one in 32 ended 8.7 mm down the gel, half its imprint off it")
+        "on the gel's centre; laid at -3 mm one in 32 ended 8.7 mm down the gel, half its imprint off it. "
+        "The softer tracking cable: SOFT_IN_HAND_CENTRE")
     in_hand_offset: float = field(
         0.003, "... plus a uniform random offset up to this, m: where a bin grasp leaves it varies")
     settle_time: float = field(2.0, "simulated time for the cable to sag in the jaws, s")
