@@ -13,7 +13,7 @@ from cli import bag
 from cli import cell
 from cli import handover
 from cli.common import ConfigOpt, SetOpt, config_for, provenance, say
-from dlo.errors import DloError, InputError
+from dlo.errors import ActionError, DloError, InputError
 
 app = typer.Typer(
     help="dlo: robotic assembly of cables — each stage a command over JSON/NPZ artifacts.",
@@ -425,6 +425,10 @@ def pick_cmd(
     if g.world_hash is not None and g.world_hash != world_hash:
         raise InputError(f"{grasp} was selected on a frame of another world than {world}")
     new_world, result, pick_truth = pick(w, g, cfg, world_hash, artifacts.content_hash(grasp))
+    if cfg.end == "hold" and result.outcome != "held":
+        # what comes next (the carry, the handover) needs the cable in the jaws
+        raise ActionError(f"the pick ended {result.outcome}, not holding a cable: "
+                          + ", ".join(t.state for t in result.transitions))
     prov = provenance("pick", cfg, inputs={"world": world, "grasp": grasp}, seed=cfg.seed, t0=t0)
     artifacts.save(result, log, prov)
     if truth is not None:

@@ -121,7 +121,10 @@ def pick(world: World, grasp: Grasp, config: PickConfig, world_hash: str, grasp_
                 note("measure", load, f"T_Fz {threshold:.3f} N")
                 airborne.append(cell.cables_raised(rim, entirely=True))
                 raised.append(cell.cables_raised(rim + RAISED, entirely=False))
-                if load < config.dropped_fraction * config.cable_mass * G:
+                # the jaws closed on nothing: dropped, whatever the swing left on the F/T (a cable shaken
+                # out by a pendular motion read 0.55 N, above the load threshold, with the jaws 0.9 mm apart)
+                empty = arm.opening() < config.closed_fraction * config.cable_diameter
+                if empty or load < config.dropped_fraction * config.cable_mass * G:
                     outcome = "dropped"
                     break
                 if load <= threshold:
