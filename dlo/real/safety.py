@@ -132,16 +132,21 @@ class Gate:
                           f"slowest joint's rated {rated:.3f} rad/s")
         return rated
 
+    def _scaled(self, robot: str, what: str, asked: float, unit: str, limit_name: str, limit: float) -> float:
+        """The speed that would be sent (asked x speed_scale), refused unless positive and within its limit."""
+        if not (asked > 0 and math.isfinite(asked)):
+            raise Refused(f"{robot}: {what} must be positive, got {asked}")
+        sent = asked * self.safety.speed_scale
+        if sent > limit:
+            raise Refused(f"{robot}: {what} {asked:.3f} {unit} x speed_scale {self.safety.speed_scale} = "
+                          f"{sent:.3f} {unit} exceeds safety.{limit_name} {limit}")
+        return sent
+
     def joint_path(self, robot: str, kin, box: Box, q_now, waypoints, speed: float) -> PlannedMotion:
         """Joint waypoints from ``q_now``, straight in joint space, the leading joint at ``speed`` x scale."""
         self._rated(robot, kin)
         start, W = self._joints(robot, kin, q_now, waypoints)
-        if not (speed > 0 and math.isfinite(speed)):
-            raise Refused(f"{robot}: joint speed must be positive, got {speed}")
-        sent = speed * self.safety.speed_scale
-        if sent > self.safety.max_joint_speed:
-            raise Refused(f"{robot}: joint speed {speed:.3f} rad/s x speed_scale {self.safety.speed_scale} = "
-                          f"{sent:.3f} rad/s exceeds safety.max_joint_speed {self.safety.max_joint_speed}")
+        sent = self._scaled(robot, "joint speed", speed, "rad/s", "max_joint_speed", self.safety.max_joint_speed)
         tcp = self._workspace(robot, kin, box, start, W)
         acc = self.safety.joint_acceleration
         legs = np.max(np.abs(np.diff(np.vstack([start, W]), axis=0)), axis=1)
@@ -153,12 +158,7 @@ class Gate:
         joint speed exceeds its limit."""
         self._rated(robot, kin)
         start, W = self._joints(robot, kin, q_now, waypoints)
-        if not (tcp_speed > 0 and math.isfinite(tcp_speed)):
-            raise Refused(f"{robot}: TCP speed must be positive, got {tcp_speed}")
-        sent = tcp_speed * self.safety.speed_scale
-        if sent > self.safety.max_tcp_speed:
-            raise Refused(f"{robot}: TCP speed {tcp_speed:.3f} m/s x speed_scale {self.safety.speed_scale} = "
-                          f"{sent:.3f} m/s exceeds safety.max_tcp_speed {self.safety.max_tcp_speed}")
+        sent = self._scaled(robot, "TCP speed", tcp_speed, "m/s", "max_tcp_speed", self.safety.max_tcp_speed)
         steps = np.abs(np.diff(np.vstack([start, W]), axis=0))
         max_step = self.safety.max_line_step
         if np.max(steps) > max_step:
