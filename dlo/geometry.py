@@ -133,6 +133,17 @@ def resample(S: np.ndarray, spacing: float) -> np.ndarray:
 # Quaternions are (x, y, z, w), as pybullet and scipy use them.
 
 
+def distance_to_polyline(points: np.ndarray, line: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Distance from each point (N x 3) to a polyline, and the index of its nearest segment."""
+    a, b = line[:-1], line[1:]
+    ab = b - a
+    q = points[:, None, :] - a[None]
+    t = np.clip(np.sum(q * ab[None], 2) / np.maximum(np.sum(ab * ab, 1), 1e-12)[None], 0, 1)
+    d = np.linalg.norm(q - t[..., None] * ab[None], axis=2)
+    k = d.argmin(1)
+    return d[np.arange(len(points)), k], k
+
+
 def quat_to_matrix(q: np.ndarray) -> np.ndarray:
     """(..., 4) quaternions -> (..., 3, 3) rotation matrices."""
     q = np.asarray(q, dtype=float)

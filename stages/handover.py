@@ -34,6 +34,7 @@ import numpy as np
 
 from dlo.config import field
 from dlo.errors import InputError
+from dlo.geometry import distance_to_polyline
 from dlo.perception.tactile import TactileConfig
 from dlo.schema import GraspTry, HandoverLog, HandoverPlan, HandoverTruth, Transition, World
 from dlo.sim.tactile import TactileCaptureConfig
@@ -65,7 +66,6 @@ def handover(world: World, plan: HandoverPlan, config: HandoverConfig, holder: s
     from dlo.geometry import transform
     from dlo.perception.tactile import axis_in_tcp, find_contact, grasp_centre_in_tcp
     from dlo.planning.kinematics import Arm
-    from dlo.sim.cable import world_centrelines
     from dlo.sim.cell import SimCell
     from dlo.sim.contacts import ContactWatch
     from dlo.sim.robot import SimArm
@@ -105,9 +105,11 @@ def handover(world: World, plan: HandoverPlan, config: HandoverConfig, holder: s
                                   [round(float(v), 5) for v in panda.tcp()[:3, 3]], round(panda.opening(), 5),
                                   note=text))
 
+        built = [c.index for c in cell.cables]
+
         def true_gap() -> float:
-            axis = world_centrelines(cell.to_world())[held[0]]
-            return _distance_to_axis(panda.tcp()[:3, 3], axis)
+            axis = cell.cable_nodes()[built.index(held[0])]
+            return float(distance_to_polyline(panda.tcp()[:3, 3][None], axis)[0][0])
 
         panda.grip(spec.gripper.stroke)
         watch.phase = "transfer"
@@ -204,14 +206,6 @@ def handover(world: World, plan: HandoverPlan, config: HandoverConfig, holder: s
     )
 
 
-def _distance_to_axis(point: np.ndarray, axis: np.ndarray) -> float:
-    """Distance from a point to a polyline (its nearest segment)."""
-    a, b = axis[:-1], axis[1:]
-    ab = b - a
-    t = np.clip(np.einsum("ij,ij->i", point - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-12), 0, 1)
-    return float(np.min(np.linalg.norm(a + t[:, None] * ab - point, axis=1)))
-
-
 def _cables_in_jaws(world: World, robot: str) -> list[int]:
     """Cables whose true axis passes within the jaws' reach of the robot's TCP."""
     from dlo.planning.kinematics import Arm
@@ -220,4 +214,4 @@ def _cables_in_jaws(world: World, robot: str) -> list[int]:
     spec = world.robot(robot)
     tcp = Arm.for_robot(spec).fk(world.robot_q.get(robot, spec.home))[:3, 3]
     reach = spec.gripper.finger_length / 2
-    return [i for i, axis in enumerate(world_centrelines(world)) if _distance_to_axis(tcp, axis) < reach]
+    return [i for i, axis in enumerate(world_centrelines(world)) if distance_to_polyline(tcp[None], axis)[0][0] < reach]

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from dlo.geometry import distance_to_polyline
+
 
 def score_against_labels(masks: np.ndarray, cable_ids: np.ndarray, top_layer: list[int]) -> list[dict]:
     """Per mask: its dominant cable, purity (share of its pixels on that cable) and IoU with that
@@ -54,17 +56,6 @@ def hungarian_iou(masks: np.ndarray, truth_masks: np.ndarray) -> tuple[np.ndarra
     return per_cable, float(per_cable.mean())
 
 
-def _distance_to_polyline(points: np.ndarray, line: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Distance from each point to a polyline, and the index of the nearest segment."""
-    a, b = line[:-1], line[1:]
-    ab = b - a
-    q = points[:, None, :] - a[None]
-    t = np.clip(np.sum(q * ab[None], 2) / np.maximum(np.sum(ab * ab, 1), 1e-12)[None], 0, 1)
-    d = np.linalg.norm(q - t[..., None] * ab[None], axis=2)
-    k = d.argmin(1)
-    return d[np.arange(len(points)), k], k
-
-
 def score_grasp(grasp, truth, pixels_cable: np.ndarray | None = None) -> dict:
     """A grasp against the simulator's truth: the intended cable (the one under most of the
     chosen skeleton's pixels), p_g's distance to its true axis, whether it is a top-layer cable,
@@ -81,8 +72,8 @@ def score_grasp(grasp, truth, pixels_cable: np.ndarray | None = None) -> dict:
     axis = truth.centreline_of(cable)
     radius = truth.cable_radius[cable]
     p = np.asarray(grasp.chosen.position, float)[None]
-    d_grasp, k = _distance_to_polyline(p, axis)
-    d_shape, _ = _distance_to_polyline(np.asarray(grasp.shape, float), axis)
+    d_grasp, k = distance_to_polyline(p, axis)
+    d_shape, _ = distance_to_polyline(np.asarray(grasp.shape, float), axis)
     t = axis[min(k[0] + 1, len(axis) - 1)] - axis[k[0]]
     true_yaw = np.arctan2(t[1], t[0])
     err = abs((grasp.chosen.yaw - true_yaw + np.pi / 2) % np.pi - np.pi / 2)
