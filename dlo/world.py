@@ -164,10 +164,25 @@ class RobotSpec:
 
 @dataclass
 class ClipSpec:
+    """A snap-fit cable clip on the board (built and checked by dlo/sim/clips.py). Clip frame: origin
+    on the board's top at the clip's centre, x across the slot, y along the cable, z up. Two posts
+    stand on a base plate, each with a lip at its top on the inner side: a cable pushed onto the
+    lips squeezes through the entrance between them and is held in the pocket underneath."""
+
     name: str
     T_world_clip: list[list[float]]
-    slot_width: float = 0.008
-    slot_depth: float = 0.014
+    slot_width: float = field(0.008, "the entrance between the lips, m: narrower than the cable (9.5 or 11 mm), "
+                              "which must be pushed in")
+    slot_depth: float = field(0.014, "from the lips' top down to the slot's floor (the base plate's top), m")
+    pocket_width: float = field(0.012, "between the posts under the lips, m: wider than the cable")
+    lip_height: float = field(0.0025, "lip thickness, m: the pocket under the lips is slot_depth - lip_height high")
+    length: float = field(0.016, "along the cable, m")
+    post_thickness: float = field(0.006, "each post's thickness across the slot, m")
+    base_height: float = field(0.003, "the base plate under the slot, m")
+    lip_stiffness: float = field(6e3, "contact stiffness of the clip's plastic, N/m: how much the lips give to a "
+                                 "cable pressed into them (measured push to seat: tests/test_clips.py)")
+    lip_damping: float = field(60.0, "contact damping of the clip's plastic, N s/m")
+    friction: float = field(0.6, "friction of the clip's plastic")
 
 
 @dataclass
@@ -260,9 +275,11 @@ def default_cell(bin_spec: BinSpec) -> tuple[list[RobotSpec], list[CameraSpec], 
                           extrinsic_trans_sigma=0.008, extrinsic_rot_sigma_deg=0.3),
     )
     board = BoardSpec(_T(None, [bx + 0.95, by - 0.60, 0.01]))
+    # Three clips in a row along the board's centre line, on its top: a cable runs through all of
+    # them. Each clip's y (the cable's direction) is world +x, so rot_z(-pi/2) (clip x: world -y).
     clips = [
-        ClipSpec(f"clip{i + 1}", _T(rot_z(np.pi / 2), [bx + 0.95, by - 0.60 + dy, 0.02]))
-        for i, dy in enumerate((-0.15, 0.0, 0.15))
+        ClipSpec(f"clip{i + 1}", _T(rot_z(-np.pi / 2), [bx + 0.95 + dx, by - 0.60, 0.02]))
+        for i, dx in enumerate((-0.15, 0.0, 0.15))
     ]
     # A noise-free view of the whole cell, for people (debugging, image sequences), not perception.
     overview = CameraSpec(

@@ -95,18 +95,16 @@ class PlanningScene:
             obstacles.append(self.collision.addGeometryObject(g))
             spheres.append((np.linalg.norm(centre), radius))
 
-        # the workbench (its top is z = 0), the board, the clips' posts, the bin's walls and floor
+        # the workbench (its top is z = 0), the board, the clips, the bin's walls and floor
         add("bench", coal.Box(3.2, 2.8, 0.1), transform(None, [0.6, -0.5, -0.05]))
         sx, sy, sz = world.board.size
         add("board", coal.Box(sx, sy, sz), np.asarray(world.board.T_world_board, float))
-        from dlo.sim.cell import CLIP_POST
+        from dlo.sim.clips import clip_boxes  # the same boxes the simulated clip is made of
 
         for clip in world.clips:
             T = np.asarray(clip.T_world_clip, float)
-            x = clip.slot_width / 2 + CLIP_POST[0] / 2
-            for side in (1, -1):
-                add(f"{clip.name}_post", coal.Box(CLIP_POST[0], CLIP_POST[1], clip.slot_depth),
-                    T @ transform(None, [side * x, 0, clip.slot_depth / 2]))
+            for box in clip_boxes(clip):
+                add(f"{clip.name}/{box.part}", coal.Box(*(2 * np.asarray(box.half_extents))), T @ box.T_clip_box)
         b = world.bin
         L, W, H = b.inner_size
         t = b.wall

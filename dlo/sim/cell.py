@@ -16,7 +16,7 @@ import numpy as np
 
 from dlo.errors import InputError
 from dlo.geometry import matrix_to_quat
-from dlo.sim import assets
+from dlo.sim import assets, clips
 from dlo.sim.quiet import c_stdout_silenced
 from dlo.sim.cable import (
     CONNECTOR_COLOUR, SegmentGeometry, SpringNetwork, centreline, segment_ends, segment_frames, segment_geometry,
@@ -26,7 +26,6 @@ from dlo.schema import World
 
 BIN_COLOUR = (0.20, 0.33, 0.55, 1.0)
 BENCH_COLOUR = (0.62, 0.60, 0.56, 1.0)
-CLIP_POST = (0.006, 0.016)  # thickness across the slot, length along the cable
 FINGER_FRICTION = 1.0
 MIRROR_FORCE = 2000.0  # N: the mirrored finger follows whatever the grip force is
 
@@ -128,13 +127,8 @@ class SimCell:
         T = np.asarray(w.board.T_world_board)
         sx, sy, sz = w.board.size
         self._box_body([[sx / 2, sy / 2, sz / 2]], [[0, 0, 0]], (0.85, 0.83, 0.78, 1), 0.5, "board", T)
-        for clip in w.clips:
-            # Two posts across the cable's direction (clip y): the slot between them is narrower
-            # than the cable, so the cable must be pushed in.
-            post = [CLIP_POST[0] / 2, CLIP_POST[1] / 2, clip.slot_depth / 2]
-            x = clip.slot_width / 2 + CLIP_POST[0] / 2
-            self._box_body([post, post], [[x, 0, clip.slot_depth / 2], [-x, 0, clip.slot_depth / 2]],
-                           (0.15, 0.15, 0.15, 1), 0.6, clip.name, np.asarray(clip.T_world_clip))
+        for clip in w.clips:  # snap-fit clips (dlo/sim/clips.py)
+            self.static_ids[clip.name] = clips.build(self.p, clip, **self._kw)
 
     def _build_robots(self) -> None:
         p, kw = self.p, self._kw

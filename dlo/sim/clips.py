@@ -1,0 +1,116 @@
+"""Snap-fit clip fixtures: built in the simulated cell, seen as obstacles by the planner, and
+the check whether a cable is mounted in one.
+
+A clip (``ClipSpec``; frame: origin on the board's top at the clip's centre, x across the slot,
+y along the cable, z up) is a base plate and two posts, each with a lip at its top on the inner
+side: the lips leave an entrance ``slot_width`` wide, narrower than the cable; the pocket below
+them is ``pocket_width`` wide, wider than the cable, and ``slot_depth - lip_height`` high.
+:func:`clip_boxes` describes that shape once: the simulated clip is built from it and the
+planning scene (dlo/planning/scene.py) adds the same boxes.
+
+In pybullet a clip is one static body. Its plastic gives: the clip's contacts are compliant
+(``lip_stiffness``), so a cable pressed onto the lips' rounded edges (Bullet rounds every box by
+its 1 mm collision margin) squeezes through the entrance once pushed hard enough, and the lips
+above it hold it in the pocket. A first model had sprung jaws on prismatic joints (the clip as a
+multibody with moving links); with those in the cell every held cable settled differently — the
+solver couples all multibody constraints — and the handover experiment fell from 32 to 20 of 32
+successes, so the clip's give is in its contact instead. Measured by tests/test_clips.py.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from dlo.geometry import apply, invert, matrix_to_quat, resample, transform
+from dlo.world import ClipSpec
+
+CLIP_COLOUR = (0.15, 0.15, 0.15, 1.0)
+MOUNTED_SPACING = 0.0005  # m between the centreline samples that seat() tests
+
+
+@dataclass(frozen=True)
+class ClipBox:
+    """One box of a clip: which part it belongs to, its half extents, its pose in the clip frame."""
+
+    part: str  # "base", "post0" (+x) or "post1" (-x)
+    half_extents: tuple[float, float, float]
+    T_clip_box: np.ndarray
+
+
+def clip_boxes(clip: ClipSpec) -> list[ClipBox]:
+    """The clip's boxes: the base plate, then each post and its lip."""
+    c = clip
+    top = c.base_height + c.slot_depth
+    half_len = c.length / 2
+    lip = (c.pocket_width - c.slot_width) / 2
+    boxes = [ClipBox("base", (c.pocket_width / 2 + c.post_thickness, half_len, c.base_height / 2),
+                     transform(None, [0.0, 0.0, c.base_height / 2]))]
+    for k, s in enumerate((1, -1)):
+        boxes.append(ClipBox(f"post{k}", (c.post_thickness / 2, half_len, c.slot_depth / 2),
+                             transform(None, [s * (c.pocket_width / 2 + c.post_thickness / 2), 0.0,
+                                              c.base_height + c.slot_depth / 2])))
+        boxes.append(ClipBox(f"post{k}", (lip / 2, half_len, c.lip_height / 2),
+                             transform(None, [s * (c.slot_width / 2 + lip / 2), 0.0, top - c.lip_height / 2])))
+    return boxes
+
+
+def build(p, clip: ClipSpec, **kw) -> int:
+    """Create the clip as a static pybullet body; ``kw``: the physics client. Returns its id."""
+    T = np.asarray(clip.T_world_clip, float)
+    boxes = clip_boxes(clip)
+    half = [list(b.half_extents) for b in boxes]
+    at = [b.T_clip_box[:3, 3].tolist() for b in boxes]
+    col = p.createCollisionShapeArray([p.GEOM_BOX] * len(boxes), halfExtents=half, collisionFramePositions=at, **kw)
+    vis = p.createVisualShapeArray([p.GEOM_BOX] * len(boxes), halfExtents=half, visualFramePositions=at,
+                                   rgbaColors=[CLIP_COLOUR] * len(boxes), **kw)
+    body = p.createMultiBody(0, col, vis, T[:3, 3].tolist(), matrix_to_quat(T[:3, :3]).tolist(), **kw)
+    p.changeDynamics(body, -1, lateralFriction=clip.friction, contactStiffness=clip.lip_stiffness,
+                     contactDamping=clip.lip_damping, **kw)
+    return body
+
+
+@dataclass
+class Seat:
+    """Where a cable's centreline lies in a clip, over the clip's length (|y| <= length / 2)."""
+
+    mounted: bool  # the centreline runs through the pocket from one end of the clip to the other
+    depth: float | None  # m the axis lies below the lips' underside at its highest (> 0: under the lips)
+    lateral: float | None  # m: the axis' largest offset from the slot's middle (|x|)
+    covered: float  # fraction of the clip's length along which the centreline lies in the pocket
+    floor_clearance: float | None  # m from the slot's floor up to the axis at its lowest
+
+
+def seat(centreline: np.ndarray, clip: ClipSpec) -> Seat:
+    """Where the polyline ``centreline`` (N x 3, world) lies in ``clip``. ``depth`` and the rest
+    are None when no part of the centreline crosses the clip's length."""
+    S = np.asarray(centreline, float)
+    if len(S) < 2:
+        return Seat(False, None, None, 0.0, None)
+    pts = apply(invert(np.asarray(clip.T_world_clip, float)), resample(S, MOUNTED_SPACING))
+    half_len = clip.length / 2
+    floor = clip.base_height
+    ceiling = clip.base_height + clip.slot_depth - clip.lip_height
+    within = np.abs(pts[:, 1]) <= half_len
+    if not within.any():
+        return Seat(False, None, None, 0.0, None)
+    in_pocket = (np.abs(pts[:, 0]) <= clip.pocket_width / 2) & (pts[:, 2] >= floor) & (pts[:, 2] <= ceiling)
+    # Runs of consecutive samples in the pocket's cross-section: mounted when one enters at one
+    # end of the clip and leaves at the other (a cable that dips in and turns back is not).
+    mounted, covered = False, 0.0
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], in_pocket.astype(np.int8), [0]])))
+    for a, b in zip(edges[::2], edges[1::2]):
+        y = pts[a:b, 1]
+        covered = max(covered, max(min(y.max(), half_len) - max(y.min(), -half_len), 0.0) / clip.length)
+        mounted |= bool(y.min() <= -half_len + MOUNTED_SPACING and y.max() >= half_len - MOUNTED_SPACING)
+    w = pts[within]
+    return Seat(mounted=mounted, depth=float(ceiling - w[:, 2].max()), lateral=float(np.abs(w[:, 0]).max()),
+                covered=min(covered, 1.0), floor_clearance=float(w[:, 2].min() - floor))
+
+
+def mounted(centreline: np.ndarray, clip: ClipSpec) -> bool:
+    """Is the cable mounted in the clip: does its (true) centreline pass through the pocket —
+    below the lips, between the posts — along the clip's whole length? Judge it after both
+    robots have let go: while a gripper holds the cable, it is where the gripper puts it."""
+    return seat(centreline, clip).mounted
