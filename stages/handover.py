@@ -5,16 +5,10 @@ world (the holder has the cable) + handover plan -> new world + handover log (+ 
 
 1. **transfer**: the Panda follows the planned joint trajectory to the pre-grasp, jaws open; then
    the straight approach to the co-grasp, slowly;
-2. **grasp**: it closes under its force limit; its ViTac finger (dlo/sim/tactile.py) and its joint
-   encoders give the cable's in-hand position ``tcp_p_g`` (dlo/perception/tactile.py), whose
-   distance from the TCP across the cable is the **gap**;
-3. **re-grasp** (with correction): while the gap exceeds ``regrasp_above`` (0.93 cm: the gel's
-   field of view, Sec. IV-B) and tries are left (3), it opens a little, moves the TCP by the
-   measured displacement (the yellow arrow of Fig. 2b: from the TCP to the grasped point) along a
-   straight line, and closes again. Two readings make it re-grasp below the threshold too: an
-   imprint cut by the gel's end (the cable's axis may lie beyond what is seen, so the gap reads
-   short), and jaws closed on the cable with no imprint at all (the cable on the finger's blind
-   part towards the palm: the hand backs off by half the gel's length);
+2. **grasp** and **re-grasp** (dlo/sim/vitac_grasp.py): it closes under its force limit; its ViTac
+   finger and its joint encoders give the cable's distance from the TCP, the **gap**; with
+   correction it re-grasps while the gap exceeds ``regrasp_above`` (0.93 cm: the gel's field of
+   view, Sec. IV-B) and tries are left (3);
 4. **release**: once the Panda holds the cable, the holder opens its jaws and backs off along its
    approach; the Panda holds on alone for ``hold_s`` and the cable must stay in its hand.
 
@@ -36,10 +30,9 @@ from dlo.config import field
 from dlo.errors import InputError
 from dlo.geometry import distance_to_polyline
 from dlo.perception.tactile import TactileConfig
-from dlo.schema import GraspTry, HandoverLog, HandoverPlan, HandoverTruth, Transition, World
+from dlo.schema import HandoverLog, HandoverPlan, HandoverTruth, Transition, World
 from dlo.sim.tactile import TactileCaptureConfig
-
-HANDOVER_GAP = 0.0093  # m: half the GelSight Mini's long side, the paper's success gap (Sec. IV-B)
+from dlo.sim.vitac_grasp import HANDOVER_GAP, VitacGraspConfig
 
 
 @dataclasses.dataclass
@@ -59,17 +52,20 @@ class HandoverConfig:
     sensing: TactileCaptureConfig = field(TactileCaptureConfig(), "the ViTac sensor and joint encoder model")
     seed: int = field(0, "seed of the sensor noise")
 
+    def grasp_config(self) -> VitacGraspConfig:
+        """The grasp's own settings (dlo/sim/vitac_grasp.py), which this config carries flat."""
+        return VitacGraspConfig(**{f.name: getattr(self, f.name) for f in dataclasses.fields(VitacGraspConfig)})
+
 
 def handover(world: World, plan: HandoverPlan, config: HandoverConfig, holder: str = "ur10e",
              world_hash: str | None = None, plan_hash: str | None = None,
              ) -> tuple[World, HandoverLog, HandoverTruth]:
     from dlo.geometry import transform
-    from dlo.perception.tactile import axis_in_tcp, find_contact, grasp_centre_in_tcp
     from dlo.planning.kinematics import Arm
     from dlo.sim.cell import SimCell
     from dlo.sim.contacts import ContactWatch
     from dlo.sim.robot import SimArm
-    from dlo.sim.tactile import sense
+    from dlo.sim.vitac_grasp import vitac_grasp
 
     spec = world.robot(plan.robot)
     if spec.gripper is None or not spec.gripper.vitac_finger:
@@ -90,8 +86,6 @@ def handover(world: World, plan: HandoverPlan, config: HandoverConfig, holder: s
 
     rng = np.random.default_rng([world.seed, config.seed, 21])
     log: list[Transition] = []
-    tries: list[GraspTry] = []
-    true_gaps: list[float] = []
     with SimCell(world) as cell:
         panda = SimArm(cell, plan.robot, Arm.for_robot(spec), rng, joint_speed=config.joint_speed)
         holding = SimArm(cell, holder, Arm.for_robot(holder_spec), rng)
@@ -118,61 +112,12 @@ def handover(world: World, plan: HandoverPlan, config: HandoverConfig, holder: s
         watch.phase, watch.grasping = "approach", {holder, plan.robot}
         note("approach")
         panda.follow([plan.waypoints[-1]], speed=config.approach_speed)
-        half_gel = spec.gripper.vitac.sensing_area[1] / 2
-        outcome = "held"
-        for attempt in range(1 + config.max_regrasps):
-            watch.phase = "grasp" if attempt == 0 else f"re-grasp {attempt}"
-            panda.grip(0.0)
-            panda.hold(config.settle_s)
-            opening = panda.opening()
-            true_gaps.append(round(true_gap(), 6))
-            frame, _ = sense(cell.to_world(), plan.robot,
-                             dataclasses.replace(config.sensing, seed=config.sensing.seed + 100 * config.seed + attempt))
-            T_tcp = np.asarray(frame.T_world_tcp, float)
-            attempt_log = GraspTry(T_world_tcp=T_tcp.round(9).tolist(), opening=round(opening, 6), contact=False)
-            tries.append(attempt_log)
-            last = attempt == config.max_regrasps or not config.correction
-            if opening < 0.3 * cable.diameter:
-                outcome = "missed"
-                note("closed", f"jaws closed to {1000 * opening:.1f} mm: nothing between them")
-                break
-            try:
-                contact = find_contact(frame.image, frame.reference, tuple(spec.gripper.vitac.sensing_area),
-                                       config.tactile)
-            except InputError:
-                outcome = "off-gel"
-                note("closed", f"jaws at {1000 * opening:.1f} mm, no imprint on the gel")
-                if last:
-                    break
-                # Held, yet not on the gel: the gel covers the finger to within a few millimetres of
-                # its tip, so the cable lies on the blind part towards the palm. Back off by half the
-                # gel and look again.
-                move = np.array([0.0, 0.0, -half_gel])
-            else:
-                outcome = "held"
-                T_tcp_gel = np.asarray(frame.T_tcp_gel, float)
-                centre = grasp_centre_in_tcp(contact, T_tcp_gel)
-                along = axis_in_tcp(contact, T_tcp_gel)
-                move = centre - (centre @ along) * along  # from the TCP to the cable's axis
-                gap = float(np.linalg.norm(move))
-                # an imprint cut by the gel's end along the finger: the cable's axis may lie beyond
-                # it, and the centroid of what is seen reads the gap short (8.4 mm read, 10.2 true)
-                clipped = bool(contact.region[0].any() or contact.region[-1].any())
-                attempt_log.contact, attempt_log.gap = True, round(gap, 6)
-                attempt_log.centre_in_tcp = centre.round(6).tolist()
-                note("closed", f"ViTac gap {1000 * gap:.1f} mm" + (", the imprint cut by the gel's end" if clipped else ""))
-                if last or (gap <= config.regrasp_above and not clipped):
-                    break
-            attempt_log.move = move.round(6).tolist()
-            panda.grip(min(spec.gripper.stroke, cable.diameter + config.regrasp_opening))
-            # the move is measured from the encoders' TCP; the arm's own kinematics carry it out
-            T_target = panda.tcp() @ transform(None, move)
-            path = panda.line_waypoints(T_target, spacing=0.002)
-            if path is None:
-                note("re-grasp", "the re-grasp move is out of reach")
-                break
-            note("re-grasp", f"move {1000 * np.linalg.norm(move):.1f} mm towards the cable")
-            panda.line_to(T_target, path)
+        def phase(name: str) -> None:
+            watch.phase = name
+
+        result = vitac_grasp(cell, panda, cable.diameter, config.grasp_config(), seed=config.seed, true_gap=true_gap,
+                             note=note, phase=phase)
+        outcome, tries, true_gaps = result.outcome, result.tries, result.true_gaps
         released = False
         if outcome == "held" and config.release:
             watch.phase, watch.letting_go = "release", {holder}

@@ -1,51 +1,27 @@
 """plan-handover: the mounting robot's co-grasp on the held cable and a collision-free way there
 (paper, Sec. III-B, Eq. 3, Fig. 2c).
 
-grasp point L_g along the corrected shape (dlo/planning/handover.py) -> candidates (tangent both
-ways x rolls about it) -> for each: IK of the pre-grasp (backed off along the approach) and of the
-grasp, both collision-free, and the straight approach between them free -> OMPL from the robot's
-present configuration to the pre-grasp, in order of the candidates' least possible cost (the
-straight joint distance), stopping when no remaining candidate can beat the best path found ->
-the feasible candidate with the lowest joint path cost. Collisions: dlo/planning/scene.py (the
-robot itself, the cell, the other robots as they stand, the cable except at the grasp).
+grasp point L_g along the corrected shape from the holding grasp (dlo/planning/handover.py) -> the
+co-grasp's candidates, IK and OMPL path (dlo/planning/cograsp.py).
 """
 
 from __future__ import annotations
 
-import dataclasses
 import time
 
 import numpy as np
 
-from dlo.config import field
-from dlo.errors import ActionError, InputError
-from dlo.schema import GraspCandidate, HandoverPlan, HeldShape, World
+from dlo.errors import InputError
+from dlo.planning.cograsp import PlanHandoverConfig
+from dlo.schema import HandoverPlan, HeldShape, World
 
-
-@dataclasses.dataclass
-class PlanHandoverConfig:
-    robot: str = field("panda_a", "the mounting robot that takes the cable over")
-    l_g: float = field(0.10, "the co-grasp's offset along the shape from the holding grasp, m", "Sec. IV-B: 0.08-0.15")
-    toward: str = field("longer", "which way along the shape: towards its longer free end (longer), first or last")
-    rolls_deg: tuple[float, ...] = field((-60.0, -30.0, 0.0, 30.0, 60.0), "rolls of the normal about the tangent, "
-                                         "deg (each with the tangent both ways: both sides of the cable)")
-    pregrasp: float = field(0.08, "the pre-grasp backs off this far along the approach, m")
-    planner: str = field("RRTConnect", "OMPL planner (RRTConnect, RRT, RRTstar, PRM, BITstar, AORRTC, KPIECE1)")
-    time_limit: float = field(0.5, "planner time per candidate, s")
-    resolution: float = field(0.01, "motions are checked for collision every this much joint-space distance, rad")
-    ik_restarts: int = field(8, "random restarts of the pre-grasp's IK (the Panda's redundancy needs them)")
-    keep_clear: float = field(0.03, "the cable within this of the grasp point is not an obstacle, m")
-    cable_margin: float = field(0.005, "the cable's capsules are this much thicker than the cable, m")
-    joint_speed: float = field(1.0, "fastest joint speed of the trajectory, rad/s")
-    seed: int = field(0, "seed of the IK restarts and the planner")
+__all__ = ["PlanHandoverConfig", "plan_handover"]
 
 
 def plan_handover(world: World, shape: HeldShape, config: PlanHandoverConfig, holder: str = "ur10e",
                   shape_hash: str | None = None, world_hash: str | None = None) -> HandoverPlan:
-    from dlo.planning import handover, motion
+    from dlo.planning import cograsp, handover, motion
     from dlo.planning.kinematics import Arm
-    from dlo.planning.scene import PlanningScene
-    from dlo.sim import assets
 
     t0 = time.perf_counter()
     if config.planner not in motion.PLANNERS:
@@ -62,75 +38,7 @@ def plan_handover(world: World, shape: HeldShape, config: PlanHandoverConfig, ho
     else:
         h = world.robot(holder)
         held_at = Arm.for_robot(h).fk(world.robot_q.get(holder, h.home))[:3, 3]
-    k, p_g = handover.grasp_on_shape(shape.points, held_at, config.l_g, config.toward)
-    scene = PlanningScene(world, config.robot, cable=shape.points, cable_radius=shape.diameter / 2, grasp_point=p_g,
-                          keep_clear=config.keep_clear, cable_margin=config.cable_margin)
-    q_start = np.asarray(world.robot_q.get(config.robot, spec.home), float)
-    if scene.collides(q_start):
-        raise ActionError(f"the {config.robot}'s start configuration is in collision ({scene.first_contact(q_start)})")
-    kin = Arm.for_robot(spec)
-    rolls = [np.radians(r) for r in config.rolls_deg]
-    candidates, feasible = [], []
-    closing = assets.closing_axis(spec)
-    for i, (T_eq3, roll, sign) in enumerate(handover.candidate_poses(shape.points, k, rolls)):
-        T = handover.tcp_pose(T_eq3, closing)
-        pre = T.copy()
-        pre[:3, 3] -= config.pregrasp * T[:3, 2]
-        r_pre = kin.ik(pre, q_start, restarts=config.ik_restarts, seed=config.seed + i)
-        cand = GraspCandidate(roll=round(roll, 4), tangent_sign=sign, ik="", ik_iterations=r_pre.iterations)
-        candidates.append(cand)
-        if r_pre.q is None:
-            cand.ik = f"pre-grasp out of reach ({1000 * r_pre.position_error:.0f} mm)"
-            continue
-        r_g = kin.ik(T, r_pre.q, restarts=2, seed=config.seed + i)
-        cand.ik_iterations += r_g.iterations
-        if r_g.q is None:
-            cand.ik = f"grasp out of reach ({1000 * r_g.position_error:.0f} mm)"
-        elif scene.collides(r_pre.q):
-            cand.ik = f"pre-grasp in collision ({scene.first_contact(r_pre.q)})"
-        elif scene.collides(r_g.q):
-            cand.ik = f"grasp in collision ({scene.first_contact(r_g.q)})"
-        elif not motion.segment_free(scene, r_pre.q, r_g.q):
-            cand.ik = "approach in collision"
-        else:
-            cand.ik = "ok"
-            bound = float(np.linalg.norm(r_pre.q - q_start) + np.linalg.norm(r_g.q - r_pre.q))
-            feasible.append((bound, i, r_pre.q, r_g.q, T, pre))
-    if not feasible:
-        reasons = sorted({c.ik for c in candidates})
-        raise ActionError(f"no co-grasp {100 * config.l_g:.0f} cm along the cable is reachable without collision "
-                          f"({'; '.join(reasons)})")
-    best = None
-    planner_stats = {"plans": 0, "checks": 0, "states": 0}
-    for bound, i, q_pre, q_g, T, pre in sorted(feasible, key=lambda f: f[0]):
-        if best is not None and bound >= best[0]:
-            break  # no path to this one can be shorter than the best found
-        if motion.segment_free(scene, q_start, q_pre):
-            path = [q_start, q_pre]
-            result = motion.PathResult(path, "straight", 0.0, 0.0, 0, motion.path_cost(path), 2, "straight")
-        else:
-            result = motion.plan(scene, q_start, q_pre, planner=config.planner, time_limit=config.time_limit,
-                                 resolution=config.resolution, seed=config.seed + i)
-        planner_stats["plans"] += 1
-        planner_stats["checks"] += result.checks
-        planner_stats["states"] += result.states
-        candidates[i].plan_s = round(result.solve_s + result.simplify_s, 4)
-        if result.path is None:
-            continue
-        cost = result.cost + float(np.linalg.norm(q_g - q_pre))
-        candidates[i].planned, candidates[i].cost = True, round(cost, 4)
-        if best is None or cost < best[0]:
-            best = (cost, i, result, q_g, T, pre)
-    if best is None:
-        raise ActionError(f"{config.planner} found no collision-free path to any of {len(feasible)} reachable "
-                          f"co-grasps in {config.time_limit:.1f} s each")
-    cost, i, result, q_g, T, pre = best
-    waypoints = np.array(result.path + [q_g])
-    return HandoverPlan(
-        robot=config.robot, shape_hash=shape_hash, world_hash=world_hash, l_g=config.l_g, grasp_index=k,
-        T_world_grasp=T.round(9).tolist(), T_world_pregrasp=pre.round(9).tolist(), chosen=i, cost=round(cost, 5),
-        planner=result.planner, planning_s=round(time.perf_counter() - t0, 4), candidates=candidates,
-        stats={**planner_stats, "scene_pairs": scene.stats.pairs, "scene_obstacles": scene.stats.obstacles,
-               "collision_checks": scene.stats.checks},
-        waypoints=waypoints, times=motion.timed(list(waypoints), config.joint_speed),
-    )
+    k, _ = handover.grasp_on_shape(shape.points, held_at, config.l_g, config.toward)
+    result = cograsp.plan_cograsp(world, shape.points, shape.diameter, k, config)
+    return HandoverPlan(shape_hash=shape_hash, world_hash=world_hash, l_g=config.l_g, grasp_index=k,
+                        planning_s=round(time.perf_counter() - t0, 4), **result)

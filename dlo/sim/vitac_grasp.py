@@ -1,0 +1,116 @@
+"""A Panda closes its ViTac jaws on a cable and re-grasps from what the gel sees (paper, Sec.
+III-B end): the handover's co-grasp and the mounting robots' grasps share it.
+
+It closes under its force limit; the ViTac finger (dlo/sim/tactile.py) and the joint encoders give
+the cable's in-hand position ``tcp_p_g`` (dlo/perception/tactile.py), whose distance from the TCP
+across the cable is the **gap**. With correction, while the gap exceeds ``regrasp_above`` and tries
+are left, it opens a little, moves the TCP by the measured displacement (the yellow arrow of
+Fig. 2b) along a straight line and closes again. Two readings make it re-grasp below the threshold
+too: an imprint cut by the gel's end (the axis may lie beyond what is seen, so the gap reads
+short), and jaws closed on the cable with no imprint at all (the cable on the finger's blind part
+towards the palm: the hand backs off by half the gel's length).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from dlo.config import field
+from dlo.errors import InputError
+from dlo.perception.tactile import TactileConfig
+from dlo.schema import GraspTry
+from dlo.sim.tactile import TactileCaptureConfig
+
+HANDOVER_GAP = 0.0093  # m: half the GelSight Mini's long side, the paper's success gap (Sec. IV-B)
+
+
+@dataclass
+class VitacGraspConfig:
+    correction: bool = field(True, "re-grasp from the ViTac gap (off: the first grasp stands)", "Sec. III-B")
+    regrasp_above: float = field(HANDOVER_GAP, "re-grasp while the ViTac gap exceeds this, m", "Sec. IV-B")
+    max_regrasps: int = field(3, "re-grasps after the first grasp", "Sec. IV-B")
+    regrasp_opening: float = field(0.012, "for a re-grasp the jaws open this much wider than the cable, m")
+    settle_s: float = field(0.3, "after closing, the jaws settle this long before the ViTac is read, s")
+    tactile: TactileConfig = field(TactileConfig(), "contact detection in the ViTac image")
+    sensing: TactileCaptureConfig = field(TactileCaptureConfig(), "the ViTac sensor and joint encoder model")
+
+
+@dataclass
+class GraspResult:
+    outcome: str  # held | missed (nothing between the jaws) | off-gel (held, no imprint)
+    tries: list[GraspTry]
+    true_gaps: list[float]  # per try: the TCP to the cable's true axis, m
+
+
+def vitac_grasp(cell, arm, cable_diameter: float, config: VitacGraspConfig, *, seed: int,
+                true_gap: Callable[[], float], note: Callable[[str, str], None],
+                phase: Callable[[str], None] = lambda name: None) -> GraspResult:
+    """Close ``arm``'s jaws where it stands, and re-grasp as above. ``true_gap`` reads the
+    simulator's truth after each closing (for the record, never for the decision); ``note`` logs a
+    transition; ``phase`` names the phase for a contact watch."""
+    from dlo.geometry import transform
+    from dlo.perception.tactile import axis_in_tcp, find_contact, grasp_centre_in_tcp
+    from dlo.sim.tactile import sense
+
+    gripper = arm.spec.gripper
+    half_gel = gripper.vitac.sensing_area[1] / 2
+    tries: list[GraspTry] = []
+    gaps: list[float] = []
+    outcome = "held"
+    for attempt in range(1 + config.max_regrasps):
+        phase("grasp" if attempt == 0 else f"re-grasp {attempt}")
+        arm.grip(0.0)
+        arm.hold(config.settle_s)
+        opening = arm.opening()
+        gaps.append(round(true_gap(), 6))
+        frame, _ = sense(cell.to_world(), arm.name,
+                         dataclasses.replace(config.sensing, seed=config.sensing.seed + 100 * seed + attempt))
+        attempt_log = GraspTry(T_world_tcp=np.asarray(frame.T_world_tcp, float).round(9).tolist(),
+                               opening=round(opening, 6), contact=False)
+        tries.append(attempt_log)
+        last = attempt == config.max_regrasps or not config.correction
+        if opening < 0.3 * cable_diameter:
+            outcome = "missed"
+            note("closed", f"jaws closed to {1000 * opening:.1f} mm: nothing between them")
+            break
+        try:
+            contact = find_contact(frame.image, frame.reference, tuple(gripper.vitac.sensing_area), config.tactile)
+        except InputError:
+            outcome = "off-gel"
+            note("closed", f"jaws at {1000 * opening:.1f} mm, no imprint on the gel")
+            if last:
+                break
+            # Held, yet not on the gel: the gel covers the finger to within a few millimetres of
+            # its tip, so the cable lies on the blind part towards the palm. Back off by half the
+            # gel and look again.
+            move = np.array([0.0, 0.0, -half_gel])
+        else:
+            outcome = "held"
+            T_tcp_gel = np.asarray(frame.T_tcp_gel, float)
+            centre = grasp_centre_in_tcp(contact, T_tcp_gel)
+            along = axis_in_tcp(contact, T_tcp_gel)
+            move = centre - (centre @ along) * along  # from the TCP to the cable's axis
+            gap = float(np.linalg.norm(move))
+            # an imprint cut by the gel's end along the finger: the cable's axis may lie beyond
+            # it, and the centroid of what is seen reads the gap short (8.4 mm read, 10.2 true)
+            clipped = bool(contact.region[0].any() or contact.region[-1].any())
+            attempt_log.contact, attempt_log.gap = True, round(gap, 6)
+            attempt_log.centre_in_tcp = centre.round(6).tolist()
+            note("closed", f"ViTac gap {1000 * gap:.1f} mm" + (", the imprint cut by the gel's end" if clipped else ""))
+            if last or (gap <= config.regrasp_above and not clipped):
+                break
+        attempt_log.move = move.round(6).tolist()
+        arm.grip(min(gripper.stroke, cable_diameter + config.regrasp_opening))
+        # the move is measured from the encoders' TCP; the arm's own kinematics carry it out
+        T_target = arm.tcp() @ transform(None, move)
+        path = arm.line_waypoints(T_target, spacing=0.002)
+        if path is None:
+            note("re-grasp", "the re-grasp move is out of reach")
+            break
+        note("re-grasp", f"move {1000 * np.linalg.norm(move):.1f} mm towards the cable")
+        arm.line_to(T_target, path)
+    return GraspResult(outcome, tries, gaps)
