@@ -359,6 +359,56 @@ class HandoverTruth(Artifact):
 
 
 @dataclass
+class ClipPush:
+    """One clip: the walking robot's grasp beside it, the push, and the stage's own seat check."""
+
+    clip: str
+    grasp: list[GraspTry] = dataclasses.field(default_factory=list)  # the walking robot's grasp tries
+    grasp_outcome: str = ""  # held | missed | off-gel (dlo/sim/vitac_grasp.py); "" when it already held
+    push_depth: float | None = None  # how far the TCPs went down in the push, m
+    reached: bool = False  # the walking robot's TCP reached the seat height
+    peak_force: float | None = None  # the largest push force felt (the walking robot's estimate), N
+    end_force: float | None = None  # ... at the end of the push, N
+    gap_after: float | None = None  # the walking robot's ViTac gap after the push, m
+    seated: bool = False  # reached, pushed against the clip, still held: what the robots conclude
+    note: str = ""
+
+
+@dataclass
+class MountLog(Artifact):
+    """What the two Pandas did mounting the cable into the clips (paper, Sec. III-C)."""
+
+    KIND = "mount_log"
+    VERSION = (1, 0)
+
+    walker: str  # the Panda that grasps beside each clip in turn
+    anchor: str  # the Panda that holds the cable beyond the last clip throughout
+    world_hash: str | None
+    clips: list[str]
+    outcome: str  # mounted (every clip seated by the robots' check) | failed
+    failure: str = ""  # why, in words, when it failed
+    pushes: list[ClipPush] = dataclasses.field(default_factory=list)
+    transitions: list[Transition] = dataclasses.field(default_factory=list)
+    released: bool = False  # both let go and backed off
+    sim_steps: int = 0
+
+
+@dataclass
+class MountTruth(Artifact):
+    """What only the simulator knows about a mount: where the cable lies in each clip after both
+    robots let go (dlo/sim/clips.py), and every contact not part of the task."""
+
+    KIND = "mount_truth"
+    VERSION = (1, 0)
+
+    log_hash: str | None = None
+    mounted: dict[str, bool] = dataclasses.field(default_factory=dict)  # per clip, after letting go
+    depth: dict[str, float | None] = dataclasses.field(default_factory=dict)  # axis below the lips, m
+    grasp_gaps: dict[str, list[float]] = dataclasses.field(default_factory=dict)  # per clip: true gap per try
+    collisions: list[dict] = dataclasses.field(default_factory=list)
+
+
+@dataclass
 class ShapeSeries(Artifact):
     """DLO shapes over time as recorded, e.g. a tracker's rope points from a bag's PointCloud2 topic.
     Entry i is ``points[offsets[i]:offsets[i + 1]]``: N_i x 3, m, in the order published, in the

@@ -178,7 +178,9 @@ class ClipSpec:
     lip_height: float = field(0.0025, "lip thickness, m: the pocket under the lips is slot_depth - lip_height high")
     length: float = field(0.016, "along the cable, m")
     post_thickness: float = field(0.006, "each post's thickness across the slot, m")
-    base_height: float = field(0.003, "the base plate under the slot, m")
+    base_height: float = field(0.03, "the pedestal under the slot, m: a formboard clip stands off the board, so "
+                               "that fingers holding the cable either side of it clear the board (the Pandas' "
+                               "fingertips reach 12 mm below the held cable's axis)")
     lip_stiffness: float = field(6e3, "contact stiffness of the clip's plastic, N/m: how much the lips give to a "
                                  "cable pressed into them (measured push to seat: tests/test_clips.py)")
     lip_damping: float = field(60.0, "contact damping of the clip's plastic, N s/m")
@@ -275,11 +277,13 @@ def default_cell(bin_spec: BinSpec) -> tuple[list[RobotSpec], list[CameraSpec], 
                           extrinsic_trans_sigma=0.008, extrinsic_rot_sigma_deg=0.3),
     )
     board = BoardSpec(_T(None, [bx + 0.95, by - 0.60, 0.01]))
-    # Three clips in a row along the board's centre line, on its top: a cable runs through all of
-    # them. Each clip's y (the cable's direction) is world +x, so rot_z(-pi/2) (clip x: world -y).
+    # Three clips in a row along the board's centre line, on its top, 10 cm apart: a cable runs
+    # through all of them. Each clip's y (the cable's direction) is world +x, so rot_z(-pi/2) (clip
+    # x: world -y). The row with the two Pandas' grasps either side of it spans 25 cm of cable, what a
+    # 0.60 m cable held near its middle after the handover has free on one side.
     clips = [
         ClipSpec(f"clip{i + 1}", _T(rot_z(-np.pi / 2), [bx + 0.95 + dx, by - 0.60, 0.02]))
-        for i, dx in enumerate((-0.15, 0.0, 0.15))
+        for i, dx in enumerate((-0.10, 0.0, 0.10))
     ]
     # A noise-free view of the whole cell, for people (debugging, image sequences), not perception.
     overview = CameraSpec(

@@ -93,7 +93,7 @@ def test_default_clips_stand_in_a_row_on_the_board():
                 assert np.all(np.abs(local[:, 0]) <= sx / 2) and np.all(np.abs(local[:, 1]) <= sy / 2)
                 assert np.all(pts[:, 2] >= top - 1e-9)
         spacing = np.diff([(T[:3, 3] - Ts[0][:3, 3]) @ y for T in Ts])
-        assert spacing == pytest.approx([0.15, 0.15])
+        assert spacing == pytest.approx([0.10, 0.10])
 
 
 def test_seat_geometry():

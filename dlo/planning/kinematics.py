@@ -54,6 +54,22 @@ class Arm:
         pin.framesForwardKinematics(self.model, self.data, np.asarray(q, float))
         return self.T_world_base @ self.data.oMf[self.frame].homogeneous
 
+    def jacobian(self, q) -> np.ndarray:
+        """6 x n Jacobian of the TCP (linear rows first), world-aligned axes at the TCP."""
+        import pinocchio as pin
+
+        q = np.asarray(q, float)
+        J = pin.computeFrameJacobian(self.model, self.data, q, self.frame, pin.LOCAL_WORLD_ALIGNED)
+        R = self.T_world_base[:3, :3]
+        return np.vstack([R @ J[:3], R @ J[3:]])
+
+    def gravity(self, q) -> np.ndarray:
+        """Joint torques that hold the arm (and its locked hand) against gravity, N m."""
+        import pinocchio as pin
+
+        self.model.gravity.linear = self.T_world_base[:3, :3].T @ np.array([0.0, 0.0, -9.81])
+        return np.array(pin.computeGeneralizedGravity(self.model, self.data, np.asarray(q, float)))
+
     def ik(self, T_world_target, q0, *, tol_position: float = 1e-4, tol_rotation: float = 1e-3,
            iterations: int = 300, restarts: int = 8, seed: int = 0, damping: float = 1e-3,
            max_step: float = 0.2) -> IkResult:

@@ -90,10 +90,11 @@ class PlanningScene:
             centre = T[:3, :3] @ ((box.min_ + box.max_) / 2) + T[:3, 3]
             radius = float(np.linalg.norm(box.max_ - box.min_) / 2)
             if np.linalg.norm(centre) - radius > reach:
-                return
+                return None
             g = pin.GeometryObject(name, 0, pin.SE3(T), shape)
             obstacles.append(self.collision.addGeometryObject(g))
             spheres.append((np.linalg.norm(centre), radius))
+            return obstacles[-1]
 
         # the workbench (its top is z = 0), the board, the clips, the bin's walls and floor
         add("bench", coal.Box(3.2, 2.8, 0.1), transform(None, [0.6, -0.5, -0.05]))
@@ -117,7 +118,8 @@ class PlanningScene:
             ("bin_wall", (L, t, H), (cx, cy - W / 2 - t / 2, t + H / 2)),
         ):
             add(name, coal.Box(*size), transform(None, centre))
-        # the other robots where they are
+        # the other robots where they are (set_robot moves one: dual-arm motions check each waypoint)
+        self._others = {}
         for other in world.robots:
             if other.name == robot:
                 continue
@@ -126,8 +128,9 @@ class PlanningScene:
             q = np.asarray(world.robot_q.get(other.name, other.home), float)
             pin.updateGeometryPlacements(m, d, c, gd, q)
             T_wb = np.asarray(other.T_world_base, float)
-            for g, placement in zip(c.geometryObjects, gd.oMg):
-                add(f"{other.name}/{g.name}", g.geometry, T_wb @ placement.homogeneous)
+            ids = [add(f"{other.name}/{g.name}", g.geometry, T_wb @ placement.homogeneous)
+                   for g, placement in zip(c.geometryObjects, gd.oMg)]
+            self._others[other.name] = (m, d, c, gd, T_base_world @ T_wb, ids)
         # the held cable as capsules, clear of the grasp
         if cable is not None and len(cable) > 1:
             from dlo.geometry import resample
@@ -148,11 +151,14 @@ class PlanningScene:
         for a, b_ in self_pairs:
             self.collision.addCollisionPair(pin.CollisionPair(a, b_))
         link_reach = self._link_reach(own)
+        movable = {i for *_, ids in self._others.values() for i in ids if i is not None}
         for k in range(own):
             if self.collision.geometryObjects[k].parentJoint == 0:
                 continue  # the base link does not move: it rests on the bench by design
             for o, (dist, radius) in zip(obstacles, spheres):
-                if dist - radius <= link_reach[k]:  # a pair that no configuration can bring together is left out
+                # a pair that no configuration can bring together is left out (another robot's links
+                # stay in: set_robot may bring them nearer)
+                if o in movable or dist - radius <= link_reach[k]:
                     self.collision.addCollisionPair(pin.CollisionPair(k, o))
         self.geom_data = pin.GeometryData(self.collision)
         self.stats = SceneStats(obstacles=len(obstacles), pairs=len(self.collision.collisionPairs))
@@ -179,6 +185,16 @@ class PlanningScene:
                 r, c = radius[k]
                 far[k] = max(far[k], float(np.linalg.norm(gd.oMg[k].act(c))) + r)
         return far + 0.05
+
+    def set_robot(self, name: str, q) -> None:
+        """Move another robot of the cell to joint angles ``q`` (its links as obstacles follow)."""
+        import pinocchio as pin
+
+        m, d, c, gd, T_base_other, ids = self._others[name]
+        pin.updateGeometryPlacements(m, d, c, gd, np.asarray(q, float))
+        for i, placement in zip(ids, gd.oMg):
+            if i is not None:
+                self.collision.geometryObjects[i].placement = pin.SE3(T_base_other @ placement.homogeneous)
 
     def collides(self, q) -> bool:
         import pinocchio as pin

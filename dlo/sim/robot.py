@@ -44,6 +44,23 @@ class SimArm:
     def tcp(self) -> np.ndarray:
         return self.kin.fk(self.q())
 
+    def joint_torques(self) -> np.ndarray:
+        """The torques the joint motors apply now, N m (a Panda's joint torque sensors)."""
+        return np.array([self.p.getJointState(self.body, j, **self.kw)[3] for j in self.joints])
+
+    def external_force(self, tare: np.ndarray, samples: int = 24) -> np.ndarray:
+        """The force on the TCP from outside (world frame, N), estimated as a Panda does without a
+        wrist sensor: the joint torques beyond gravity mapped through the Jacobian, averaged over
+        ``samples`` steps, less ``tare`` (the same estimate taken before contact: it holds what the
+        model does not, the held cable's weight and the servos' offsets). Returns F (3,)."""
+        acc = np.zeros(6)
+        for _ in range(samples):
+            self._step()
+            q = self.q()
+            tau = self.joint_torques() - self.kin.gravity(q)
+            acc += np.linalg.lstsq(self.kin.jacobian(q).T, -tau, rcond=None)[0]
+        return acc[:3] / samples - np.asarray(tare, float)
+
     def wrench(self, samples: int = 60) -> np.ndarray:
         """Mean wrench over ``samples`` steps (the arm holding still), sensor frame, with noise."""
         if self.ft_joint is None:
@@ -170,3 +187,24 @@ class SimArm:
         self._command(getattr(self, "q_cmd", self.q()))
         for _ in range(int(seconds / self.cell.world.sim.timestep)):
             self._step()
+
+
+def move_together(arms: list[SimArm], paths: list[list[np.ndarray]], steps_per_leg: int,
+                  each_step=None) -> None:
+    """Several arms along joint paths of equal length at once (a dual-arm motion: both hold one
+    cable), each leg linearly interpolated over ``steps_per_leg`` physics steps; ``each_step()``
+    after every step (e.g. a force check that may stop the motion by returning True)."""
+    if len({len(p) for p in paths}) != 1:
+        raise ValueError("the arms' paths differ in length")
+    starts = [a.q() for a in arms]
+    for leg in range(len(paths[0])):
+        for k in range(1, steps_per_leg + 1):
+            for arm, q0, path in zip(arms, starts, paths):
+                arm._command(q0 + k / steps_per_leg * (np.asarray(path[leg]) - q0))
+            for arm in arms[1:]:
+                arm.cell.command_gripper(arm.name, 2 * arm.finger_target)
+                arm.steps += 1
+            arms[0]._step()
+            if each_step is not None and each_step():
+                return
+        starts = [np.asarray(path[leg], float) for path in paths]

@@ -114,3 +114,20 @@ def vitac_grasp(cell, arm, cable_diameter: float, config: VitacGraspConfig, *, s
         note("re-grasp", f"move {1000 * np.linalg.norm(move):.1f} mm towards the cable")
         arm.line_to(T_target, path)
     return GraspResult(outcome, tries, gaps)
+
+
+def in_hand(cell, arm, config: VitacGraspConfig, *, seed: int) -> tuple[np.ndarray, float] | None:
+    """Where the ViTac sees the held cable now: (its axis point in the TCP frame, the gap), or None
+    when the gel shows no imprint."""
+    from dlo.perception.tactile import axis_in_tcp, find_contact, grasp_centre_in_tcp
+    from dlo.sim.tactile import sense
+
+    frame, _ = sense(cell.to_world(), arm.name, dataclasses.replace(config.sensing, seed=config.sensing.seed + seed))
+    try:
+        contact = find_contact(frame.image, frame.reference, tuple(arm.spec.gripper.vitac.sensing_area), config.tactile)
+    except InputError:
+        return None
+    T_tcp_gel = np.asarray(frame.T_tcp_gel, float)
+    centre = grasp_centre_in_tcp(contact, T_tcp_gel)
+    along = axis_in_tcp(contact, T_tcp_gel)
+    return centre, float(np.linalg.norm(centre - (centre @ along) * along))
