@@ -363,13 +363,13 @@ class ClipPush:
     """One clip: the walking robot's grasp beside it, the push, and the stage's own seat check."""
 
     clip: str
-    grasp: list[GraspTry] = dataclasses.field(default_factory=list)  # the walking robot's grasp tries
-    grasp_outcome: str = ""  # held | missed | off-gel (dlo/sim/vitac_grasp.py); "" when it already held
-    push_depth: float | None = None  # how far the TCPs went down in the push, m
-    reached: bool = False  # the walking robot's TCP reached the seat height
-    peak_force: float | None = None  # the largest push force felt (the walking robot's estimate), N
+    grasp: list[GraspTry] = dataclasses.field(default_factory=list)  # the helper's grasp tries beside it
+    grasp_outcome: str = ""  # held | missed | off-gel (dlo/sim/vitac_grasp.py)
+    push_depth: float | None = None  # how far the pushing hand went down, m
+    reached: bool = False  # the pushing hand reached the push height
+    peak_force: float | None = None  # the largest push force it felt (estimated from its joint torques), N
     end_force: float | None = None  # ... at the end of the push, N
-    gap_after: float | None = None  # the walking robot's ViTac gap after the push, m
+    gap_after: float | None = None  # the helper's ViTac gap after the push, m
     seated: bool = False  # reached, pushed against the clip, still held: what the robots conclude
     note: str = ""
 
@@ -381,8 +381,8 @@ class MountLog(Artifact):
     KIND = "mount_log"
     VERSION = (1, 0)
 
-    walker: str  # the Panda that grasps beside each clip in turn
-    anchor: str  # the Panda that holds the cable beyond the last clip throughout
+    carrier: str  # the Panda that brought the cable (it held it after the handover)
+    helper: str  # the Panda that joined at the first clip and walked on to the others
     world_hash: str | None
     clips: list[str]
     outcome: str  # mounted (every clip seated by the robots' check) | failed

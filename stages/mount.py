@@ -1,38 +1,37 @@
 """mount: the two Pandas press the cable into the clips, one clip after another (paper, Sec. III-C).
 
-world (both Pandas hold the cable: one near the handover grasp, the other further along it, beyond
-the row of clips) + the cable's shape -> new world + mount log (+ truth).
+world (a Panda holds the cable, as the handover leaves it) [+ the cable's shape] -> new world +
+mount log (+ truth).
 
-The paper's approach-and-fix routine with two roles. The **anchor** holds the cable beyond the last
-clip throughout and carries it to the fixtures; the **walker** joins at each clip: it grasps the
-cable just before the clip (``grasp_beside`` along the row), and both push the co-grasped segment
-into it.
+The paper's approach-and-fix routine. The **carrier** (the Panda that took the cable over) brings
+it to the first clip; the **helper** (the other Panda) joins there; both push the co-grasped
+segment into the clip; then the helper walks on from clip to clip.
 
-1. **formation** (both arms at once, one cable between them): the walker over the first clip's
-   grasp point, the anchor beyond the last clip, both jaws vertical and closing across the row,
-   ``approach_height`` above the push height, the TCPs as far apart as the cable between them is
-   long less ``slack`` (the arc between the two grasps on the shape: a shorter cable than the row
-   needs is refused before anything moves). Cartesian straight lines for both, IK per waypoint,
-   every waypoint of each arm checked against the cell and the other arm where it then stands
-   (dlo/planning/scene.py).
-2. **push**, per clip: both TCPs go down together to the push height — the cable's axis (where the
-   ViTac puts it in each hand) ``push_below`` under the lips' underside — at ``push_speed``, a
-   feedforward push: the descent pauses while the walker feels more than ``feedforward_force``
-   (its external force estimated from the joint torques, as a Panda does) and gives up after
-   ``push_timeout``.
-3. **seat check** (the robots' own, no truth): the pushing hand reached the push height under the
-   feedforward cap (geometry and force: a push that jams against the clip stalls short of it), and
-   its ViTac still sees the cable in its hand (tactile). The force is logged, peak and end, but
-   cannot confirm the snap by itself: the first clip's 5 N reached the walker as under 1 N (the
-   taut cable between the hands carries most of it), and a seated cable pressed onto the slot's
-   floor reads 12 N.
-4. **walk**: the walker opens, backs off up, moves over the next clip's grasp point (the cable
-   there predicted from the seated clip behind and the next clip's lips, which the lowered cable
-   rests on) and grasps it with the ViTac re-grasps of the handover (dlo/sim/vitac_grasp.py).
-5. **release**: after the last clip both open and back off; the cable must stay in the clips.
+1. **carry**: the carrier's TCP goes over the first clip's near side (``grasp_beside`` before it
+   along the row), jaws vertical and closing across the row, the cable along the row with its
+   longer free part (from the shape, when given) ahead, ``approach_height`` above the push height.
+   A straight line, IK per waypoint, each waypoint checked against the cell (dlo/planning/scene.py).
+2. **join**: the helper's co-grasp just beyond the clip, on the cable as it leaves the carrier's
+   jaws (where the carrier's ViTac puts it), top-down: the plan-handover machinery (candidates, IK,
+   OMPL; dlo/planning/cograsp.py), then the ViTac grasp with re-grasps (dlo/sim/vitac_grasp.py).
+3. **push**: both TCPs go down together to the push height — the cable's axis (where the ViTac puts
+   it in each hand) ``push_below`` under the lips' underside — quasi-statically in 1 mm legs, a
+   feedforward push: the descent pauses while the pushing hand feels more than
+   ``feedforward_force`` (its external force estimated from the joint torques, as a Panda does).
+4. **seat check** (the robots' own, no truth): the pushing hand reached the push height under the
+   cap (geometry and force: a push that jams against the clip stalls short of it), and its ViTac
+   still sees the cable in its hand (tactile). The force is logged, peak and end, but cannot
+   confirm the snap by itself: a seated cable pressed onto the slot's floor reads as much as one
+   jammed on the lips.
+5. **walk**: the carrier lets go and makes room; the helper lets go, backs off up and grasps the
+   cable just beyond the next clip (it lies there on the clip's lips, cantilevered from the seated
+   clip behind; ViTac re-grasps find it along the fingers), and pushes it in alone, the seated clip
+   behind holding the other side: with the clips 10 cm apart a second hand before the clip would
+   stand 5 cm from the first, and the Pandas' wrists meet at 10.
+6. **release**: after the last clip the hand opens and backs off; the cable must stay in the clips.
 
 The simulator's truth (``MountTruth``): for each clip whether the cable's true centreline lies in
-its pocket after both let go (dlo/sim/clips.py), the true gaps of the walker's grasps, and every
+its pocket after the robots let go (dlo/sim/clips.py), the true gaps of every grasp, and every
 contact of either Panda that is not part of the task (dlo/sim/contacts.py).
 """
 
@@ -45,39 +44,45 @@ import numpy as np
 from dlo.config import field
 from dlo.errors import ActionError, InputError
 from dlo.geometry import arc_length, distance_to_polyline
+from dlo.planning.cograsp import PlanHandoverConfig
 from dlo.schema import ClipPush, HeldShape, MountLog, MountTruth, Transition, World
 from dlo.sim.vitac_grasp import VitacGraspConfig
 
 
 @dataclasses.dataclass
 class MountConfig:
-    clips: tuple[str, ...] = field((), "the clips in mounting order (empty: all of the world's, along the row from "
-                                   "the walker's side)")
-    grasp_beside: float = field(0.025, "the walker grasps the cable this far before each clip along the row, m "
-                                "(its fingers are 24 mm wide, a clip 16 mm long)")
-    grasp_bias: float = field(0.006, "a grasp of the lowered cable puts the TCP this far below where the cable "
-                              "should lie, m: a cable too near the fingertips squeezes out (the grasp is lost), one "
-                              "towards the palm is found and re-grasped")
-    anchor_beyond: float = field(0.025, "the anchor holds at least this far beyond the last clip, m")
-    slack: float = field(0.01, "the formation sets the TCPs this much closer together than the cable between them "
-                         "is long, m; then the anchor draws the cable taut")
-    tension_force: float = field(1.0, "the anchor draws the cable straight until it pulls back with this, N")
-    tension_travel: float = field(0.04, "... moving out along the row at most this far, m")
-    approach_height: float = field(0.06, "formations and grasps come down from this far above the push height, m")
+    clips: tuple[str, ...] = field((), "the clips in mounting order (empty: all of the world's, in their order "
+                                   "along the row)")
+    grasp_beside: float = field(0.025, "the hands hold the cable this far from a clip's centre along the row, m "
+                                "(the fingers are 24 mm wide, a clip 16 mm long)")
+    approach_height: float = field(0.06, "hands come down from this far above the push height, m")
+    grasp_bias: float = field(0.004, "a grasp of the cable where it should lie puts the TCP this far lower, m: a "
+                              "cable too near the fingertips squeezes out (the grasp is lost), one towards the palm "
+                              "is found and re-grasped")
     push_below: float = field(0.005, "the push brings the cable's axis this far under the lips' underside, m")
+    push_speed: float = field(0.01, "descent speed of the push, m/s")
+    feedforward_force: float = field(10.0, "the push pauses while the pushing hand feels more than this, N",
+                                     "Sec. III-C")
+    push_timeout: float = field(3.0, "a push held back by the cap this long in all is given up, s")
     reach_tolerance: float = field(0.003, "the push counts as reaching the push height within this, m (short of it "
                                    "by less than push_below, the axis is under the lips)")
-    push_speed: float = field(0.01, "descent speed of the push, m/s")
-    feedforward_force: float = field(10.0, "the push pauses while the walker feels more than this, N", "Sec. III-C")
-    give_travel: float = field(0.01, "... the other hand easing the cable towards the pusher at most this far, m")
-    push_timeout: float = field(3.0, "a push that has not reached the push height after this long fails, s")
-    linear_speed: float = field(0.06, "TCP speed of the formation and walking moves, m/s")
-    release_opening: float = field(0.015, "a robot letting go opens this much wider than the cable, m")
-    retreat: float = field(0.06, "after letting go, a robot backs off this far up, m")
-    hold_s: float = field(1.0, "after both let go, the cable is left this long before the clips are judged, s")
-    grasp: VitacGraspConfig = field(VitacGraspConfig(max_regrasps=5), "a grasp beside a clip and its re-grasps (5: "
-                                    "the first guess of where the lowered cable lies can be 2-3 cm off)")
-    seed: int = field(0, "seed of the sensor noise")
+    linear_speed: float = field(0.06, "TCP speed of the straight moves, m/s")
+    release_opening: float = field(0.015, "a hand letting go opens this much wider than the cable, m")
+    retreat: float = field(0.06, "after letting go, a hand backs off this far up, m")
+    make_room: float = field(0.12, "the carrier, done at the first clip, backs off half this further up and half "
+                             "back along the row, m")
+    hold_s: float = field(1.0, "after the last hand let go, the cable is left this long before the clips are "
+                          "judged, s")
+    leans_deg: tuple[float, ...] = field((30.0, 40.0), "at the first clip the helper's hand, 5 cm from the carrier's, "
+                                         "leans away from it by one of these, deg (about its closing axis; the cable "
+                                         "still runs between the pads): upright, their wrists meet (the carrier stays "
+                                         "upright: the cable turns with the hand that holds it)")
+    join: PlanHandoverConfig = field(PlanHandoverConfig(pregrasp=0.06), "the helper's way to its co-grasp at the "
+                                     "first clip: pre-grasp back-off, planner, time limit, resolution, cable margins "
+                                     "(dlo/planning/cograsp.py's settings)")
+    grasp: VitacGraspConfig = field(VitacGraspConfig(max_regrasps=5), "every grasp beside a clip and its re-grasps "
+                                    "(5: the first guess of where the cable lies can be 2-3 cm off)")
+    seed: int = field(0, "seed of the sensor noise and the planner")
 
 
 @dataclasses.dataclass
@@ -87,9 +92,21 @@ class _Role:
     scene: object  # PlanningScene
 
 
+def _pitch(angle: float) -> np.ndarray:
+    """Rotation about the TCP's x (the closing axis) by ``angle``, as a 4 x 4 to right-multiply."""
+    c, s = np.cos(angle), np.sin(angle)
+    T = np.eye(4)
+    T[1:3, 1:3] = [[c, -s], [s, c]]
+    return T
+
+
+class _Failed(Exception):
+    """A step of the mount that did not work out: the log says which, and the stage exits 1."""
+
+
 def holding_pandas(world: World) -> dict[str, int]:
-    """Which Pandas hold which cable (by the true centreline within the jaws' reach of the TCP and
-    the jaws closed on it; the simulated cell's own bookkeeping, like handover's holder check)."""
+    """Which Pandas hold which cable (the true centreline within the jaws' reach of the TCP and the
+    jaws closed on it: the simulated cell's own bookkeeping, like handover's holder check)."""
     from dlo.planning.kinematics import Arm
     from dlo.sim.cable import world_centrelines
 
@@ -108,11 +125,6 @@ def holding_pandas(world: World) -> dict[str, int]:
     return out
 
 
-def too_short(span: float, needed: float, n_clips: int) -> str:
-    return (f"the cable between the Pandas' grasps is {100 * span:.1f} cm long; the row of {n_clips} clip(s) needs "
-            f"{100 * needed:.1f} cm (the bin grasp left too little free cable beyond the handover)")
-
-
 def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash: str | None = None,
           ) -> tuple[World, MountLog, MountTruth]:
     from dlo.planning.kinematics import Arm
@@ -128,9 +140,15 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
     held = holding_pandas(world)
     if not held:
         raise InputError("no Panda holds a cable in this world")
-    if len(held) < 2 or len(set(held.values())) != 1:
-        raise InputError(f"mounting needs both Pandas holding one cable, the second beyond the clips; this world "
-                         f"has {', '.join(f'{r} holding cable {c}' for r, c in held.items())}")
+    if len(held) > 1:
+        raise InputError(f"both Pandas hold a cable ({', '.join(f'{r}: cable {c}' for r, c in held.items())}); "
+                         "mounting starts with one holding it and the other free")
+    pandas = [r.name for r in world.robots if r.model == "panda" and r.gripper is not None and r.gripper.vitac_finger]
+    carrier = next(iter(held))
+    helpers = [p for p in pandas if p != carrier]
+    if not helpers:
+        raise InputError("the world has no second Panda with ViTac jaws to join at the clips")
+    helper = helpers[0]
     names = list(config.clips) or [c.name for c in world.clips]
     by_name = {c.name: c for c in world.clips}
     unknown = [n for n in names if n not in by_name]
@@ -138,10 +156,11 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
         raise InputError(f"unknown clip(s) {', '.join(unknown) or '(none given)'}; this world has "
                          f"{', '.join(by_name) or 'no clips'}")
     fixtures = [by_name[n] for n in names]
-    cable_index = next(iter(held.values()))
+    cable_index = held[carrier]
     cable = world.cables[cable_index]
+    r = cable.radius
 
-    # the row: its direction from the first clip to the last, the robots' roles along it
+    # the row: its direction from the first clip to the last
     origins = np.array([np.asarray(c.T_world_clip, float)[:3, 3] for c in fixtures])
     along = np.asarray(fixtures[0].T_world_clip, float)[:3, 1].copy()  # the clip's cable direction
     along[2] = 0.0
@@ -149,87 +168,81 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
     if len(fixtures) > 1:
         if (origins[-1] - origins[0]) @ along < 0:
             along = -along
-        offsets = (origins - origins[0]) @ along
-        if np.any(np.diff(offsets) <= 0):
+        if np.any(np.diff((origins - origins[0]) @ along) <= 0):
             raise InputError(f"the clips {', '.join(names)} do not follow each other along one row")
-    kins = {r: Arm.for_robot(world.robot(r)) for r in held}
-    tcps = {r: kins[r].fk(world.robot_q[r]) for r in held}
-    walker, anchor = sorted(held, key=lambda r: float(tcps[r][:3, 3] @ along))
-
-    # the cable between the two grasps: from the shape the co-grasps were planned on, else the
-    # hands' present distance (a lower bound; drawing the cable taut measures it)
-    row = float((origins[-1] - origins[0]) @ along)
-    needed = row + config.grasp_beside + config.anchor_beyond + config.slack
-    if shape is not None:
-        if len(shape.points) < 3:
-            raise InputError("the shape has fewer than 3 points")
-        S = np.asarray(shape.points, float)
-        s = arc_length(S)
-        k_w = int(np.argmin(np.linalg.norm(S - tcps[walker][:3, 3], axis=1)))
-        k_a = int(np.argmin(np.linalg.norm(S - tcps[anchor][:3, 3], axis=1)))
-        span = float(abs(s[k_a] - s[k_w]))
-        if span < needed:
-            raise ActionError(too_short(span, needed, len(fixtures)))
-        chord = span - config.slack
-    else:
-        span = None
-        chord = float(np.linalg.norm(tcps[anchor][:3, 3] - tcps[walker][:3, 3]))
-    anchor_out = max(chord - row - config.grasp_beside, 0.0)  # beyond the last clip
-    r = cable.radius
+    across = np.cross([0.0, 0.0, 1.0], along)
     top_of = {c.name: float(np.asarray(c.T_world_clip, float)[2, 3]) for c in fixtures}
+    kins = {p: Arm.for_robot(world.robot(p)) for p in (carrier, helper)}
 
     def push_axis_z(clip) -> float:
         return top_of[clip.name] + clip.base_height + clip.slot_depth - clip.lip_height - config.push_below
 
-    # where each TCP pushes, top-down, jaws closing across the row (PANDA_JAWS close along TCP x)
-    across = np.cross([0.0, 0.0, 1.0], along)
+    def lips_z(clip) -> float:
+        """The axis of a cable resting on the clip's lips."""
+        return top_of[clip.name] + clip.base_height + clip.slot_depth + r
+
+    def beside(i: int, side: float) -> np.ndarray:
+        return origins[i] * [1, 1, 0] + side * config.grasp_beside * along
 
     def top_down(p, sign: float) -> np.ndarray:
+        """TCP pose at p, jaws vertical, closing across the row (PANDA_JAWS close along TCP x); its
+        y (along which a held cable runs) is sign * along."""
         T = np.eye(4)
         x = sign * across
         z = np.array([0.0, 0.0, -1.0])
         T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = x, np.cross(z, x), z, p
         return T
 
-    def walker_point(i: int) -> np.ndarray:
-        """Where the walker holds the cable for clip i: before the first clip; after each middle
-        one, so that the clip lies between the seated clip behind and the walker's hand."""
-        side = -1.0 if i == 0 else 1.0
-        return np.asarray(fixtures[i].T_world_clip, float)[:3, 3] * [1, 1, 0] + side * config.grasp_beside * along
-
-    anchor_xy = origins[-1] * [1, 1, 0] + anchor_out * along
+    # which way the carrier turns its hand: the cable's longer free part ahead along the row
+    T_carrier = kins[carrier].fk(world.robot_q[carrier])
+    sign = None
+    if shape is not None:
+        if len(shape.points) < 3:
+            raise InputError("the shape has fewer than 3 points")
+        S = np.asarray(shape.points, float)
+        s = arc_length(S)
+        k = int(np.argmin(np.linalg.norm(S - T_carrier[:3, 3], axis=1)))
+        ahead = S[-1] if s[-1] - s[k] >= s[k] else S[0]
+        free = max(s[-1] - s[k], s[k])
+        row = float((origins[-1] - origins[0]) @ along) + 2 * config.grasp_beside
+        if free < row:
+            raise ActionError(f"the cable reaches {100 * free:.1f} cm beyond the carrier's grasp, the row of "
+                              f"{len(fixtures)} clip(s) needs {100 * row:.1f} cm (the bin grasp left too little "
+                              "free cable)")
+        sign = 1.0 if (ahead - T_carrier[:3, 3]) @ T_carrier[:3, 1] >= 0 else -1.0
 
     # every fixture within reach before anything moves (exit 1, the world unchanged)
-    for i, clip in enumerate(fixtures[:-1] if len(fixtures) > 1 else fixtures):
-        p = walker_point(i) + [0, 0, push_axis_z(clip)]
-        if not any(kins[walker].ik(top_down(p, sg), world.robot_q[walker], restarts=8, seed=config.seed).q is not None
+    reach = [(carrier, beside(0, -1)), (helper, beside(0, 1))] + [(helper, beside(i, 1)) for i in range(1, len(fixtures))]
+    for who, p in reach:
+        q0 = world.robot_q.get(who, world.robot(who).home)
+        z = push_axis_z(fixtures[0])
+        if not any(kins[who].ik(top_down(p + [0, 0, z], sg), q0, restarts=8, seed=config.seed).q is not None
                    for sg in (1, -1)):
-            raise ActionError(f"{clip.name} is out of the {walker}'s reach (its grasp beside it at "
-                              f"{np.round(p, 3).tolist()} m)")
-    p = origins[-1] * [1, 1, 0] + max(anchor_out, config.anchor_beyond) * along + [0, 0, push_axis_z(fixtures[-1])]
-    if not any(kins[anchor].ik(top_down(p, sg), world.robot_q[anchor], restarts=8, seed=config.seed).q is not None
-               for sg in (1, -1)):
-        raise ActionError(f"the {anchor} cannot hold the cable beyond {fixtures[-1].name} (at "
-                          f"{np.round(p, 3).tolist()} m): out of reach")
+            raise ActionError(f"a clip is out of the {who}'s reach (its grasp beside it at "
+                              f"{np.round(p + [0, 0, z], 3).tolist()} m)")
 
     rng = np.random.default_rng([world.seed, config.seed, 31])
-    log = MountLog(walker=walker, anchor=anchor, world_hash=world_hash, clips=names, outcome="failed")
+    log = MountLog(carrier=carrier, helper=helper, world_hash=world_hash, clips=names, outcome="failed")
     truth = MountTruth()
     with SimCell(world) as cell:
         roles = {}
-        for name in (walker, anchor):
+        for name in (carrier, helper):
             arm = SimArm(cell, name, kins[name], rng, linear_speed=config.linear_speed)
-            arm.finger_target = world.gripper_command.get(name, 0.0) / 2
+            arm.finger_target = cell.gripper_command.get(name, arm.spec.gripper.stroke) / 2
             roles[name] = _Role(name, arm, PlanningScene(world, name))
-        W, A = roles[walker], roles[anchor]
-        watch = ContactWatch(cell, [walker, anchor])
+        C, H = roles[carrier], roles[helper]
+        watch = ContactWatch(cell, [carrier, helper])
+        holding = {carrier}
+        watch.grasping = set(holding)
         dt = world.sim.timestep
         built = [c.index for c in cell.cables]
+        clock = [0]  # physics steps since the mount began, whichever arm moved
+        cell.after_step.append(lambda: clock.__setitem__(0, clock[0] + 1))
 
         def note(state: str, text: str = "", role: _Role | None = None) -> None:
-            """A transition, with the TCP and jaws of the hand it concerns (the walker's by default)."""
-            role = role or W
-            log.transitions.append(Transition(state, round(W.arm.steps * dt, 4),
+            """A transition, with the TCP and jaws of the hand it concerns (the helper's by default)."""
+            role = role or H
+            log.transitions.append(Transition(state, round(clock[0] * dt, 4),
                                               [round(float(v), 5) for v in role.arm.tcp()[:3, 3]],
                                               round(role.arm.opening(), 5), note=f"{role.name}: {text}"))
 
@@ -241,9 +254,8 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
             seen = in_hand(cell, role.arm, config.grasp, seed=config.seed + len(log.transitions))
             return np.zeros(3) if seen is None else seen[0]
 
-        def free(role: _Role, other: _Role, q_self, q_other) -> str | None:
-            role.scene.set_robot(other.name, q_other)
-            return role.scene.first_contact(q_self) if role.scene.collides(q_self) else None
+        def other(role: _Role) -> _Role:
+            return H if role is C else C
 
         def ik_path(role: _Role, poses: list[np.ndarray]) -> list[np.ndarray] | None:
             q, out = role.arm.q(), []
@@ -268,7 +280,8 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
             return poses
 
         def move_pair(targets: dict[str, np.ndarray], what: str, speed: float | None = None) -> None:
-            """Both arms along straight lines to their targets at once, checked waypoint by waypoint."""
+            """The hands along straight lines to their targets at once, each waypoint of each arm
+            checked against the cell and the other arm where it then stands."""
             from dlo.sim.robot import move_together
 
             starts = {n: roles[n].arm.tcp() for n in targets}
@@ -280,16 +293,15 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                 if path is None:
                     raise _Failed(f"{what}: the {n} has no IK along its straight line")
                 paths[n] = path
-            names_ = list(targets)
             for i in range(n_way):
-                for n in names_:
-                    other = walker if n == anchor else anchor
-                    q_other = paths[other][i] if other in paths else roles[other].arm.q()
-                    hit = free(roles[n], roles[other], paths[n][i], q_other)
-                    if hit:
-                        raise _Failed(f"{what}: the {n}'s path collides ({hit})")
+                for n in targets:
+                    o = other(roles[n])
+                    q_other = paths[o.name][i] if o.name in paths else o.arm.q()
+                    roles[n].scene.set_robot(o.name, q_other)
+                    if roles[n].scene.collides(paths[n][i]):
+                        raise _Failed(f"{what}: the {n}'s path collides ({roles[n].scene.first_contact(paths[n][i])})")
             steps = max(1, int(np.ceil(length / (speed or config.linear_speed) / dt / n_way)))
-            move_together([roles[n].arm for n in names_], [paths[n] for n in names_], steps)
+            move_together([roles[n].arm for n in targets], [paths[n] for n in targets], steps)
 
         def move_one(role: _Role, T_target: np.ndarray, what: str) -> None:
             move_pair({role.name: T_target}, what)
@@ -299,194 +311,228 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
             R = role.arm.tcp()[:3, :3]
             return max((top_down(p, sg) for sg in (1, -1)), key=lambda T: float(np.trace(R.T @ T[:3, :3])))
 
-        holding = {walker, anchor}
-        watch.grasping = set(holding)
-
         def let_go(role: _Role, what: str, make_room: float = 0.0) -> None:
-            """Open a little, back off up (then ``make_room`` m back along the row, out of the other
-            hand's way)."""
+            """Open a little, back off up (then ``make_room`` m back along the row, out of the way)."""
             watch.letting_go = {role.name}
             role.arm.grip(min(role.arm.spec.gripper.stroke, cable.diameter + config.release_opening))
             T = role.arm.tcp()
             T[2, 3] += config.retreat
             move_one(role, T, what)
-            if make_room:
-                T[:3, 3] -= make_room * along
+            if make_room:  # further up, and back along the row, away from the other hand
+                T[2, 3] += make_room / 2
+                T[:3, 3] -= make_room / 2 * along
                 move_one(role, T, what)
             holding.discard(role.name)
             watch.grasping, watch.letting_go = set(holding), set()
 
-        def walk(mover: _Role, stays: _Role, i: int, point: np.ndarray, record: ClipPush) -> None:
-            """Let go, back off up, move over ``point``, down to where the cable should be, grasp
-            (ViTac re-grasps find it along the fingers)."""
-            clip, prev = fixtures[i], fixtures[i - 1]
-            watch.phase = f"walk to {clip.name}"
-            let_go(mover, f"the {mover.name} backing off")
-            # the lowered cable runs from the seated clip behind over this clip's lips: just past
-            # them it lies about as high as their top (the ViTac search corrects the guess)
-            z = top_of[clip.name] + clip.base_height + clip.slot_depth + r
-            T_over = orient_like(mover, point + [0, 0, z + config.approach_height])
-            move_one(mover, T_over, f"the {mover.name} over {clip.name}")
-            T_grasp = T_over.copy()
-            T_grasp[2, 3] = z - config.grasp_bias
-            mover.arm.grip(min(mover.arm.spec.gripper.stroke, cable.diameter + config.grasp.regrasp_opening))
-            holding.add(mover.name)
-            watch.phase, watch.grasping = f"grasp at {clip.name}", set(holding)
-            move_one(mover, T_grasp, f"the {mover.name} down to the cable at {clip.name}")
+        def grasp_here(role: _Role, i: int, record: ClipPush) -> None:
+            clip = fixtures[i]
 
             def true_gap() -> float:
-                return float(distance_to_polyline(mover.arm.tcp()[:3, 3][None], axis_now())[0][0])
+                return float(distance_to_polyline(role.arm.tcp()[:3, 3][None], axis_now())[0][0])
 
             def phase(p: str) -> None:
                 watch.phase = f"{p} at {clip.name}"
 
-            result = vitac_grasp(cell, mover.arm, cable.diameter, config.grasp, seed=config.seed + 10 * i,
-                                 true_gap=true_gap, note=lambda st, tx="": note(st, tx, mover), phase=phase)
+            holding.add(role.name)
+            watch.grasping = set(holding)
+            result = vitac_grasp(cell, role.arm, cable.diameter, config.grasp, seed=config.seed + 10 * i,
+                                 true_gap=true_gap, note=lambda st, tx="": note(st, tx, role), phase=phase)
             record.grasp, record.grasp_outcome = result.tries, result.outcome
             truth.grasp_gaps[clip.name] = result.true_gaps
             if result.outcome != "held":
-                raise _Failed(f"the {mover.name}'s grasp at {clip.name}: {result.outcome} (after "
-                              f"{len(result.tries)} tries; it let go at {prev.name})")
+                holding.discard(role.name)
+                raise _Failed(f"the {role.name}'s grasp at {clip.name}: {result.outcome} (after "
+                              f"{len(result.tries)} tries)")
 
-        def tension(travel: float) -> None:
-            """The anchor moves out along the row in 2 mm steps until the cable pulls it back: a
-            cable compressed between two grasps bows out of the row (1 cm too little apart over
-            26 cm: a 3 cm bow)."""
-            tare = A.arm.external_force(np.zeros(3))
-            moved = 0.0
-            while moved < travel:
-                pull = -float(A.arm.external_force(tare, samples=12) @ along)
-                if pull >= config.tension_force:
-                    note("taut", f"the {anchor} drew the cable taut: out {1000 * moved:.0f} mm, pulled back "
-                                 f"with {pull:.1f} N")
-                    return
-                T = A.arm.tcp()
-                T[:3, 3] += 0.002 * along
-                move_one(A, T, "drawing the cable taut")
-                moved += 0.002
-            raise _Failed(f"the cable did not come taut: the {anchor} moved out {100 * moved:.0f} cm")
+        def join(record: ClipPush, T_push: np.ndarray, q_push: np.ndarray) -> None:
+            """The helper's co-grasp just beyond the first clip, on the cable as it leaves the
+            carrier's jaws (where the carrier's ViTac puts it): OMPL to a pre-grasp backed off along
+            the approach, straight in, ViTac grasp."""
+            from dlo.planning import motion
 
-        def push(clip, record: ClipPush, movers: list[_Role], giver: _Role | None = None) -> None:
-            """The movers' TCPs down to the push height under the feedforward force. ``giver``, the
-            hand holding the cable further along, eases towards the pusher while the push is capped:
-            pressing a taut cable into a clip needs a few millimetres more of it (measured: the push
-            stalled at 13 N against the tension, the anchor holding still)."""
+            T = C.arm.tcp()
+            axis_at = (T @ np.r_[offset_in_hand(C), 1.0])[:3]
+            s_line = np.arange(-0.05, 2 * config.grasp_beside + 0.10, 0.005)
+            line = axis_at + s_line[:, None] * along
+            p_g = axis_at + 2 * config.grasp_beside * along
+            T_g = T_push.copy()
+            T_g[:3, 3] = p_g - config.grasp_bias * np.array([0.0, 0.0, 1.0])
+            pre = T_g.copy()
+            pre[:3, 3] -= config.join.pregrasp * T_g[:3, 2]
+            jc = config.join
+            scene = PlanningScene(cell.to_world(), helper, cable=line, cable_radius=r, grasp_point=p_g,
+                                  keep_clear=jc.keep_clear, cable_margin=jc.cable_margin)
+            q_now = H.arm.q()
+            r_pre = kins[helper].ik(pre, q_push, restarts=jc.ik_restarts, seed=config.seed)
+            r_g = kins[helper].ik(T_g, q_push, restarts=2, seed=config.seed)
+            if r_pre.q is None or r_g.q is None:
+                raise _Failed(f"the {helper}'s co-grasp at {fixtures[0].name} is out of reach")
+            for what, q in (("pre-grasp", r_pre.q), ("co-grasp", r_g.q)):
+                if scene.collides(q):
+                    raise _Failed(f"the {helper}'s {what} at {fixtures[0].name} collides ({scene.first_contact(q)})")
+            if not motion.segment_free(scene, r_pre.q, r_g.q):
+                raise _Failed(f"the {helper}'s approach at {fixtures[0].name} collides")
+            if motion.segment_free(scene, q_now, r_pre.q):
+                path, planner = [q_now, r_pre.q], "straight"
+            else:
+                res = motion.plan(scene, q_now, r_pre.q, planner=jc.planner, time_limit=jc.time_limit,
+                                  resolution=jc.resolution, seed=config.seed)
+                if res.path is None:
+                    raise _Failed(f"{jc.planner} found no way for the {helper} to {fixtures[0].name} in "
+                                  f"{jc.time_limit:.1f} s")
+                path, planner = res.path, res.planner
+            watch.phase = f"join at {fixtures[0].name}"
+            H.arm.grip(H.arm.spec.gripper.stroke)
+            note("join", f"{len(path)} waypoints to the pre-grasp ({planner})")
+            H.arm.follow(list(path[1:]))
+            H.arm.grip(min(H.arm.spec.gripper.stroke, cable.diameter + config.grasp.regrasp_opening))
+            H.arm.follow([r_g.q], speed=0.25)
+            grasp_here(H, 0, record)
+
+        def walk(i: int, record: ClipPush) -> None:
+            """The helper lets go, backs off up, goes over the cable just beyond clip i, down, grasps."""
+            clip = fixtures[i]
+            watch.phase = f"walk to {clip.name}"
+            let_go(H, f"the {helper} backing off")
+            z = lips_z(clip)  # just past the clip the cable lies about as high as the lips' top
+            T_over = orient_like(H, beside(i, 1) + [0, 0, z + config.approach_height])
+            move_one(H, T_over, f"the {helper} over {clip.name}")
+            H.arm.grip(min(H.arm.spec.gripper.stroke, cable.diameter + config.grasp.regrasp_opening))
+            T_grasp = T_over.copy()
+            T_grasp[2, 3] = z - config.grasp_bias
+            move_one(H, T_grasp, f"the {helper} down to the cable at {clip.name}")
+            grasp_here(H, i, record)
+
+        def push(clip, record: ClipPush, movers: list[_Role]) -> None:
+            """The movers' TCPs down to the push height under the feedforward force; the first mover
+            is the hand that feels."""
+            feeler = movers[0]
             z_axis = push_axis_z(clip)
-            feeler = movers[0]  # whose hand tells the force and the height reached
             targets, start_z = {}, feeler.arm.tcp()[2, 3]
             for role in movers:
                 T = role.arm.tcp().copy()
                 T[2, 3] = z_axis - (T[:3, :3] @ offset_in_hand(role))[2]  # the axis, not the TCP, to z_axis
                 targets[role.name] = T
             # quickly down to 5 mm above where the cable meets the lips, then the push proper
-            lips = top_of[clip.name] + clip.base_height + clip.slot_depth + r + 0.005
             near = {}
             for n, T in targets.items():
                 Tn = roles[n].arm.tcp().copy()
                 Tn[:3, :3] = T[:3, :3]
-                Tn[2, 3] = max(T[2, 3], min(Tn[2, 3], T[2, 3] + (lips - z_axis)))
+                Tn[2, 3] = max(T[2, 3], min(Tn[2, 3], T[2, 3] + (lips_z(clip) + 0.005 - z_axis)))
                 near[n] = Tn
             move_pair(near, f"down to {clip.name}")
             tare = feeler.arm.external_force(np.zeros(3))
-            peak, force, waited, gave = 0.0, 0.0, 0.0, 0.0
+            peak, force, waited = 0.0, 0.0, 0.0
             # quasi-static, in 1 mm legs: the force is read with the arm at rest after each (moving,
             # the servos' damping reads as a push), and the feedforward cap holds the descent
             total = max(float(roles[n].arm.tcp()[2, 3] - targets[n][2, 3]) for n in targets)
             legs = max(1, int(np.ceil(total / 0.001)))
-            for leg in range(1, legs + 1):
-                step_targets = {}
+            for _ in range(legs):
+                step = {}
                 for n, T in targets.items():
                     Tn = roles[n].arm.tcp().copy()
                     Tn[:3, :3] = T[:3, :3]
                     Tn[2, 3] = max(T[2, 3], Tn[2, 3] - total / legs)
-                    step_targets[n] = Tn
-                move_pair(step_targets, f"push into {clip.name}", speed=config.push_speed)
+                    step[n] = Tn
+                move_pair(step, f"push into {clip.name}", speed=config.push_speed)
                 force = float(feeler.arm.external_force(tare, samples=12)[2])  # up on the hand: the clip resisting
                 peak = max(peak, force)
                 while force > config.feedforward_force and waited < config.push_timeout:
-                    if giver is not None and gave < config.give_travel:
-                        T = giver.arm.tcp()
-                        towards = np.sign((feeler.arm.tcp()[:3, 3] - T[:3, 3]) @ along) * along
-                        T[:3, 3] += 0.001 * towards
-                        move_one(giver, T, f"the {giver.name} easing the cable")
-                        gave += 0.001
-                    else:
-                        feeler.arm.hold(0.05)  # the cap: wait for the clip to give
-                        waited += 0.05
+                    feeler.arm.hold(0.05)  # the cap: wait for the clip to give
+                    waited += 0.05
                     force = float(feeler.arm.external_force(tare, samples=12)[2])
                 if waited >= config.push_timeout:
                     break
-            felt = {"peak": peak, "f": force}
             feeler.arm.hold(0.3)
             record.push_depth = round(float(start_z - feeler.arm.tcp()[2, 3]), 5)
             record.reached = bool(feeler.arm.tcp()[2, 3] <= targets[feeler.name][2, 3] + config.reach_tolerance)
-            record.peak_force = round(felt["peak"], 3)
-            record.end_force = round(felt["f"], 3)
+            record.peak_force = round(peak, 3)
+            record.end_force = round(force, 3)
+
+        def first_poses() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+            """The two hands' push poses either side of the first clip (and the helper's IK there):
+            each leaning away from the other, both jaws' turns tried, mutually collision-free; the
+            least joint motion wins."""
+            z = push_axis_z(fixtures[0])
+            best = None
+            for lean in config.leans_deg:
+                a = np.radians(lean)
+                for sc in ((sign,) if sign is not None else (1.0, -1.0)):
+                    for sh in (1.0, -1.0):
+                        for pc, ph in ((0.0, a), (0.0, -a)):
+                            T_c = top_down(beside(0, -1) + [0, 0, z], sc) @ _pitch(pc)
+                            T_h = top_down(beside(0, 1) + [0, 0, z], sh) @ _pitch(ph)
+                            rc = kins[carrier].ik(T_c, C.arm.q(), restarts=4, seed=config.seed)
+                            rh = kins[helper].ik(T_h, H.arm.q(), restarts=4, seed=config.seed)
+                            if rc.q is None or rh.q is None:
+                                continue
+                            C.scene.set_robot(helper, rh.q)
+                            H.scene.set_robot(carrier, rc.q)
+                            if C.scene.collides(rc.q) or H.scene.collides(rh.q):
+                                continue
+                            cost = float(np.linalg.norm(rc.q - C.arm.q()) + np.linalg.norm(rh.q - H.arm.q()))
+                            if best is None or cost < best[0]:
+                                best = (cost, T_c, T_h, rh.q)
+                if best is not None:
+                    break  # the least lean that works
+            if best is None:
+                raise _Failed(f"no pair of hand poses either side of {fixtures[0].name} is free of collision")
+            return best[1], best[2], best[3]
 
         try:
-            # 1. formation over the first clip
-            watch.phase = "formation"
-            h = config.approach_height
-            first = fixtures[0]
-            T_w = orient_like(W, walker_point(0) + [0, 0, push_axis_z(first) + h])
-            T_a = orient_like(A, anchor_xy + [0, 0, push_axis_z(fixtures[-1]) + h])
-            note("formation", f"{walker} {config.grasp_beside * 100:.1f} cm before {first.name}, {anchor} "
-                              f"{anchor_out * 100:.1f} cm beyond {fixtures[-1].name}; " +
-                              (f"{100 * span:.1f} cm of cable between them (shape)" if span is not None else
-                               f"{100 * chord:.1f} cm apart (no shape: the cable's length between them unknown)"))
-            move_pair({walker: T_w, anchor: T_a}, "formation")
-            tension(config.tension_travel if span is not None else needed - chord + config.tension_travel)
-            beyond = float((A.arm.tcp()[:3, 3] - origins[-1]) @ along)
-            if beyond < config.anchor_beyond:
-                taut = float((A.arm.tcp()[:3, 3] - W.arm.tcp()[:3, 3]) @ along)
-                raise _Failed(too_short(taut, needed - config.slack, len(fixtures)) + " (measured drawing it taut)")
             for i, clip in enumerate(fixtures):
                 record = ClipPush(clip=clip.name)
                 log.pushes.append(record)
-                last = i == len(fixtures) - 1
-                if i > 0:
-                    # 4. walk: a middle clip, the walker moves to after it; the last, the walker lets
-                    # go and makes room, and the anchor re-grasps just beyond it (two hands 10 cm
-                    # apart meet at the wrists)
-                    mover, stays = (A, W) if last else (W, A)
-                    if last:
-                        let_go(W, f"making room at {clip.name}", make_room=0.10)
-                    point = (np.asarray(clip.T_world_clip, float)[:3, 3] * [1, 1, 0] + config.grasp_beside * along
-                             if last else walker_point(i))
-                    walk(mover, stays, i, point, record)
-                # 2. push
+                if i == 0:
+                    # 1. carry
+                    watch.phase = "carry"
+                    T_c, T_h, q_h = first_poses()
+                    T_up = T_c.copy()
+                    T_up[2, 3] += config.approach_height
+                    note("carry", f"to {100 * config.grasp_beside:.1f} cm before {clip.name}", C)
+                    move_one(C, T_up, f"carrying the cable to {clip.name}")
+                    C.arm.hold(0.5)
+                    # 2. join
+                    join(record, T_h, q_h)
+                    pushers = [H, C]
+                else:
+                    if i == 1:
+                        let_go(C, f"the {carrier} making room", make_room=config.make_room)
+                    # 5. walk
+                    walk(i, record)
+                    pushers = [H]
                 watch.phase = f"push into {clip.name}"
-                # the first clip: both hands, either side of the whole row; a middle clip: the walker
-                # after it; the last: the anchor beyond it (the walker stays after the one before)
-                pusher = A if last and i > 0 else W
-                push(clip, record, [W, A] if i == 0 else [pusher], giver=A if 0 < i and not last else None)
-                contact = in_hand(cell, pusher.arm, config.grasp, seed=config.seed + 1000 + i)
+                push(clip, record, pushers)
+                contact = in_hand(cell, H.arm, config.grasp, seed=config.seed + 1000 + i)
                 record.gap_after = None if contact is None else round(contact[1], 6)
-                # 3. seat check
+                # 4. seat check
                 record.seated = bool(record.reached and contact is not None)
                 record.note = (f"down {1000 * (record.push_depth or 0):.1f} mm"
                                f"{'' if record.reached else ' (short of the push height)'}, force peak "
                                f"{record.peak_force:.1f} N, end {record.end_force:.1f} N, ViTac "
                                f"{'sees the cable' if contact is not None else 'sees nothing'}")
-                note("pushed", f"{clip.name}: {record.note}", pusher)
+                note("pushed", f"{clip.name}: {record.note}")
                 if not record.seated:
                     raise _Failed(f"{clip.name} not seated ({record.note})")
-            # 5. release
-            watch.phase, watch.letting_go = "release", set(holding)
-            last_hands = [roles[n] for n in (walker, anchor) if n in holding]
-            for role in last_hands:
+            # 6. release
+            watch.phase = "release"
+            hands = [roles[n] for n in (carrier, helper) if n in holding]
+            watch.letting_go = set(holding)
+            for role in hands:
                 role.arm.grip(min(role.arm.spec.gripper.stroke, cable.diameter + config.release_opening))
             targets = {}
-            for role in last_hands:
+            for role in hands:
                 T = role.arm.tcp().copy()
                 T[2, 3] += config.retreat
                 targets[role.name] = T
-            move_pair(targets, "back off after the last clip")
+            move_pair(targets, "backing off after the last clip")
+            holding.clear()
             watch.grasping, watch.letting_go = set(), set()
-            W.arm.hold(config.hold_s)
+            H.arm.hold(config.hold_s)
             log.released = True
             log.outcome = "mounted"
-            note("released", "both let go and backed off")
+            note("released", "let go and backed off")
         except _Failed as e:
             log.failure = str(e)
             note("failed", str(e))
@@ -496,11 +542,6 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
             truth.mounted[clip.name] = bool(seat.mounted and log.released)
             truth.depth[clip.name] = None if seat.depth is None else round(seat.depth, 6)
         truth.collisions = [dataclasses.asdict(c) for c in watch.collisions()]
-        log.sim_steps = W.arm.steps
+        log.sim_steps = clock[0]
         new_world = cell.to_world()
     return new_world, log, truth
-
-
-class _Failed(Exception):
-    """A step of the mount that did not work out: the log says which, and the stage exits 1."""
-
