@@ -370,7 +370,8 @@ class ClipPush:
     peak_force: float | None = None  # the largest push force it felt (estimated from its joint torques), N
     end_force: float | None = None  # ... at the end of the push, N
     gap_after: float | None = None  # the helper's ViTac gap after the push, m
-    seated: bool = False  # reached, pushed against the clip, still held: what the robots conclude
+    seated: bool = False  # the cable's axis at the push height and still in hand: what the robots conclude
+    pushes: int = 0  # pushes it took
     note: str = ""
 
 

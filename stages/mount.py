@@ -55,25 +55,38 @@ class MountConfig:
                                    "along the row)")
     grasp_beside: float = field(0.025, "the hands hold the cable this far from a clip's centre along the row, m "
                                 "(the fingers are 24 mm wide, a clip 16 mm long)")
+    lean_beside: float = field(0.035, "... the helper's leaning hand at the first clip this far, m (leaning, its "
+                               "fingertips come nearer the clip)")
     approach_height: float = field(0.06, "hands come down from this far above the push height, m")
     grasp_bias: float = field(0.004, "a grasp of the cable where it should lie puts the TCP this far lower, m: a "
                               "cable too near the fingertips squeezes out (the grasp is lost), one towards the palm "
                               "is found and re-grasped")
-    push_below: float = field(0.005, "the push brings the cable's axis this far under the lips' underside, m")
+    search: tuple[tuple[float, float], ...] = field(
+        ((0.015, 0.01), (-0.015, 0.01), (0.03, 0.02), (-0.03, 0.02)),
+        "after a miss the hand feels for the cable at these (across the row, lower) offsets from its first guess, m")
+    push_retries: int = field(2, "a push that leaves the cable's axis short of the push height is repeated after a "
+                              "fresh grasp this many times")
+    push_below: float = field(0.009, "the push brings the cable's axis this far under the lips' underside, m")
     push_speed: float = field(0.01, "descent speed of the push, m/s")
     feedforward_force: float = field(10.0, "the push pauses while the pushing hand feels more than this, N",
                                      "Sec. III-C")
     push_timeout: float = field(3.0, "a push held back by the cap this long in all is given up, s")
     reach_tolerance: float = field(0.003, "the push counts as reaching the push height within this, m (short of it "
                                    "by less than push_below, the axis is under the lips)")
+    robot_margin: float = field(0.01, "planned motions keep this clear of the other Panda, m")
+    walk_offsets: tuple[float, ...] = field((0.025, 0.04, 0.055), "beyond a later clip the next hand grasps at the "
+                                            "first of these that leaves it a pose free of the other hand, m")
     linear_speed: float = field(0.06, "TCP speed of the straight moves, m/s")
+    joint_speed: float = field(0.8, "fastest joint speed of the joint-space moves, rad/s")
     release_opening: float = field(0.015, "a hand letting go opens this much wider than the cable, m")
+    release_settle: float = field(1.0, "a hand letting go waits this long with its fingers open round the cable "
+                                  "before backing off, s")
     retreat: float = field(0.06, "after letting go, a hand backs off this far up, m")
     make_room: float = field(0.12, "the carrier, done at the first clip, backs off half this further up and half "
                              "back along the row, m")
     hold_s: float = field(1.0, "after the last hand let go, the cable is left this long before the clips are "
                           "judged, s")
-    leans_deg: tuple[float, ...] = field((30.0, 40.0), "at the first clip the helper's hand, 5 cm from the carrier's, "
+    leans_deg: tuple[float, ...] = field((20.0, 30.0, 40.0, 50.0, 60.0), "at the first clip the helper's hand, 5 cm from the carrier's, "
                                          "leans away from it by one of these, deg (about its closing axis; the cable "
                                          "still runs between the pads): upright, their wrists meet (the carrier stays "
                                          "upright: the cable turns with the hand that holds it)")
@@ -181,8 +194,8 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
         """The axis of a cable resting on the clip's lips."""
         return top_of[clip.name] + clip.base_height + clip.slot_depth + r
 
-    def beside(i: int, side: float) -> np.ndarray:
-        return origins[i] * [1, 1, 0] + side * config.grasp_beside * along
+    def beside(i: int, side: float, offset: float | None = None) -> np.ndarray:
+        return origins[i] * [1, 1, 0] + side * (config.grasp_beside if offset is None else offset) * along
 
     def top_down(p, sign: float) -> np.ndarray:
         """TCP pose at p, jaws vertical, closing across the row (PANDA_JAWS close along TCP x); its
@@ -212,7 +225,7 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
         sign = 1.0 if (ahead - T_carrier[:3, 3]) @ T_carrier[:3, 1] >= 0 else -1.0
 
     # every fixture within reach before anything moves (exit 1, the world unchanged)
-    reach = [(carrier, beside(0, -1)), (helper, beside(0, 1))] + [(helper, beside(i, 1)) for i in range(1, len(fixtures))]
+    reach = [(carrier, beside(0, -1)), (helper, beside(0, 1, config.lean_beside))] + [(helper, beside(i, 1)) for i in range(1, len(fixtures))]
     for who, p in reach:
         q0 = world.robot_q.get(who, world.robot(who).home)
         z = push_axis_z(fixtures[0])
@@ -229,7 +242,7 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
         for name in (carrier, helper):
             arm = SimArm(cell, name, kins[name], rng, linear_speed=config.linear_speed)
             arm.finger_target = cell.gripper_command.get(name, arm.spec.gripper.stroke) / 2
-            roles[name] = _Role(name, arm, PlanningScene(world, name))
+            roles[name] = _Role(name, arm, PlanningScene(world, name, robot_margin=config.robot_margin))
         C, H = roles[carrier], roles[helper]
         watch = ContactWatch(cell, [carrier, helper])
         holding = {carrier}
@@ -306,6 +319,30 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
         def move_one(role: _Role, T_target: np.ndarray, what: str) -> None:
             move_pair({role.name: T_target}, what)
 
+        def plan_to(role: _Role, T_target: np.ndarray, what: str, q_hint=None) -> None:
+            """A joint-space move to a pose: IK there, the straight joint path if it is free, else
+            OMPL in the cell with the other arm where it stands (the plan-handover machinery)."""
+            from dlo.planning import motion
+
+            q_now = role.arm.q()
+            res = role.arm.kin.ik(T_target, q_now if q_hint is None else q_hint, restarts=config.join.ik_restarts,
+                                  seed=config.seed)
+            if res.q is None:
+                raise _Failed(f"{what}: out of the {role.name}'s reach")
+            role.scene.set_robot(other(role).name, other(role).arm.q())
+            if role.scene.collides(res.q):
+                raise _Failed(f"{what}: the {role.name} would collide there ({role.scene.first_contact(res.q)})")
+            if motion.segment_free(role.scene, q_now, res.q):
+                path = [q_now, res.q]
+            else:
+                jc = config.join
+                found = motion.plan(role.scene, q_now, res.q, planner=jc.planner, time_limit=jc.time_limit,
+                                    resolution=jc.resolution, seed=config.seed)
+                if found.path is None:
+                    raise _Failed(f"{what}: {jc.planner} found no way in {jc.time_limit:.1f} s")
+                path = found.path
+            role.arm.follow(list(path[1:]), speed=config.joint_speed)
+
         def orient_like(role: _Role, p) -> np.ndarray:
             """The top-down pose at p nearest the role's present hand orientation."""
             R = role.arm.tcp()[:3, :3]
@@ -315,6 +352,7 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
             """Open a little, back off up (then ``make_room`` m back along the row, out of the way)."""
             watch.letting_go = {role.name}
             role.arm.grip(min(role.arm.spec.gripper.stroke, cable.diameter + config.release_opening))
+            role.arm.hold(config.release_settle)
             T = role.arm.tcp()
             T[2, 3] += config.retreat
             move_one(role, T, what)
@@ -336,73 +374,83 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
 
             holding.add(role.name)
             watch.grasping = set(holding)
-            result = vitac_grasp(cell, role.arm, cable.diameter, config.grasp, seed=config.seed + 10 * i,
-                                 true_gap=true_gap, note=lambda st, tx="": note(st, tx, role), phase=phase)
-            record.grasp, record.grasp_outcome = result.tries, result.outcome
-            truth.grasp_gaps[clip.name] = result.true_gaps
+            T_first = role.arm.tcp()
+            tries, gaps = [], []
+            # a miss (nothing between the jaws): the cable left the clip behind at an angle or
+            # hangs lower; feel for it around the first guess, across the row and lower
+            for k, (side, down) in enumerate(((0.0, 0.0),) + tuple(config.search)):
+                if k:
+                    role.arm.grip(min(role.arm.spec.gripper.stroke, cable.diameter + config.grasp.regrasp_opening))
+                    T = role.arm.tcp()
+                    T[2, 3] = T_first[2, 3] + 0.03
+                    move_one(role, T, f"the {role.name} feeling for the cable at {clip.name}")
+                    T = T_first.copy()
+                    T[:3, 3] += side * across - [0.0, 0.0, down]
+                    T_above = T.copy()
+                    T_above[2, 3] += 0.03
+                    move_one(role, T_above, f"the {role.name} feeling for the cable at {clip.name}")
+                    move_one(role, T, f"the {role.name} feeling for the cable at {clip.name}")
+                    note("search", f"{1000 * side:+.0f} mm across, {1000 * down:.0f} mm lower", role)
+                result = vitac_grasp(cell, role.arm, cable.diameter, config.grasp, seed=config.seed + 10 * i + k,
+                                     true_gap=true_gap, note=lambda st, tx="": note(st, tx, role), phase=phase)
+                tries += result.tries
+                gaps += result.true_gaps
+                if result.outcome != "missed":
+                    break
+            record.grasp, record.grasp_outcome = tries, result.outcome
+            truth.grasp_gaps[clip.name] = gaps
             if result.outcome != "held":
                 holding.discard(role.name)
                 raise _Failed(f"the {role.name}'s grasp at {clip.name}: {result.outcome} (after "
                               f"{len(result.tries)} tries)")
 
-        def join(record: ClipPush, T_push: np.ndarray, q_push: np.ndarray) -> None:
-            """The helper's co-grasp just beyond the first clip, on the cable as it leaves the
-            carrier's jaws (where the carrier's ViTac puts it): OMPL to a pre-grasp backed off along
-            the approach, straight in, ViTac grasp."""
+        def approach(role: _Role, i: int, T_push: np.ndarray, q_push: np.ndarray, cable_at: np.ndarray,
+                     record: ClipPush) -> None:
+            """A hand's grasp beside clip i: OMPL to a pre-grasp backed off along its approach above
+            where the cable should lie, straight in (the TCP ``grasp_bias`` lower), ViTac grasp."""
             from dlo.planning import motion
 
-            T = C.arm.tcp()
-            axis_at = (T @ np.r_[offset_in_hand(C), 1.0])[:3]
-            s_line = np.arange(-0.05, 2 * config.grasp_beside + 0.10, 0.005)
-            line = axis_at + s_line[:, None] * along
-            p_g = axis_at + 2 * config.grasp_beside * along
-            T_g = T_push.copy()
-            T_g[:3, 3] = p_g - config.grasp_bias * np.array([0.0, 0.0, 1.0])
-            pre = T_g.copy()
-            pre[:3, 3] -= config.join.pregrasp * T_g[:3, 2]
+            clip = fixtures[i]
             jc = config.join
-            scene = PlanningScene(cell.to_world(), helper, cable=line, cable_radius=r, grasp_point=p_g,
-                                  keep_clear=jc.keep_clear, cable_margin=jc.cable_margin)
-            q_now = H.arm.q()
-            r_pre = kins[helper].ik(pre, q_push, restarts=jc.ik_restarts, seed=config.seed)
-            r_g = kins[helper].ik(T_g, q_push, restarts=2, seed=config.seed)
+            T_g = T_push.copy()
+            T_g[:3, 3] = cable_at - [0.0, 0.0, config.grasp_bias]
+            pre = T_g.copy()
+            pre[:3, 3] -= jc.pregrasp * T_g[:3, 2]
+            # the cable as an obstacle: from the hand holding it, along the row, except at the grasp
+            holder = other(role)
+            held_at = (holder.arm.tcp() @ np.r_[offset_in_hand(holder), 1.0])[:3]
+            line = held_at + np.arange(-0.05, 0.30, 0.005)[:, None] * along
+            line[:, 2] = np.interp((line - held_at) @ along, [0.0, float((cable_at - held_at) @ along)],
+                                   [held_at[2], cable_at[2]])
+            scene = PlanningScene(cell.to_world(), role.name, cable=line, cable_radius=r, grasp_point=cable_at,
+                                  keep_clear=jc.keep_clear, cable_margin=jc.cable_margin,
+                                  robot_margin=config.robot_margin)
+            q_now = role.arm.q()
+            r_pre = kins[role.name].ik(pre, q_push, restarts=jc.ik_restarts, seed=config.seed)
+            r_g = kins[role.name].ik(T_g, q_push, restarts=2, seed=config.seed)
             if r_pre.q is None or r_g.q is None:
-                raise _Failed(f"the {helper}'s co-grasp at {fixtures[0].name} is out of reach")
-            for what, q in (("pre-grasp", r_pre.q), ("co-grasp", r_g.q)):
+                raise _Failed(f"the {role.name}'s grasp at {clip.name} is out of reach")
+            for what, q in (("pre-grasp", r_pre.q), ("grasp", r_g.q)):
                 if scene.collides(q):
-                    raise _Failed(f"the {helper}'s {what} at {fixtures[0].name} collides ({scene.first_contact(q)})")
+                    raise _Failed(f"the {role.name}'s {what} at {clip.name} collides ({scene.first_contact(q)})")
             if not motion.segment_free(scene, r_pre.q, r_g.q):
-                raise _Failed(f"the {helper}'s approach at {fixtures[0].name} collides")
+                raise _Failed(f"the {role.name}'s approach at {clip.name} collides")
             if motion.segment_free(scene, q_now, r_pre.q):
                 path, planner = [q_now, r_pre.q], "straight"
             else:
                 res = motion.plan(scene, q_now, r_pre.q, planner=jc.planner, time_limit=jc.time_limit,
-                                  resolution=jc.resolution, seed=config.seed)
+                                  resolution=jc.resolution, seed=config.seed + i)
                 if res.path is None:
-                    raise _Failed(f"{jc.planner} found no way for the {helper} to {fixtures[0].name} in "
+                    raise _Failed(f"{jc.planner} found no way for the {role.name} to {clip.name} in "
                                   f"{jc.time_limit:.1f} s")
                 path, planner = res.path, res.planner
-            watch.phase = f"join at {fixtures[0].name}"
-            H.arm.grip(H.arm.spec.gripper.stroke)
-            note("join", f"{len(path)} waypoints to the pre-grasp ({planner})")
-            H.arm.follow(list(path[1:]))
-            H.arm.grip(min(H.arm.spec.gripper.stroke, cable.diameter + config.grasp.regrasp_opening))
-            H.arm.follow([r_g.q], speed=0.25)
-            grasp_here(H, 0, record)
-
-        def walk(i: int, record: ClipPush) -> None:
-            """The helper lets go, backs off up, goes over the cable just beyond clip i, down, grasps."""
-            clip = fixtures[i]
-            watch.phase = f"walk to {clip.name}"
-            let_go(H, f"the {helper} backing off")
-            z = lips_z(clip)  # just past the clip the cable lies about as high as the lips' top
-            T_over = orient_like(H, beside(i, 1) + [0, 0, z + config.approach_height])
-            move_one(H, T_over, f"the {helper} over {clip.name}")
-            H.arm.grip(min(H.arm.spec.gripper.stroke, cable.diameter + config.grasp.regrasp_opening))
-            T_grasp = T_over.copy()
-            T_grasp[2, 3] = z - config.grasp_bias
-            move_one(H, T_grasp, f"the {helper} down to the cable at {clip.name}")
-            grasp_here(H, i, record)
+            watch.phase = f"to {clip.name}"
+            role.arm.grip(role.arm.spec.gripper.stroke)
+            note("approach", f"{len(path)} waypoints to the pre-grasp at {clip.name} ({planner})", role)
+            role.arm.follow(list(path[1:]), speed=config.joint_speed)
+            role.arm.grip(min(role.arm.spec.gripper.stroke, cable.diameter + config.grasp.regrasp_opening))
+            role.arm.follow([r_g.q], speed=0.25)
+            grasp_here(role, i, record)
 
         def push(clip, record: ClipPush, movers: list[_Role]) -> None:
             """The movers' TCPs down to the push height under the feedforward force; the first mover
@@ -446,73 +494,118 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                     break
             feeler.arm.hold(0.3)
             record.push_depth = round(float(start_z - feeler.arm.tcp()[2, 3]), 5)
-            record.reached = bool(feeler.arm.tcp()[2, 3] <= targets[feeler.name][2, 3] + config.reach_tolerance)
+            # reached: where the pushing hand's ViTac puts the cable's axis, not where its TCP went (a
+            # cable held back by the clip slides up the fingers while the hand goes down)
+            seen = offset_in_hand(feeler)
+            axis_z = float((feeler.arm.tcp() @ np.r_[seen, 1.0])[2])
+            record.reached = bool(axis_z <= z_axis + config.reach_tolerance)
             record.peak_force = round(peak, 3)
             record.end_force = round(force, 3)
 
-        def first_poses() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-            """The two hands' push poses either side of the first clip (and the helper's IK there):
-            each leaning away from the other, both jaws' turns tried, mutually collision-free; the
-            least joint motion wins."""
-            z = push_axis_z(fixtures[0])
-            best = None
-            for lean in config.leans_deg:
-                a = np.radians(lean)
-                for sc in ((sign,) if sign is not None else (1.0, -1.0)):
-                    for sh in (1.0, -1.0):
-                        for pc, ph in ((0.0, a), (0.0, -a)):
-                            T_c = top_down(beside(0, -1) + [0, 0, z], sc) @ _pitch(pc)
-                            T_h = top_down(beside(0, 1) + [0, 0, z], sh) @ _pitch(ph)
-                            rc = kins[carrier].ik(T_c, C.arm.q(), restarts=4, seed=config.seed)
-                            rh = kins[helper].ik(T_h, H.arm.q(), restarts=4, seed=config.seed)
-                            if rc.q is None or rh.q is None:
-                                continue
-                            C.scene.set_robot(helper, rh.q)
-                            H.scene.set_robot(carrier, rc.q)
-                            if C.scene.collides(rc.q) or H.scene.collides(rh.q):
-                                continue
-                            cost = float(np.linalg.norm(rc.q - C.arm.q()) + np.linalg.norm(rh.q - H.arm.q()))
-                            if best is None or cost < best[0]:
-                                best = (cost, T_c, T_h, rh.q)
+        def lean_pose(role: _Role, p: np.ndarray, q_other: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            """The hand's top-down pose at p beside the other hand (at q_other), upright if that is
+            free, else leaning away from it by the least of ``leans_deg`` that is; both turns of the
+            jaws tried, the least joint motion wins. Returns (pose, its IK)."""
+            o = other(role)
+            role.scene.set_robot(o.name, q_other)
+            o.scene.set_robot(role.name, role.arm.q())
+            for lean in (0.0,) + tuple(config.leans_deg):
+                best = None
+                for sg in (1.0, -1.0):
+                    for pitch in ((0.0,) if lean == 0 else (np.radians(lean), -np.radians(lean))):
+                        T = top_down(p, sg) @ _pitch(pitch)
+                        res = kins[role.name].ik(T, role.arm.q(), restarts=4, seed=config.seed)
+                        if res.q is None or role.scene.collides(res.q):
+                            continue
+                        pre = T.copy()  # ... and its pre-grasp, backed off along the approach
+                        pre[:3, 3] -= config.join.pregrasp * T[:3, 2]
+                        r_pre = kins[role.name].ik(pre, res.q, restarts=2, seed=config.seed)
+                        if r_pre.q is None or role.scene.collides(r_pre.q):
+                            continue
+                        cost = float(np.linalg.norm(res.q - role.arm.q()))
+                        if best is None or cost < best[0]:
+                            best = (cost, T, res.q)
                 if best is not None:
-                    break  # the least lean that works
-            if best is None:
-                raise _Failed(f"no pair of hand poses either side of {fixtures[0].name} is free of collision")
-            return best[1], best[2], best[3]
+                    return best[1], best[2]
+            raise _Failed(f"no pose of the {role.name} at {np.round(p, 3).tolist()} is free of the {o.name}")
 
         try:
             for i, clip in enumerate(fixtures):
                 record = ClipPush(clip=clip.name)
                 log.pushes.append(record)
+                z_push = push_axis_z(clip)
                 if i == 0:
-                    # 1. carry
+                    # 1. carry: the carrier upright before the first clip, the cable along the row
                     watch.phase = "carry"
-                    T_c, T_h, q_h = first_poses()
+                    p = beside(0, -1) + [0, 0, z_push]
+                    # the turn of the carrier's jaws: the shape's (the longer free part ahead), else
+                    # whichever lets the helper stand beside it, the nearest first
+                    nearest = float(np.sign(C.arm.tcp()[:3, 1] @ along) or 1.0)
+                    pair = None
+                    for sg in ((sign,) if sign is not None else (nearest, -nearest)):
+                        T_c = top_down(p, sg)
+                        q_c = kins[carrier].ik(T_c, C.arm.q(), restarts=8, seed=config.seed).q
+                        if q_c is None:
+                            continue
+                        try:
+                            pair = (T_c, q_c, *lean_pose(H, beside(0, 1, config.lean_beside) + [0, 0, z_push], q_c))
+                            break
+                        except _Failed as e:
+                            why = str(e)
+                    if pair is None:
+                        raise _Failed(why if "why" in locals() else f"the {carrier} cannot hold the cable before "
+                                      f"{clip.name}")
+                    T_c, q_c, T_h, q_h = pair
                     T_up = T_c.copy()
                     T_up[2, 3] += config.approach_height
                     note("carry", f"to {100 * config.grasp_beside:.1f} cm before {clip.name}", C)
-                    move_one(C, T_up, f"carrying the cable to {clip.name}")
+                    plan_to(C, T_up, f"carrying the cable to {clip.name}", q_hint=q_c)
                     C.arm.hold(0.5)
-                    # 2. join
-                    join(record, T_h, q_h)
+                    # 2. join: the helper just beyond the clip, where the cable leaves the carrier's jaws
+                    held_at = (C.arm.tcp() @ np.r_[offset_in_hand(C), 1.0])[:3]
+                    cable_at = held_at + (config.grasp_beside + config.lean_beside) * along
+                    approach(H, 0, T_h, q_h, cable_at, record)
                     pushers = [H, C]
                 else:
-                    if i == 1:
+                    # 5. walk on: the carrier, done, makes room; the helper lets go and grasps just
+                    # beyond this clip, where the cable lies on its lips (or feels for it nearby)
+                    if carrier in holding:
                         let_go(C, f"the {carrier} making room", make_room=config.make_room)
-                    # 5. walk
-                    walk(i, record)
+                    found, why = None, ""
+                    for offset in config.walk_offsets:
+                        p = beside(i, 1, offset) + [0, 0, lips_z(clip)]
+                        try:
+                            found = (p, *lean_pose(H, p * [1, 1, 0] + [0, 0, z_push], C.arm.q()))
+                            break
+                        except _Failed as e:
+                            why = str(e)
+                    if found is None:
+                        raise _Failed(why)
+                    p, T_n, q_n = found
+                    let_go(H, f"the {helper} letting go at {fixtures[i - 1].name}")
+                    approach(H, i, T_n, q_n, p, record)
                     pushers = [H]
-                watch.phase = f"push into {clip.name}"
-                push(clip, record, pushers)
-                contact = in_hand(cell, H.arm, config.grasp, seed=config.seed + 1000 + i)
-                record.gap_after = None if contact is None else round(contact[1], 6)
-                # 4. seat check
-                record.seated = bool(record.reached and contact is not None)
-                record.note = (f"down {1000 * (record.push_depth or 0):.1f} mm"
-                               f"{'' if record.reached else ' (short of the push height)'}, force peak "
-                               f"{record.peak_force:.1f} N, end {record.end_force:.1f} N, ViTac "
-                               f"{'sees the cable' if contact is not None else 'sees nothing'}")
-                note("pushed", f"{clip.name}: {record.note}")
+                for attempt in range(1 + config.push_retries):
+                    if attempt:
+                        # the cable slid up the fingers: grasp it afresh where the hand is, push again
+                        pusher = pushers[0]
+                        pusher.arm.grip(min(pusher.arm.spec.gripper.stroke,
+                                            cable.diameter + config.grasp.regrasp_opening))
+                        grasp_here(pusher, i, record)
+                    watch.phase = f"push into {clip.name}" + (f" (again, {attempt})" if attempt else "")
+                    push(clip, record, pushers)
+                    contact = in_hand(cell, pushers[0].arm, config.grasp, seed=config.seed + 1000 + 10 * i + attempt)
+                    record.gap_after = None if contact is None else round(contact[1], 6)
+                    # 4. seat check
+                    record.seated = bool(record.reached and contact is not None)
+                    record.pushes = attempt + 1
+                    record.note = (f"down {1000 * (record.push_depth or 0):.1f} mm, the cable's axis "
+                                   f"{'at' if record.reached else 'short of'} the push height, force peak "
+                                   f"{record.peak_force:.1f} N, end {record.end_force:.1f} N, ViTac "
+                                   f"{'sees the cable' if contact is not None else 'sees nothing'}")
+                    note("pushed", f"{clip.name}: {record.note}", pushers[0])
+                    if record.seated:
+                        break
                 if not record.seated:
                     raise _Failed(f"{clip.name} not seated ({record.note})")
             # 6. release

@@ -1,4 +1,5 @@
-"""sim new-held: a cell whose UR10e holds one cable in the handover area, its ViTac finger on.
+"""sim new-held: a cell in which one robot holds one cable, settled: the UR10e in the handover area (its
+ViTac finger on), or a Panda as the handover leaves it.
 
 The world the handover-area stages start from when they are exercised without a pick: the cable
 is laid straight through the closed jaws (along the TCP's y, the direction the finger pads are
@@ -31,6 +32,8 @@ SOFT_IN_HAND_CENTRE = -0.003
 @dataclasses.dataclass
 class NewHeldConfig:
     seed: int = field(0, "seed of the in-hand offset")
+    robot: str = field("ur10e", "who holds it: the UR10e (its ViTac jaw on, as for the handover) or a Panda "
+                       "(panda_a, panda_b: as a handover leaves it, for mounting)")
     cable: CableSpec = field(CableSpec(), "the held cable's physical parameters")
     grasp_at: float = field(0.7, "where the jaws hold the cable, fraction of its length from its first end")
     tcp: tuple[float, float, float] = field(
@@ -66,21 +69,25 @@ def new_held(config: NewHeldConfig, progress: Callable[[str], None] | None = Non
     if config.cable.length <= 0 or config.cable.diameter <= 0:
         raise InputError("cable length and diameter must be positive")
     robots, cameras, board, clips = default_cell(config.bin)
-    ur = robots[0]
-    gripper = vitac_jaws(ur.gripper)
+    names = [r.name for r in robots]
+    if config.robot not in names:
+        raise InputError(f"unknown robot {config.robot!r}; the cell has {', '.join(names)}")
+    at = names.index(config.robot)
+    holder = robots[at]
+    gripper = holder.gripper if holder.gripper.vitac_finger else vitac_jaws(holder.gripper)
     if config.cable.diameter >= gripper.stroke:
         raise InputError(f"a {1000 * config.cable.diameter:.0f} mm cable does not fit the {1000 * gripper.stroke:.0f} mm jaws")
-    robots[0] = dataclasses.replace(ur, gripper=gripper)
+    robots[at] = dataclasses.replace(holder, gripper=gripper)
     world = World(backend="sim", seed=config.seed, bin=config.bin, cables=[dataclasses.replace(config.cable)],
                   robots=robots, cameras=cameras, board=board, clips=clips, sim=config.sim,
-                  gripper_opening={ur.name: min(gripper.stroke, config.cable.diameter + 0.004)})
-    kin = Arm.for_robot(robots[0])
+                  gripper_opening={holder.name: min(gripper.stroke, config.cable.diameter + 0.004)})
+    kin = Arm.for_robot(robots[at])
     T_tcp = top_down_tcp(np.asarray(config.tcp, float), config.yaw)
-    r = kin.ik(T_tcp, ur.home, restarts=16, seed=config.seed)
+    r = kin.ik(T_tcp, holder.home, restarts=16, seed=config.seed)
     if r.q is None:
-        raise ActionError(f"the TCP pose {tuple(config.tcp)} is out of the UR10e's reach "
+        raise ActionError(f"the TCP pose {tuple(config.tcp)} is out of the {holder.name}'s reach "
                           f"(IK: {1000 * r.position_error:.0f} mm off)")
-    world.robot_q = {ur.name: [float(v) for v in r.q]}
+    world.robot_q = {holder.name: [float(v) for v in r.q]}
     rng = np.random.default_rng(config.seed)
     offset = config.in_hand_centre + rng.uniform(-1, 1) * config.in_hand_offset
     along, down = T_tcp[:3, 1], T_tcp[:3, 2]
@@ -89,7 +96,7 @@ def new_held(config: NewHeldConfig, progress: Callable[[str], None] | None = Non
     nodes = T_tcp[:3, 3] + s[:, None] * along + offset * down
     with SimCell(world) as cell:
         cell.add_cable(0, nodes)
-        arm = SimArm(cell, ur.name, kin, rng)
+        arm = SimArm(cell, holder.name, kin, rng)
         if progress:
             progress("closing the jaws")
         arm.grip(0.0)

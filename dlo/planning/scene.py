@@ -60,7 +60,7 @@ def robot_models(spec, world: World):
 class PlanningScene:
     def __init__(self, world: World, robot: str, *, cable: np.ndarray | None = None, cable_radius: float = 0.0,
                  grasp_point=None, keep_clear: float = 0.03, cable_margin: float = 0.005,
-                 capsule_length: float = 0.04):
+                 capsule_length: float = 0.04, robot_margin: float = 0.0):
         import coal
         import pinocchio as pin
 
@@ -161,6 +161,13 @@ class PlanningScene:
                 if o in movable or dist - radius <= link_reach[k]:
                     self.collision.addCollisionPair(pin.CollisionPair(k, o))
         self.geom_data = pin.GeometryData(self.collision)
+        if robot_margin > 0:
+            # clearance kept from the other robots: their joint servos lag the planned path, and two
+            # arms planned just apart touched at 744 N as they moved
+            moving = {i for *_, ids in self._others.values() for i in ids if i is not None}
+            for k, pair in enumerate(self.collision.collisionPairs):
+                if pair.second in moving or pair.first in moving:
+                    self.geom_data.collisionRequests[k].security_margin = robot_margin
         self.stats = SceneStats(obstacles=len(obstacles), pairs=len(self.collision.collisionPairs))
         self.lower = self.model.lowerPositionLimit.copy()
         self.upper = self.model.upperPositionLimit.copy()

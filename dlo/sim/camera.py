@@ -102,3 +102,20 @@ def apply_sensor_model(
         dt = cal.standard_normal(3) * noise.extrinsic_trans_sigma
         T_reported = T_true @ transform(dR, dt)
     return out_rgb.round().astype(np.uint8), noisy.astype(np.float32), T_reported
+
+
+def live_frame(cell, camera: str, seed: int):
+    """A frame of one of the cell's cameras from a running simulation (a stage that watches its own
+    work, as the mounting robots do), with the camera's sensor model and the same calibration
+    error as the capture stage gives it."""
+    from dlo.schema import Frame
+
+    world = cell.world
+    cam = world.camera(camera)
+    rgb, depth, _ = render(cell.client, cam)
+    T_true = np.asarray(cam.T_world_camera, float)
+    rng = np.random.default_rng([world.seed, seed, sum(map(ord, camera))])
+    calibration = np.random.default_rng([world.seed, sum(map(ord, camera)), 11])
+    rgb, depth, T_reported = apply_sensor_model(rgb, depth, T_true, cam.noise, rng, calibration)
+    return Frame(camera=cam.name, model=cam.model, intrinsics=cam.intrinsics,
+                 T_world_camera=T_reported.round(12).tolist(), source="sim", rgb=rgb, depth=depth)
