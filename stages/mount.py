@@ -55,9 +55,16 @@ class MountConfig:
                                    "along the row)")
     grasp_beside: float = field(0.025, "the hands hold the cable this far from a clip's centre along the row, m "
                                 "(the fingers are 24 mm wide, a clip 16 mm long)")
+    anchor_beyond: float = field(0.03, "with more than one clip the helper first holds the cable this far beyond the "
+                                 "last, m")
     lean_beside: float = field(0.035, "... the helper's leaning hand at the first clip this far, m (leaning, its "
                                "fingertips come nearer the clip)")
     approach_height: float = field(0.06, "hands come down from this far above the push height, m")
+    droop_per_m: float = field(0.12, "the helper looks for the carrier's free cable this far below the carrier's "
+                               "jaws per metre out (a 9.5 mm cable cantilevered 25 cm sags ~3 cm), m/m")
+    tension_force: float = field(1.0, "the helper draws the cable straight until it pulls back with this, N")
+    tension_travel: float = field(0.03, "... moving out along the row at most this far, m")
+    give_travel: float = field(0.01, "... the hand ahead easing the cable towards the pusher at most this far, m")
     grasp_bias: float = field(0.004, "a grasp of the cable where it should lie puts the TCP this far lower, m: a "
                               "cable too near the fingertips squeezes out (the grasp is lost), one towards the palm "
                               "is found and re-grasped")
@@ -73,6 +80,7 @@ class MountConfig:
     push_timeout: float = field(3.0, "a push held back by the cap this long in all is given up, s")
     reach_tolerance: float = field(0.003, "the push counts as reaching the push height within this, m (short of it "
                                    "by less than push_below, the axis is under the lips)")
+    free_ik_starts: int = field(12, "random starts of a pose's IK when the first solution collides")
     robot_margin: float = field(0.01, "planned motions keep this clear of the other Panda, m")
     walk_offsets: tuple[float, ...] = field((0.025, 0.04, 0.055), "beyond a later clip the next hand grasps at the "
                                             "first of these that leaves it a pose free of the other hand, m")
@@ -235,6 +243,7 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                               f"{np.round(p + [0, 0, z], 3).tolist()} m)")
 
     rng = np.random.default_rng([world.seed, config.seed, 31])
+    rng_ik = np.random.default_rng([config.seed, 37])
     log = MountLog(carrier=carrier, helper=helper, world_hash=world_hash, clips=names, outcome="failed")
     truth = MountTruth()
     with SimCell(world) as cell:
@@ -452,9 +461,12 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
             role.arm.follow([r_g.q], speed=0.25)
             grasp_here(role, i, record)
 
-        def push(clip, record: ClipPush, movers: list[_Role]) -> None:
+        def push(clip, record: ClipPush, movers: list[_Role], giver: _Role | None = None) -> None:
             """The movers' TCPs down to the push height under the feedforward force; the first mover
-            is the hand that feels."""
+            is the hand that feels. ``giver``, the hand holding the cable further along, eases towards
+            the pusher while the push is capped: pressing a taut cable into a clip needs a few
+            millimetres more of it (the push stalled at 13 N against the tension, the hand ahead
+            holding still)."""
             feeler = movers[0]
             z_axis = push_axis_z(clip)
             targets, start_z = {}, feeler.arm.tcp()[2, 3]
@@ -471,7 +483,7 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                 near[n] = Tn
             move_pair(near, f"down to {clip.name}")
             tare = feeler.arm.external_force(np.zeros(3))
-            peak, force, waited = 0.0, 0.0, 0.0
+            peak, force, waited, gave = 0.0, 0.0, 0.0, 0.0
             # quasi-static, in 1 mm legs: the force is read with the arm at rest after each (moving,
             # the servos' damping reads as a push), and the feedforward cap holds the descent
             total = max(float(roles[n].arm.tcp()[2, 3] - targets[n][2, 3]) for n in targets)
@@ -487,8 +499,14 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                 force = float(feeler.arm.external_force(tare, samples=12)[2])  # up on the hand: the clip resisting
                 peak = max(peak, force)
                 while force > config.feedforward_force and waited < config.push_timeout:
-                    feeler.arm.hold(0.05)  # the cap: wait for the clip to give
-                    waited += 0.05
+                    if giver is not None and gave < config.give_travel:
+                        T = giver.arm.tcp()
+                        T[:3, 3] += 0.001 * np.sign((feeler.arm.tcp()[:3, 3] - T[:3, 3]) @ along) * along
+                        move_one(giver, T, f"the {giver.name} easing the cable")
+                        gave += 0.001
+                    else:
+                        feeler.arm.hold(0.05)  # the cap: wait for the clip to give
+                        waited += 0.05
                     force = float(feeler.arm.external_force(tare, samples=12)[2])
                 if waited >= config.push_timeout:
                     break
@@ -502,6 +520,34 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
             record.peak_force = round(peak, 3)
             record.end_force = round(force, 3)
 
+        def tension(travel: float) -> None:
+            """The helper moves out along the row in 2 mm steps until the cable pulls it back: a
+            cable compressed between two grasps bows out of the row (1 cm too little apart over
+            26 cm: a 3 cm bow)."""
+            tare = H.arm.external_force(np.zeros(3))
+            moved = 0.0
+            while moved < travel:
+                pull = -float(H.arm.external_force(tare, samples=12) @ along)
+                if pull >= config.tension_force:
+                    note("taut", f"drew the cable taut: out {1000 * moved:.0f} mm, pulled back with {pull:.1f} N")
+                    return
+                T = H.arm.tcp()
+                T[:3, 3] += 0.002 * along
+                move_one(H, T, "drawing the cable taut")
+                moved += 0.002
+            note("taut", f"the cable did not pull back within {1000 * moved:.0f} mm: left as it is")
+
+        def free_ik(role: _Role, T: np.ndarray) -> np.ndarray | None:
+            """IK of a pose that is free of collision: from the arm's present configuration, then from
+            seeded random ones (the Panda's elbow can swing out of the other arm's way)."""
+            kin = kins[role.name]
+            starts = [role.arm.q()] + [rng_ik.uniform(kin.lower, kin.upper) for _ in range(config.free_ik_starts)]
+            for q0 in starts:
+                res = kin.ik(T, q0, restarts=0)
+                if res.q is not None and not role.scene.collides(res.q):
+                    return res.q
+            return None
+
         def lean_pose(role: _Role, p: np.ndarray, q_other: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             """The hand's top-down pose at p beside the other hand (at q_other), upright if that is
             free, else leaning away from it by the least of ``leans_deg`` that is; both turns of the
@@ -514,61 +560,88 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                 for sg in (1.0, -1.0):
                     for pitch in ((0.0,) if lean == 0 else (np.radians(lean), -np.radians(lean))):
                         T = top_down(p, sg) @ _pitch(pitch)
-                        res = kins[role.name].ik(T, role.arm.q(), restarts=4, seed=config.seed)
-                        if res.q is None or role.scene.collides(res.q):
+                        res = free_ik(role, T)
+                        if res is None:
                             continue
                         pre = T.copy()  # ... and its pre-grasp, backed off along the approach
                         pre[:3, 3] -= config.join.pregrasp * T[:3, 2]
-                        r_pre = kins[role.name].ik(pre, res.q, restarts=2, seed=config.seed)
+                        r_pre = kins[role.name].ik(pre, res, restarts=0)
                         if r_pre.q is None or role.scene.collides(r_pre.q):
                             continue
-                        cost = float(np.linalg.norm(res.q - role.arm.q()))
+                        cost = float(np.linalg.norm(res - role.arm.q()))
                         if best is None or cost < best[0]:
-                            best = (cost, T, res.q)
+                            best = (cost, T, res)
                 if best is not None:
                     return best[1], best[2]
             raise _Failed(f"no pose of the {role.name} at {np.round(p, 3).tolist()} is free of the {o.name}")
 
         try:
+            last = len(fixtures) - 1
             for i, clip in enumerate(fixtures):
                 record = ClipPush(clip=clip.name)
                 log.pushes.append(record)
                 z_push = push_axis_z(clip)
+                giver = None
                 if i == 0:
                     # 1. carry: the carrier upright before the first clip, the cable along the row
                     watch.phase = "carry"
                     p = beside(0, -1) + [0, 0, z_push]
-                    # the turn of the carrier's jaws: the shape's (the longer free part ahead), else
-                    # whichever lets the helper stand beside it, the nearest first
                     nearest = float(np.sign(C.arm.tcp()[:3, 1] @ along) or 1.0)
-                    pair = None
+                    q_c = None
                     for sg in ((sign,) if sign is not None else (nearest, -nearest)):
                         T_c = top_down(p, sg)
                         q_c = kins[carrier].ik(T_c, C.arm.q(), restarts=8, seed=config.seed).q
-                        if q_c is None:
-                            continue
-                        try:
-                            pair = (T_c, q_c, *lean_pose(H, beside(0, 1, config.lean_beside) + [0, 0, z_push], q_c))
+                        if q_c is not None:
                             break
-                        except _Failed as e:
-                            why = str(e)
-                    if pair is None:
-                        raise _Failed(why if "why" in locals() else f"the {carrier} cannot hold the cable before "
-                                      f"{clip.name}")
-                    T_c, q_c, T_h, q_h = pair
+                    if q_c is None:
+                        raise _Failed(f"the {carrier} cannot hold the cable before {clip.name}")
                     T_up = T_c.copy()
                     T_up[2, 3] += config.approach_height
                     note("carry", f"to {100 * config.grasp_beside:.1f} cm before {clip.name}", C)
                     plan_to(C, T_up, f"carrying the cable to {clip.name}", q_hint=q_c)
                     C.arm.hold(0.5)
-                    # 2. join: the helper just beyond the clip, where the cable leaves the carrier's jaws
+                    # 2. join beyond the last clip: the helper grasps the cable's free part where it
+                    # should hang (its droop guessed, found along the fingers and by feel)
                     held_at = (C.arm.tcp() @ np.r_[offset_in_hand(C), 1.0])[:3]
-                    cable_at = held_at + (config.grasp_beside + config.lean_beside) * along
+                    far = beside(last, 1, config.anchor_beyond if last else config.lean_beside)
+                    reach_out = float((far - held_at) @ along)
+                    cable_at = held_at + reach_out * along - [0.0, 0.0, config.droop_per_m * reach_out]
+                    T_h, q_h = lean_pose(H, far * [1, 1, 0] + [0, 0, cable_at[2]], q_c)
                     approach(H, 0, T_h, q_h, cable_at, record)
-                    pushers = [H, C]
+                    if last:
+                        # 3. both hands down onto the row, the helper's xy brought onto it; then the
+                        # helper draws the cable taut
+                        watch.phase = "formation"
+                        targets = {}
+                        for role, at in ((C, beside(0, -1)), (H, far)):
+                            T = role.arm.tcp().copy()
+                            T[:2, 3] = at[:2]
+                            T[2, 3] = z_push + config.approach_height - (T[:3, :3] @ offset_in_hand(role))[2]
+                            targets[role.name] = T
+                        move_pair(targets, "bringing the cable over the clips")
+                        tension(config.tension_travel)
+                    pushers = [C, H]
+                elif i < last:
+                    # 5. a middle clip: the carrier lets go behind and grasps just beyond this clip,
+                    # the cable held at the seated clip behind and in the helper's hand ahead; the
+                    # helper eases the cable towards it while it pushes
+                    found, why = None, ""
+                    for offset in config.walk_offsets:
+                        p = beside(i, 1, offset) + [0, 0, lips_z(clip)]
+                        try:
+                            found = (p, *lean_pose(C, p * [1, 1, 0] + [0, 0, z_push], H.arm.q()))
+                            break
+                        except _Failed as e:
+                            why = str(e)
+                    if found is None:
+                        raise _Failed(why)
+                    p, T_n, q_n = found
+                    let_go(C, f"the {carrier} letting go at {fixtures[i - 1].name}")
+                    approach(C, i, T_n, q_n, p, record)
+                    pushers, giver = [C], H
                 else:
-                    # 5. walk on: the carrier, done, makes room; the helper lets go and grasps just
-                    # beyond this clip, where the cable lies on its lips (or feels for it nearby)
+                    # 6. the last clip: the carrier makes room; the helper lets go beyond the clip and
+                    # grasps just beyond it, the cable held by the seated clips behind
                     if carrier in holding:
                         let_go(C, f"the {carrier} making room", make_room=config.make_room)
                     found, why = None, ""
@@ -582,7 +655,7 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                     if found is None:
                         raise _Failed(why)
                     p, T_n, q_n = found
-                    let_go(H, f"the {helper} letting go at {fixtures[i - 1].name}")
+                    let_go(H, f"the {helper} letting go beyond {clip.name}")
                     approach(H, i, T_n, q_n, p, record)
                     pushers = [H]
                 for attempt in range(1 + config.push_retries):
@@ -593,7 +666,7 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                                             cable.diameter + config.grasp.regrasp_opening))
                         grasp_here(pusher, i, record)
                     watch.phase = f"push into {clip.name}" + (f" (again, {attempt})" if attempt else "")
-                    push(clip, record, pushers)
+                    push(clip, record, pushers, giver=giver)
                     contact = in_hand(cell, pushers[0].arm, config.grasp, seed=config.seed + 1000 + 10 * i + attempt)
                     record.gap_after = None if contact is None else round(contact[1], 6)
                     # 4. seat check
