@@ -587,14 +587,31 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                     watch.phase = "carry"
                     p = beside(0, -1) + [0, 0, z_push]
                     nearest = float(np.sign(C.arm.tcp()[:3, 1] @ along) or 1.0)
-                    q_c = None
+                    # the carrier's pose there and the helper's beyond the last clip, together: the
+                    # carrier's elbow may stand where the helper's forearm must pass
+                    far = beside(last, 1, config.anchor_beyond if last else config.lean_beside)
+                    far_z = z_push + config.approach_height
+                    pair, why = None, f"the {carrier} cannot hold the cable before {clip.name}"
+                    kin_c = kins[carrier]
+                    starts = [C.arm.q()] + [rng_ik.uniform(kin_c.lower, kin_c.upper) for _ in range(config.free_ik_starts)]
                     for sg in ((sign,) if sign is not None else (nearest, -nearest)):
                         T_c = top_down(p, sg)
-                        q_c = kins[carrier].ik(T_c, C.arm.q(), restarts=8, seed=config.seed).q
-                        if q_c is not None:
+                        for q0 in starts:
+                            q_c = kin_c.ik(T_c, q0, restarts=0).q
+                            if q_c is None or C.scene.collides(q_c):
+                                continue
+                            try:
+                                lean_pose(H, far * [1, 1, 0] + [0, 0, far_z], q_c)
+                            except _Failed as e:
+                                why = str(e)
+                                continue
+                            pair = (T_c, q_c)
                             break
-                    if q_c is None:
-                        raise _Failed(f"the {carrier} cannot hold the cable before {clip.name}")
+                        if pair is not None:
+                            break
+                    if pair is None:
+                        raise _Failed(why)
+                    T_c, q_c = pair
                     T_up = T_c.copy()
                     T_up[2, 3] += config.approach_height
                     note("carry", f"to {100 * config.grasp_beside:.1f} cm before {clip.name}", C)
@@ -603,7 +620,6 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                     # 2. join beyond the last clip: the helper grasps the cable's free part where it
                     # should hang (its droop guessed, found along the fingers and by feel)
                     held_at = (C.arm.tcp() @ np.r_[offset_in_hand(C), 1.0])[:3]
-                    far = beside(last, 1, config.anchor_beyond if last else config.lean_beside)
                     reach_out = float((far - held_at) @ along)
                     cable_at = held_at + reach_out * along - [0.0, 0.0, config.droop_per_m * reach_out]
                     T_h, q_h = lean_pose(H, far * [1, 1, 0] + [0, 0, cable_at[2]], q_c)
