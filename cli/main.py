@@ -11,7 +11,7 @@ import typer
 
 from cli import bag
 from cli import cell
-from cli import handover
+from cli import handover, mount
 from cli.common import ConfigOpt, SetOpt, config_for, provenance, say
 from dlo.errors import ActionError, DloError, InputError
 
@@ -43,12 +43,13 @@ def _stage_configs() -> dict[str, type]:
     from stages.move import MoveConfig
     from stages.new_bin import NewBinConfig
     from stages.new_held import NewHeldConfig
+    from stages.mount import MountConfig
     from stages.plan_handover import PlanHandoverConfig
 
     return {"new-bin": NewBinConfig, "new-held": NewHeldConfig, "move": MoveConfig, "capture": CaptureConfig,
             "capture-tactile": TactileCaptureConfig, "segment": SegmentConfig, "select-grasp": SelectGraspConfig,
             "pick": PickConfig, "reconstruct": ReconstructConfig, "correct": CorrectConfig,
-            "plan-handover": PlanHandoverConfig, "handover": HandoverConfig, "bag-import": BagImportConfig,
+            "plan-handover": PlanHandoverConfig, "handover": HandoverConfig, "mount": MountConfig, "bag-import": BagImportConfig,
             "bag-export": BagExportConfig}
 
 
@@ -120,6 +121,7 @@ def capture_cmd(
 eval_app = typer.Typer(help="Score stage outputs against ground truth.", no_args_is_help=True)
 app.add_typer(eval_app, name="eval")
 handover.register(app, sim_app, eval_app)
+mount.register(app)
 
 
 def _read_image(path: Path):

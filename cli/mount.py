@@ -1,0 +1,77 @@
+"""`dlo mount`: the two Pandas press the held cable into the clips (stages/mount.py), and the picture
+of where it ended up. Registered on the `dlo` app by cli/main.py."""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from pathlib import Path
+
+import typer
+
+from cli.common import ConfigOpt, SetOpt, config_for, provenance, say
+from dlo.errors import InputError
+
+
+def mount_cmd(
+    world: Path = typer.Option(..., "--world", help="World artifact: a Panda holds the cable (as the handover "
+                               "leaves it), the other Panda is free."),
+    out: Path = typer.Option(..., "--out", help="Output folder: OUT/world.json + .npz and OUT/mount.json."),
+    shape: Path = typer.Option(None, "--shape", help="The cable's shape the handover was planned on: which of its "
+                               "ends is the longer free part (otherwise the carrier keeps its hand's turn)."),
+    clips: str = typer.Option(None, "--clips", help="Comma-separated clip names in mounting order (default: all "
+                              "of the world's)."),
+    truth: Path = typer.Option(None, "--truth", help="Also write the simulator's truth (mounted per clip, "
+                               "collisions)."),
+    overlay: Path = typer.Option(None, "--overlay", help="Also write a PNG of the cell's overview camera after "
+                                 "the mount."),
+    seed: int = typer.Option(None, "--seed", help="Seed of the sensor noise and the planner."),
+    config: Path = ConfigOpt,
+    set_: list[str] = SetOpt,
+) -> None:
+    """Carry the cable to the first clip, the second Panda joins beyond the last, both push it in;
+    the carrier walks the middle clips, the helper the last; exit 1 when a clip is not seated."""
+    from dlo import artifacts
+    from dlo.schema import HeldShape, World
+    from stages.mount import MountConfig, mount
+
+    cfg = config_for(MountConfig, config, set_, seed=seed,
+                     clips=[c.strip() for c in clips.split(",") if c.strip()] if clips else None)
+    t0 = time.perf_counter()
+    w = artifacts.load(World, world)
+    s = artifacts.load(HeldShape, shape) if shape is not None else None
+    new_world, log, true = mount(w, s, cfg, world_hash=artifacts.content_hash(world))
+    seated = sum(p.seated for p in log.pushes)
+    line = f"mount: {log.outcome}, {seated} of {len(log.clips)} clip(s) seated by the robots' check"
+    if truth is not None:
+        mounted = sum(true.mounted.values())
+        line += f"; truth: {mounted} of {len(log.clips)} mounted, {len(true.collisions)} collision(s)"
+    line += f" ({log.sim_steps * w.sim.timestep:.0f} s simulated, {time.perf_counter() - t0:.0f} s)"
+    if log.outcome != "mounted":
+        say(f"{line}: {log.failure}")
+        raise typer.Exit(1)
+    inputs = {"world": world} | ({"shape": shape} if shape is not None else {})
+    prov = provenance("mount", cfg, inputs=inputs, seed=cfg.seed, t0=t0)
+    artifacts.save(new_world, out / "world", prov)
+    path = artifacts.save(log, out / "mount", prov)
+    if truth is not None:
+        artifacts.save(dataclasses.replace(true, log_hash=artifacts.content_hash(path)), truth, prov)
+    if overlay is not None:
+        overview_png(overlay, new_world)
+    say(f"{line} -> {path}" + (f", overlay {overlay}" if overlay else ""))
+
+
+def overview_png(path: Path, world) -> None:
+    """The overview camera's noise-free image of the cell (for people, not perception)."""
+    from dlo.viz import save_png
+    from stages.capture import CaptureConfig, capture
+
+    try:
+        frame = capture(world, "overview", CaptureConfig(noise=False)).frame
+    except InputError:
+        return  # a world without the overview camera
+    save_png(path, frame.rgb)
+
+
+def register(app: typer.Typer) -> None:
+    app.command("mount")(mount_cmd)
