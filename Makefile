@@ -48,7 +48,7 @@ $(OUT)/top.json $(OUT)/top.truth.json $(OUT)/top.png &: $(OUT)/world.json
 
 # ---------------------------------------------------------------------------------------------
 # The pipeline over artifacts: bin -> capture -> segment -> select-grasp -> pick (held) -> carry ->
-# inclined + ViTac capture -> reconstruct -> correct -> plan-handover -> handover, on fixture
+# inclined + ViTac capture -> reconstruct -> correct -> plan-handover -> handover -> mount, on fixture
 # scenes. One pattern rule per artifact, the scene name the stem: $(PIPE)/<scene>/... from
 # $(SCENES)/<scene>/world.json. Each stage's config file is a prerequisite, so touching one
 # re-runs that stage and those after it, and no other; `make -j2 pipeline SCENE="a b"` runs
@@ -67,7 +67,7 @@ pipeline: pipeline-$(TARGET)
 # Named explicitly, so that make keeps them (the chain's intermediate files would be deleted) and
 # remakes any that is missing: each stage is re-run and debugged from them.
 ARTIFACTS := top.json seg.json grasp.json picked.json carried.json inclined.json tactile.json held.raw.json \
-             held.json plan.json handover/handover.json summary.txt
+             held.json plan.json handover/handover.json mount/mount.json summary.txt
 
 pipeline-sim: $(foreach s,$(SCENE),$(addprefix $(PIPE)/$(s)/,$(ARTIFACTS)))
 	@cat $(foreach s,$(SCENE),$(PIPE)/$(s)/summary.txt)
@@ -109,16 +109,19 @@ $(P)/plan.json $(P)/plan.png: $(P)/carried.json $(P)/held.json $(CONF)/plan-hand
 $(P)/handover/handover.json $(P)/handover/world.json $(P)/handover.truth.json $(P)/handover.png: $(P)/carried.json $(P)/plan.json $(CONF)/handover.toml
 	$(DLO) handover --world $(PIPE)/$*/carried.json --plan $(PIPE)/$*/plan --config $(CONF)/handover.toml --out $(PIPE)/$*/handover --truth $(PIPE)/$*/handover.truth --overlay $(PIPE)/$*/handover.png 2>&1 | tee $(PIPE)/$*/handover.log
 
+$(P)/mount/mount.json $(P)/mount/world.json $(P)/mount.truth.json $(P)/mount.png: $(P)/handover/world.json $(P)/held.json $(CONF)/mount.toml
+	$(DLO) mount --world $(PIPE)/$*/handover/world.json --shape $(PIPE)/$*/held --config $(CONF)/mount.toml --out $(PIPE)/$*/mount --truth $(PIPE)/$*/mount.truth --overlay $(PIPE)/$*/mount.png 2>&1 | grep -v "leaked" | tee $(PIPE)/$*/mount.log
+
 # Every stage's report and its score against the simulator's truth, with the paths to look at.
-$(P)/summary.txt: $(P)/handover/handover.json
+$(P)/summary.txt: $(P)/mount/mount.json
 	{ echo "== pipeline $(SCENES)/$*/world.json -> $(PIPE)/$* (configs $(CONF))"; \
-	  for s in top seg grasp pick carried inclined tactile held.raw held plan handover; do tail -n 1 $(PIPE)/$*/$$s.log; done; \
+	  for s in top seg grasp pick carried inclined tactile held.raw held plan handover mount; do tail -n 1 $(PIPE)/$*/$$s.log; done; \
 	  echo "-- scored against the simulator's truth"; \
 	  $(DLO) eval segment --seg $(PIPE)/$*/seg --truth $(PIPE)/$*/top.truth --out $(PIPE)/$*/seg.eval.json | tail -n 1; \
 	  $(DLO) eval select-grasp --grasp $(PIPE)/$*/grasp --truth $(PIPE)/$*/top.truth --out $(PIPE)/$*/grasp.eval.json; \
 	  $(DLO) eval held-shape --shape $(PIPE)/$*/held.raw --truth $(PIPE)/$*/inclined.truth --out $(PIPE)/$*/held.raw.eval.json; \
 	  $(DLO) eval held-shape --shape $(PIPE)/$*/held --truth $(PIPE)/$*/inclined.truth --out $(PIPE)/$*/held.eval.json; \
-	  echo "-- overlays: $(PIPE)/$*/top.png $(PIPE)/$*/seg.png $(PIPE)/$*/grasp.png $(PIPE)/$*/inclined.png $(PIPE)/$*/tactile.png $(PIPE)/$*/held.raw.png $(PIPE)/$*/held.png $(PIPE)/$*/plan.png $(PIPE)/$*/handover.png"; \
+	  echo "-- overlays: $(PIPE)/$*/top.png $(PIPE)/$*/seg.png $(PIPE)/$*/grasp.png $(PIPE)/$*/inclined.png $(PIPE)/$*/tactile.png $(PIPE)/$*/held.raw.png $(PIPE)/$*/held.png $(PIPE)/$*/plan.png $(PIPE)/$*/handover.png $(PIPE)/$*/mount.png"; \
 	} > $@.tmp && mv $@.tmp $@
 
 bench: setup

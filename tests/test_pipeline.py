@@ -51,7 +51,7 @@ def test_the_whole_chain_runs_and_reports_every_stage(pipeline):
     summary = (tmp / "out" / "fullrun" / "summary.txt").read_text()
     assert stdout.strip().endswith(summary.strip().splitlines()[-1])
     for word in ("capture: top", "segment:", "select-grasp:", "pick: held", "move: ur10e", "capture: inclined",
-                 "capture-tactile:", "reconstruct:", "correct:", "plan-handover:", "handover:"):
+                 "capture-tactile:", "reconstruct:", "correct:", "plan-handover:", "handover:", "mount:"):
         assert word in summary, word
     assert "top-layer cable hit True" in summary and "corrected shape of cable" in summary
     for png in re.search(r"-- overlays: (.*)", summary).group(1).split():
@@ -62,11 +62,12 @@ def test_a_touched_config_reruns_that_stage_and_the_ones_after(pipeline):
     tmp, conf, args, _ = pipeline
     assert commands(make("-n", "pipeline", *args).stdout) == []  # all up to date
     os.utime(conf / "reconstruct.toml")
-    assert commands(make("-n", "pipeline", *args).stdout) == ["reconstruct", "correct", "plan-handover", "handover"]
+    assert commands(make("-n", "pipeline", *args).stdout) == ["reconstruct", "correct", "plan-handover", "handover",
+                                                              "mount"]
     os.utime(conf / "segment.toml")
     assert commands(make("-n", "pipeline", *args).stdout) == [
         "segment", "select-grasp", "pick", "sim move", "capture inclined", "capture-tactile", "reconstruct", "correct",
-        "plan-handover", "handover"]
+        "plan-handover", "handover", "mount"]
 
 
 def test_a_stage_rerun_by_hand_reproduces_its_output(pipeline):
@@ -78,6 +79,12 @@ def test_a_stage_rerun_by_hand_reproduces_its_output(pipeline):
     h = run_dlo("artifact", "hash", d / "held.json", tmp / "again.json")
     first, second = [line.split()[0] for line in h.stdout.strip().splitlines()]
     assert first == second
+
+
+def test_touching_the_mount_config_reruns_the_mount_alone(pipeline):
+    tmp, conf, args, _ = pipeline
+    os.utime(conf / "mount.toml", (time.time() + 5, time.time() + 5))
+    assert commands(make("-n", "pipeline", *args).stdout)[-1:] == ["mount"]
 
 
 def test_the_real_target_says_what_is_missing():
