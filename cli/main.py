@@ -533,6 +533,30 @@ def experiment_handover(
         print(line, flush=True)
 
 
+@experiment_app.command("assembly")
+def experiment_assembly(
+    runs: int = typer.Option(20, "--runs", help="Full runs, each a fresh 18-cable bin."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the first run's bin; run i uses seed + i."),
+    configs: Path = typer.Option(Path("fixtures/configs/fullrun"), "--configs", help="Folder of the stages' "
+                                 "config files (the pipeline's)."),
+    jobs: int = typer.Option(1, "--jobs", help="Runs side by side (processes)."),
+    sequence: int = typer.Option(0, "--sequence", help="Write the image sequence of this run (-1: none)."),
+    out: Path = typer.Option(None, "--out", help="Folder for assembly.json/.md and the image sequence."),
+) -> None:
+    """The full assembly (Sec. IV-C, Fig. 5): bin picking, handover and mounting into three clips,
+    N runs; per-stage and overall success, every failure classified (minutes per run)."""
+    from cli.assembly_experiment import AssemblyExperimentConfig, run
+    from cli.common import progress_bar
+
+    if runs < 1 or jobs < 1:
+        raise InputError("--runs and --jobs must be at least 1")
+    if not configs.is_dir():
+        raise InputError(f"{configs}: no such folder of configs")
+    cfg = AssemblyExperimentConfig(runs=runs, seed=seed, configs=str(configs), jobs=jobs, sequence_run=sequence)
+    for line in run(cfg, out, progress_bar):
+        print(line, flush=True)
+
+
 @experiment_app.command("bin-picking")
 def experiment_bin_picking(
     bins: int = typer.Option(5, "--bins"),

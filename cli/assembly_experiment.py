@@ -1,0 +1,225 @@
+"""`dlo experiment assembly`: the whole chain on the paper's full-run settings (Sec. IV-C, Fig. 5).
+
+Each run is a fresh bin of 18 cables (0.60 m, 9.5 mm, 0.10 kg; the bin's seed is the run's) and
+the same stages as the Makefile pipeline, with its configs (fixtures/configs/fullrun: R = 0.9,
+T_merge 30 %, A_threshold 4000 px): capture -> segment -> select-grasp -> pick (held) -> carry ->
+inclined + ViTac capture -> reconstruct -> correct -> plan-handover -> handover -> mount into the
+board's three clips. A run succeeds when the simulator finds the cable mounted in every clip after
+the robots let go. Every failure is classified by the stage it happened in and its reason, and
+each run records where along the cable the bin grasp was (the paper's most common failure: a bin
+grasp too close to the cable's end leaves too little of it for the clips).
+
+One run's image sequence (like Fig. 5) is rendered by the cell's overview camera: the bin, the
+cable picked, carried, handed over, mounted.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from dlo.errors import DloError
+
+STAGES = ("new-bin", "capture", "segment", "select-grasp", "pick", "carry", "perceive", "plan-handover",
+          "handover", "mount")
+
+
+@dataclasses.dataclass
+class AssemblyExperimentConfig:
+    runs: int = 20
+    seed: int = 0  # run i: the bin's seed is seed + i
+    configs: str = "fixtures/configs/fullrun"
+    handover_tcp: tuple[float, float, float] = (0.80, -0.60, 0.55)
+    sequence_run: int = 0  # the run whose image sequence is written (-1: none)
+    jobs: int = 1
+
+
+def one_run(cfg: AssemblyExperimentConfig, i: int, out: Path | None) -> dict:
+    from cli.mount import overview_png
+    from dlo.config import load_config
+    from dlo.params import CorrectConfig, PickConfig, ReconstructConfig, SegmentConfig, SelectGraspConfig
+    from dlo.planning.kinematics import top_down_tcp
+    from dlo.sim.cable import world_centrelines
+    from stages.capture import CaptureConfig, capture
+    from stages.capture_tactile import TactileCaptureConfig, capture_tactile
+    from stages.correct import correct
+    from stages.handover import HandoverConfig, handover
+    from stages.mount import MountConfig, mount
+    from stages.move import MoveConfig, move
+    from stages.new_bin import NewBinConfig, new_bin
+    from stages.pick import pick
+    from stages.plan_handover import PlanHandoverConfig, plan_handover
+    from stages.reconstruct import reconstruct
+    from stages.segment import segment
+    from stages.select_grasp import select_grasp
+
+    conf = Path(cfg.configs)
+    seed = cfg.seed + i
+
+    def c(cls, name, *sets):
+        path = conf / f"{name}.toml"
+        return load_config(cls, path if path.exists() else None, list(sets))
+
+    row: dict = {"run": i, "seed": seed}
+    t0 = time.perf_counter()
+    frames = out / f"sequence_run{i}" if out is not None and i == cfg.sequence_run else None
+
+    def picture(step: int, name: str, world) -> None:
+        if frames is not None:
+            frames.mkdir(parents=True, exist_ok=True)
+            overview_png(frames / f"{step}_{name}.png", world)
+
+    stage = "new-bin"
+    try:
+        world = new_bin(c(NewBinConfig, "new-bin", f"seed={seed}"))
+        picture(1, "bin", world)
+        stage = "capture"
+        top = capture(world, "top", c(CaptureConfig, "capture"))
+        stage = "segment"
+        f = top.frame
+        seg = segment(f.rgb, f.depth, f.intrinsics, c(SegmentConfig, "segment"), f.workspace)
+        stage = "select-grasp"
+        grasp = select_grasp(seg, f, c(SelectGraspConfig, "select-grasp"))
+        stage = "pick"
+        picked, result, pick_truth = pick(world, grasp, c(PickConfig, "pick"), world_hash="")
+        row["pick_outcome"] = result.outcome
+        if result.outcome != "held":
+            raise DloError(f"the pick ended {result.outcome}")
+        # where along the cable the bin grasp was (truth): its arc fraction from the nearer end
+        lines = world_centrelines(picked)
+        p_g = np.asarray(grasp.T_world_grasp, float)[:3, 3]
+        held = min(range(len(lines)), key=lambda k: float(np.min(np.linalg.norm(lines[k] - p_g, axis=1)))
+                   if k not in picked.removed else np.inf)
+        seg_len = np.linalg.norm(np.diff(world_centrelines(world)[held], axis=0), axis=1)
+        arc = np.concatenate([[0.0], np.cumsum(seg_len)])
+        k = int(np.argmin(np.linalg.norm(world_centrelines(world)[held] - p_g, axis=1)))
+        row["grasp_from_end_m"] = round(float(min(arc[k], arc[-1] - arc[k])), 4)
+        picture(2, "picked", picked)
+        stage = "carry"
+        carried = move(picked, "ur10e", top_down_tcp(list(cfg.handover_tcp), 0.0), c(MoveConfig, "move"))
+        picture(3, "carried", carried)
+        stage = "perceive"
+        inclined = capture(carried, "inclined", c(CaptureConfig, "capture")).frame
+        tactile, _ = capture_tactile(carried, "ur10e", c(TactileCaptureConfig, "capture-tactile"))
+        raw = reconstruct(inclined, tactile, c(ReconstructConfig, "reconstruct")).shape
+        shape = correct(raw, tactile, c(CorrectConfig, "correct"))
+        stage = "plan-handover"
+        plan = plan_handover(carried, shape, c(PlanHandoverConfig, "plan-handover"))
+        stage = "handover"
+        after, log, truth = handover(carried, plan, c(HandoverConfig, "handover"))
+        row["handover_outcome"], row["handover_gap_mm"] = log.outcome, round(1000 * truth.gaps[-1], 2)
+        if log.outcome != "held" or not truth.held:
+            raise DloError(f"the handover ended {log.outcome}" + ("" if truth.held else ", the cable not in hand"))
+        picture(4, "handed_over", after)
+        stage = "mount"
+        mounted_world, mlog, mtruth = mount(after, shape, c(MountConfig, "mount"))
+        row["mount_outcome"] = mlog.outcome
+        row["clips_mounted"] = mtruth.mounted
+        row["clips_seated_by_robots"] = {p.clip: p.seated for p in mlog.pushes}
+        row["mount_collisions"] = [f"{x['robot']}/{x['link']} - {x['other']} ({x['phase']})" for x in mtruth.collisions]
+        row["handover_collisions"] = len(truth.collisions)
+        picture(5, "mounted", mounted_world)
+        if mlog.outcome != "mounted":
+            raise DloError(mlog.failure)
+        if not all(mtruth.mounted.values()):
+            missing = [k for k, v in mtruth.mounted.items() if not v]
+            raise DloError(f"the robots found every clip seated, the simulator not {', '.join(missing)}")
+        row["success"] = True
+    except DloError as e:
+        row["success"] = False
+        row["failed_stage"] = stage
+        row["failure"] = str(e)
+    row["wall_s"] = round(time.perf_counter() - t0, 1)
+    return row
+
+
+def classify(row: dict) -> str:
+    """A failure's class, in words a person would file it under."""
+    if row.get("success"):
+        return "mounted"
+    stage, why = row["failed_stage"], row.get("failure", "")
+    if stage == "mount":
+        if "too little free cable" in why or "grasp at clip1" in why:
+            return "mount: too little free cable beyond the handover grasp (the bin grasp near the cable's end)"
+        if "not seated" in why:
+            return "mount: a clip not seated (the push left the cable's axis short)"
+        if "simulator not" in why:
+            return "mount: the robots' check passed, the cable not in a clip after letting go"
+        if "grasp at" in why:
+            return "mount: a grasp beside a clip missed the cable"
+        return "mount: " + why.split(":")[0]
+    return f"{stage}: {why.split(':')[0]}"
+
+
+def run(cfg: AssemblyExperimentConfig, out: Path | None, progress=None) -> list[str]:
+    t0 = time.perf_counter()
+    rows: list[dict] = []
+    if cfg.jobs > 1:
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(cfg.jobs) as pool:
+            futures = [pool.submit(one_run, cfg, i, out) for i in range(cfg.runs)]
+            for f in futures:
+                rows.append(f.result())
+                if progress:
+                    progress(len(rows), cfg.runs, f"run {rows[-1]['run']}: {classify(rows[-1])}")
+    else:
+        for i in range(cfg.runs):
+            rows.append(one_run(cfg, i, out))
+            if progress:
+                progress(len(rows), cfg.runs, f"run {i}: {classify(rows[-1])}")
+    summary = summarise(rows)
+    summary["wall_s"] = round(time.perf_counter() - t0, 1)
+    lines = report(summary)
+    if out is not None:
+        from dlo.artifacts import write_bytes_atomic
+
+        out.mkdir(parents=True, exist_ok=True)
+        write_bytes_atomic(out / "assembly.json", json.dumps({"summary": summary, "config": dataclasses.asdict(cfg),
+                                                              "runs": rows}, indent=1).encode())
+        write_bytes_atomic(out / "assembly.md", ("\n".join(lines) + "\n").encode())
+        lines.append(f"written: {out}/assembly.json, assembly.md" +
+                     (f", sequence_run{cfg.sequence_run}/" if 0 <= cfg.sequence_run < cfg.runs else ""))
+    return lines
+
+
+def summarise(rows: list[dict]) -> dict:
+    n = len(rows)
+    reached = {s: sum(STAGES.index(r.get("failed_stage", "done")) > STAGES.index(s) if "failed_stage" in r else True
+                      for r in rows) for s in STAGES}
+    clips = [v for r in rows for v in r.get("clips_mounted", {}).values()]
+    classes: dict[str, int] = {}
+    for r in rows:
+        if not r["success"]:
+            classes[classify(r)] = classes.get(classify(r), 0) + 1
+    grasp = [r["grasp_from_end_m"] for r in rows if "grasp_from_end_m" in r]
+    return {
+        "runs": n, "succeeded": sum(r["success"] for r in rows),
+        "success_rate": sum(r["success"] for r in rows) / n if n else None,
+        "passed_stage": reached, "clips_mounted": sum(clips), "clips_tried": len(clips),
+        "failures": classes,
+        "mount_collisions": sum(len(r.get("mount_collisions", [])) for r in rows),
+        "grasp_from_end_m_median": float(np.median(grasp)) if grasp else None,
+        "wall_s_median": float(np.median([r["wall_s"] for r in rows])) if rows else None,
+    }
+
+
+def report(s: dict) -> list[str]:
+    lines = ["| quantity | value | paper |", "| --- | --- | --- |",
+             f"| runs mounted in every clip (simulator's truth) | {s['succeeded']} of {s['runs']} "
+             f"({100 * (s['success_rate'] or 0):.0f} %) | \"only a few failures\" |",
+             f"| clips holding the cable after the robots let go | {s['clips_mounted']} of {s['clips_tried']} | |"]
+    for stage, n in s["passed_stage"].items():
+        lines.append(f"| runs past {stage} | {n} of {s['runs']} | |")
+    for what, n in sorted(s["failures"].items(), key=lambda kv: -kv[1]):
+        lines.append(f"| failed: {what} | {n} | most common: the bin grasp too close to the cable's end |")
+    lines.append(f"| collisions in the mounting motions (simulator contacts) | {s['mount_collisions']} | not measured |")
+    if s["grasp_from_end_m_median"] is not None:
+        lines.append(f"| bin grasp from the cable's nearer end, median | {100 * s['grasp_from_end_m_median']:.1f} cm "
+                     "| R = 0.9 |")
+    lines.append(f"| wall time per run, median | {s['wall_s_median']:.0f} s | |")
+    return lines
