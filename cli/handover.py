@@ -19,7 +19,8 @@ def sim_new_held(
     config: Path = ConfigOpt,
     set_: list[str] = SetOpt,
 ) -> None:
-    """A cell whose UR10e holds one cable in the handover area (ViTac finger on), settled."""
+    """A cell in which one robot holds one cable, settled: the UR10e in the handover area (ViTac finger on),
+    or a Panda (--set robot=panda_a) as a handover leaves it."""
     from dlo import artifacts
     from stages.new_held import NewHeldConfig, new_held
 
@@ -28,7 +29,7 @@ def sim_new_held(
     world = new_held(cfg, progress=say)
     path = artifacts.save(world, out / "world", provenance("sim new-held", cfg, seed=cfg.seed, t0=t0))
     say(f"new-held: a {cfg.cable.length:.2f} m cable held at {cfg.grasp_at:.2f} of its length, jaws at "
-        f"{1000 * world.gripper_opening['ur10e']:.1f} mm ({time.perf_counter() - t0:.1f} s) -> {path}")
+        f"{1000 * world.gripper_opening[cfg.robot]:.1f} mm ({time.perf_counter() - t0:.1f} s) -> {path}")
 
 
 def sim_move(
