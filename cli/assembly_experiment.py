@@ -3,7 +3,8 @@
 Each run is a fresh bin of 18 cables (0.60 m, 9.5 mm, 0.10 kg; the bin's seed is the run's) and
 the same stages as the Makefile pipeline, with its configs (fixtures/configs/fullrun: R = 0.9,
 T_merge 30 %, A_threshold 4000 px): capture -> segment -> select-grasp -> pick (held) -> carry ->
-inclined + ViTac capture -> reconstruct -> correct -> plan-handover -> handover -> mount into the
+inclined + ViTac capture -> reconstruct -> correct (the visual shape when the UR's gel sees nothing)
+-> plan-handover -> handover -> mount into the
 board's three clips. A run succeeds when the simulator finds the cable mounted in every clip after
 the robots let go. Every failure is classified by the stage it happened in and its reason, and
 each run records where along the cable the bin grasp was (the paper's most common failure: a bin
@@ -106,7 +107,13 @@ def one_run(cfg: AssemblyExperimentConfig, i: int, out: Path | None) -> dict:
         inclined = capture(carried, "inclined", c(CaptureConfig, "capture")).frame
         tactile, _ = capture_tactile(carried, "ur10e", c(TactileCaptureConfig, "capture-tactile"))
         raw = reconstruct(inclined, tactile, c(ReconstructConfig, "reconstruct")).shape
-        shape = correct(raw, tactile, c(CorrectConfig, "correct"))
+        try:
+            shape = correct(raw, tactile, c(CorrectConfig, "correct"))
+            row["corrected"] = True
+        except DloError as e:
+            # the UR's gel sees no imprint (the cable slid along its fingers on the way): the
+            # handover is planned on the visual shape and its ViTac re-grasps do the correcting
+            shape, row["corrected"], row["correct_failure"] = raw, False, str(e)
         stage = "plan-handover"
         plan = plan_handover(carried, shape, c(PlanHandoverConfig, "plan-handover"))
         stage = "handover"

@@ -60,8 +60,10 @@ class MountConfig:
     lean_beside: float = field(0.035, "... the helper's leaning hand at the first clip this far, m (leaning, its "
                                "fingertips come nearer the clip)")
     approach_height: float = field(0.06, "hands come down from this far above the push height, m")
-    droop_per_m: float = field(0.12, "the helper looks for the carrier's free cable this far below the carrier's "
-                               "jaws per metre out (a 9.5 mm cable cantilevered 25 cm sags ~3 cm), m/m")
+    max_level_deg: float = field(40.0, "the carrier pitches its hand by at most this to level the cable, deg")
+    droop_per_m: float = field(0.2, "the helper looks for the carrier's free cable this far below the carrier's "
+                               "jaws per metre out, m/m (the 9.5 mm cable 25.5 cm out of the jaws hung 5.2 cm lower; a "
+                               "guess too low is the safe side: the cable lands towards the palm and is re-grasped)")
     tension_force: float = field(1.0, "the helper draws the cable straight until it pulls back with this, N")
     tension_travel: float = field(0.03, "... moving out along the row at most this far, m")
     give_travel: float = field(0.01, "... the hand ahead easing the cable towards the pusher at most this far, m")
@@ -69,7 +71,7 @@ class MountConfig:
                               "cable too near the fingertips squeezes out (the grasp is lost), one towards the palm "
                               "is found and re-grasped")
     search: tuple[tuple[float, float], ...] = field(
-        ((0.015, 0.01), (-0.015, 0.01), (0.03, 0.02), (-0.03, 0.02)),
+        ((0.0, 0.012), (0.015, 0.012), (-0.015, 0.012), (0.0, 0.024), (0.0, -0.012)),
         "after a miss the hand feels for the cable at these (across the row, lower) offsets from its first guess, m")
     push_retries: int = field(2, "a push that leaves the cable's axis short of the push height is repeated after a "
                               "fresh grasp this many times")
@@ -587,6 +589,16 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                     watch.phase = "carry"
                     p = beside(0, -1) + [0, 0, z_push]
                     nearest = float(np.sign(C.arm.tcp()[:3, 1] @ along) or 1.0)
+                    # the cable crosses the carrier's pads at an angle (from the handover grasp): the
+                    # carrier pitches its hand by it about the closing axis, so that the free part
+                    # leaves level along the row (25 cm out, 20 deg is 9 cm of height)
+                    seen = in_hand(cell, C.arm, config.grasp, seed=config.seed + 7)
+                    level = 0.0
+                    if seen is not None:
+                        d = seen[2] * (1.0 if seen[2][1] >= 0 else -1.0)  # along the TCP's y
+                        level = float(np.clip(np.arctan2(d[2], d[1]), -np.radians(config.max_level_deg),
+                                              np.radians(config.max_level_deg)))
+                    record.note = f"the cable crossed the carrier's pads at {np.degrees(level):.0f} deg"
                     # the carrier's pose there and the helper's beyond the last clip, together: the
                     # carrier's elbow may stand where the helper's forearm must pass
                     far = beside(last, 1, config.anchor_beyond if last else config.lean_beside)
@@ -595,7 +607,7 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                     kin_c = kins[carrier]
                     starts = [C.arm.q()] + [rng_ik.uniform(kin_c.lower, kin_c.upper) for _ in range(config.free_ik_starts)]
                     for sg in ((sign,) if sign is not None else (nearest, -nearest)):
-                        T_c = top_down(p, sg)
+                        T_c = top_down(p, sg) @ _pitch(-level)
                         for q0 in starts:
                             q_c = kin_c.ik(T_c, q0, restarts=0).q
                             if q_c is None or C.scene.collides(q_c):

@@ -116,9 +116,9 @@ def vitac_grasp(cell, arm, cable_diameter: float, config: VitacGraspConfig, *, s
     return GraspResult(outcome, tries, gaps)
 
 
-def in_hand(cell, arm, config: VitacGraspConfig, *, seed: int) -> tuple[np.ndarray, float] | None:
-    """Where the ViTac sees the held cable now: (its axis point in the TCP frame, the gap), or None
-    when the gel shows no imprint."""
+def in_hand(cell, arm, config: VitacGraspConfig, *, seed: int) -> tuple[np.ndarray, float, np.ndarray] | None:
+    """Where the ViTac sees the held cable now: (its axis point in the TCP frame, the gap, its
+    direction in the TCP frame), or None when the gel shows no imprint."""
     from dlo.perception.tactile import axis_in_tcp, find_contact, grasp_centre_in_tcp
     from dlo.sim.tactile import sense
 
@@ -130,4 +130,4 @@ def in_hand(cell, arm, config: VitacGraspConfig, *, seed: int) -> tuple[np.ndarr
     T_tcp_gel = np.asarray(frame.T_tcp_gel, float)
     centre = grasp_centre_in_tcp(contact, T_tcp_gel)
     along = axis_in_tcp(contact, T_tcp_gel)
-    return centre, float(np.linalg.norm(centre - (centre @ along) * along))
+    return centre, float(np.linalg.norm(centre - (centre @ along) * along)), along
