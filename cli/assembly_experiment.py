@@ -36,6 +36,7 @@ class AssemblyExperimentConfig:
     configs: str = "fixtures/configs/fullrun"
     handover_tcp: tuple[float, float, float] = (0.80, -0.60, 0.55)
     sequence_run: int = 0  # the run whose image sequence is written (-1: none)
+    pick_attempts: int = 3  # picks per run before it counts as failed in bin picking
     jobs: int = 1
 
 
@@ -76,20 +77,32 @@ def one_run(cfg: AssemblyExperimentConfig, i: int, out: Path | None) -> dict:
 
     stage = "new-bin"
     try:
-        world = new_bin(c(NewBinConfig, "new-bin", f"seed={seed}"))
+        try:
+            world = new_bin(c(NewBinConfig, "new-bin", f"seed={seed}"))
+        except DloError as e:  # a bin that did not settle inside its walls: the cell is set up again
+            row["new_bin_retry"] = str(e)
+            world = new_bin(c(NewBinConfig, "new-bin", f"seed={seed + 1000}"))
         picture(1, "bin", world)
-        stage = "capture"
-        top = capture(world, "top", c(CaptureConfig, "capture"))
-        stage = "segment"
-        f = top.frame
-        seg = segment(f.rgb, f.depth, f.intrinsics, c(SegmentConfig, "segment"), f.workspace)
-        stage = "select-grasp"
-        grasp = select_grasp(seg, f, c(SelectGraspConfig, "select-grasp"))
-        stage = "pick"
-        picked, result, pick_truth = pick(world, grasp, c(PickConfig, "pick"), world_hash="")
+        # bin picking as the paper's protocol goes on: a pick that ends entangled, dropped or empty
+        # is followed by a new look into the bin and another pick
+        row["picks"] = []
+        for attempt in range(cfg.pick_attempts):
+            stage = "capture"
+            top = capture(world, "top", c(CaptureConfig, "capture", f"seed={attempt}"))
+            stage = "segment"
+            f = top.frame
+            seg = segment(f.rgb, f.depth, f.intrinsics, c(SegmentConfig, "segment"), f.workspace)
+            stage = "select-grasp"
+            grasp = select_grasp(seg, f, c(SelectGraspConfig, "select-grasp"))
+            stage = "pick"
+            picked, result, pick_truth = pick(world, grasp, c(PickConfig, "pick"), world_hash="")
+            row["picks"].append(result.outcome)
+            if result.outcome == "held":
+                break
+            world = picked
         row["pick_outcome"] = result.outcome
         if result.outcome != "held":
-            raise DloError(f"the pick ended {result.outcome}")
+            raise DloError(f"the pick ended {result.outcome} ({cfg.pick_attempts} attempts)")
         # where along the cable the bin grasp was (truth): its arc fraction from the nearer end
         lines = world_centrelines(picked)
         p_g = np.asarray(grasp.T_world_grasp, float)[:3, 3]
@@ -150,8 +163,10 @@ def classify(row: dict) -> str:
         return "mounted"
     stage, why = row["failed_stage"], row.get("failure", "")
     if stage == "mount":
-        if "too little free cable" in why or "grasp at clip1" in why:
+        if "too little free cable" in why:
             return "mount: too little free cable beyond the handover grasp (the bin grasp near the cable's end)"
+        if "grasp at clip1" in why:
+            return "mount: the helper's grasp on the free cable beyond the last clip missed it"
         if "not seated" in why:
             return "mount: a clip not seated (the push left the cable's axis short)"
         if "simulator not" in why:
@@ -159,6 +174,8 @@ def classify(row: dict) -> str:
         if "grasp at" in why:
             return "mount: a grasp beside a clip missed the cable"
         return "mount: " + why.split(":")[0]
+    if stage == "perceive" and "no contact" in why:
+        return "perceive: the UR's gel sees no imprint (the cable slid along its fingers)"
     return f"{stage}: {why.split(':')[0]}"
 
 
@@ -203,6 +220,7 @@ def summarise(rows: list[dict]) -> dict:
     for r in rows:
         if not r["success"]:
             classes[classify(r)] = classes.get(classify(r), 0) + 1
+    seated = [v for r in rows for v in r.get("clips_seated_by_robots", {}).values()]
     grasp = [r["grasp_from_end_m"] for r in rows if "grasp_from_end_m" in r]
     return {
         "runs": n, "succeeded": sum(r["success"] for r in rows),
@@ -210,6 +228,7 @@ def summarise(rows: list[dict]) -> dict:
         "passed_stage": reached, "clips_mounted": sum(clips), "clips_tried": len(clips),
         "failures": classes,
         "mount_collisions": sum(len(r.get("mount_collisions", [])) for r in rows),
+        "clips_seated_by_robots": sum(seated), "uncorrected": sum(r.get("corrected") is False for r in rows),
         "grasp_from_end_m_median": float(np.median(grasp)) if grasp else None,
         "wall_s_median": float(np.median([r["wall_s"] for r in rows])) if rows else None,
     }
@@ -223,7 +242,8 @@ def report(s: dict) -> list[str]:
     for stage, n in s["passed_stage"].items():
         lines.append(f"| runs past {stage} | {n} of {s['runs']} | |")
     for what, n in sorted(s["failures"].items(), key=lambda kv: -kv[1]):
-        lines.append(f"| failed: {what} | {n} | most common: the bin grasp too close to the cable's end |")
+        lines.append(f"| failed: {what} | {n} | |")
+    lines.append("| (the paper's most common failure) | | the bin grasp too close to the cable's end |")
     lines.append(f"| collisions in the mounting motions (simulator contacts) | {s['mount_collisions']} | not measured |")
     if s["grasp_from_end_m_median"] is not None:
         lines.append(f"| bin grasp from the cable's nearer end, median | {100 * s['grasp_from_end_m_median']:.1f} cm "
