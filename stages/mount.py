@@ -504,8 +504,11 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                     if giver is not None and gave < config.give_travel:
                         T = giver.arm.tcp()
                         T[:3, 3] += 0.001 * np.sign((feeler.arm.tcp()[:3, 3] - T[:3, 3]) @ along) * along
-                        move_one(giver, T, f"the {giver.name} easing the cable")
-                        gave += 0.001
+                        try:
+                            move_one(giver, T, f"the {giver.name} easing the cable")
+                            gave += 0.001
+                        except _Failed:  # no room to give (the hands near each other): wait instead
+                            gave = config.give_travel
                     else:
                         feeler.arm.hold(0.05)  # the cap: wait for the clip to give
                         waited += 0.05
