@@ -399,8 +399,12 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                     T[:3, 3] += side * across - [0.0, 0.0, down]
                     T_above = T.copy()
                     T_above[2, 3] += 0.03
-                    move_one(role, T_above, f"the {role.name} feeling for the cable at {clip.name}")
-                    move_one(role, T, f"the {role.name} feeling for the cable at {clip.name}")
+                    try:
+                        move_one(role, T_above, f"the {role.name} feeling for the cable at {clip.name}")
+                        move_one(role, T, f"the {role.name} feeling for the cable at {clip.name}")
+                    except _Failed as e:  # that spot is not to be reached (the board, the other arm)
+                        note("search", f"{1000 * side:+.0f} mm across, {1000 * down:.0f} mm lower: {e}", role)
+                        continue
                     note("search", f"{1000 * side:+.0f} mm across, {1000 * down:.0f} mm lower", role)
                 result = vitac_grasp(cell, role.arm, cable.diameter, config.grasp, seed=config.seed + 10 * i + k,
                                      true_gap=true_gap, note=lambda st, tx="": note(st, tx, role), phase=phase)
@@ -460,6 +464,8 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
             note("approach", f"{len(path)} waypoints to the pre-grasp at {clip.name} ({planner})", role)
             role.arm.follow(list(path[1:]), speed=config.joint_speed)
             role.arm.grip(min(role.arm.spec.gripper.stroke, cable.diameter + config.grasp.regrasp_opening))
+            # the last, straight stretch: the open fingers may brush the cable they go round
+            watch.grasping = set(holding) | {role.name}
             role.arm.follow([r_g.q], speed=0.25)
             grasp_here(role, i, record)
 
