@@ -61,9 +61,10 @@ class MountConfig:
                                "fingertips come nearer the clip)")
     approach_height: float = field(0.06, "hands come down from this far above the push height, m")
     max_level_deg: float = field(40.0, "the carrier pitches its hand by at most this to level the cable, deg")
-    droop_per_m: float = field(0.2, "the helper looks for the carrier's free cable this far below the carrier's "
-                               "jaws per metre out, m/m (the 9.5 mm cable 25.5 cm out of the jaws hung 5.2 cm lower; a "
-                               "guess too low is the safe side: the cable lands towards the palm and is re-grasped)")
+    droop: float = field(0.8, "the helper looks for the carrier's free cable droop * x^2 below the carrier's jaws "
+                         "x out, 1/m (a cantilever's sag grows with the square of the distance: the 9.5 mm cable "
+                         "25.5 cm out hung 5.2 cm lower; a guess too low is the safe side, the cable then lands "
+                         "towards the palm and is re-grasped)")
     tension_force: float = field(1.0, "the helper draws the cable straight until it pulls back with this, N")
     tension_travel: float = field(0.03, "... moving out along the row at most this far, m")
     give_travel: float = field(0.01, "... the hand ahead easing the cable towards the pusher at most this far, m")
@@ -100,7 +101,7 @@ class MountConfig:
                                          "leans away from it by one of these, deg (about its closing axis; the cable "
                                          "still runs between the pads): upright, their wrists meet (the carrier stays "
                                          "upright: the cable turns with the hand that holds it)")
-    join: PlanHandoverConfig = field(PlanHandoverConfig(pregrasp=0.06), "the helper's way to its co-grasp at the "
+    join: PlanHandoverConfig = field(PlanHandoverConfig(pregrasp=0.06, keep_clear=0.05, cable_margin=0.003), "the helper's way to its co-grasp at the "
                                      "first clip: pre-grasp back-off, planner, time limit, resolution, cable margins "
                                      "(dlo/planning/cograsp.py's settings)")
     grasp: VitacGraspConfig = field(VitacGraspConfig(max_regrasps=5), "every grasp beside a clip and its re-grasps "
@@ -431,15 +432,7 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
             T_g[:3, 3] = cable_at - [0.0, 0.0, config.grasp_bias]
             pre = T_g.copy()
             pre[:3, 3] -= jc.pregrasp * T_g[:3, 2]
-            # the cable as an obstacle: from the hand holding it, along the row, except at the grasp
-            holder = other(role)
-            held_at = (holder.arm.tcp() @ np.r_[offset_in_hand(holder), 1.0])[:3]
-            line = held_at + np.arange(-0.05, 0.30, 0.005)[:, None] * along
-            line[:, 2] = np.interp((line - held_at) @ along, [0.0, float((cable_at - held_at) @ along)],
-                                   [held_at[2], cable_at[2]])
-            scene = PlanningScene(cell.to_world(), role.name, cable=line, cable_radius=r, grasp_point=cable_at,
-                                  keep_clear=jc.keep_clear, cable_margin=jc.cable_margin,
-                                  robot_margin=config.robot_margin)
+            scene = cable_scene(role, cable_at)
             q_now = role.arm.q()
             r_pre = kins[role.name].ik(pre, q_push, restarts=jc.ik_restarts, seed=config.seed)
             r_g = kins[role.name].ik(T_g, q_push, restarts=2, seed=config.seed)
@@ -559,25 +552,49 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                     return res.q
             return None
 
-        def lean_pose(role: _Role, p: np.ndarray, q_other: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        def cable_scene(role: _Role, cable_at: np.ndarray):
+            """The cell for a hand about to grasp at cable_at: the held cable an obstacle, from the
+            other hand along the row through cable_at, except near the grasp."""
+            jc = config.join
+            holder = other(role)
+            held_at = (holder.arm.tcp() @ np.r_[offset_in_hand(holder), 1.0])[:3]
+            line = held_at + np.arange(-0.05, 0.30, 0.005)[:, None] * along
+            out = float((cable_at - held_at) @ along)
+            if abs(out) > 1e-3:
+                line[:, 2] = np.interp((line - held_at) @ along, sorted([0.0, out]),
+                                       [held_at[2], cable_at[2]] if out > 0 else [cable_at[2], held_at[2]])
+            return PlanningScene(cell.to_world(), role.name, cable=line, cable_radius=r, grasp_point=cable_at,
+                                 keep_clear=jc.keep_clear, cable_margin=jc.cable_margin,
+                                 robot_margin=config.robot_margin)
+
+        def lean_pose(role: _Role, p: np.ndarray, q_other: np.ndarray, cable_at: np.ndarray | None = None,
+                      ) -> tuple[np.ndarray, np.ndarray]:
             """The hand's top-down pose at p beside the other hand (at q_other), upright if that is
             free, else leaning away from it by the least of ``leans_deg`` that is; both turns of the
-            jaws tried, the least joint motion wins. Returns (pose, its IK)."""
+            jaws tried, the least joint motion wins; with ``cable_at`` (where the hand is to grasp)
+            the held cable is an obstacle too (a leaning palm can meet it). Returns (pose, its IK)."""
             o = other(role)
             role.scene.set_robot(o.name, q_other)
             o.scene.set_robot(role.name, role.arm.q())
+            with_cable = None if cable_at is None else cable_scene(role, cable_at)
+            if with_cable is not None:
+                with_cable.set_robot(o.name, q_other)
+
+            def free(q) -> bool:
+                return not role.scene.collides(q) and (with_cable is None or not with_cable.collides(q))
+
             for lean in (0.0,) + tuple(config.leans_deg):
                 best = None
                 for sg in (1.0, -1.0):
                     for pitch in ((0.0,) if lean == 0 else (np.radians(lean), -np.radians(lean))):
                         T = top_down(p, sg) @ _pitch(pitch)
                         res = free_ik(role, T)
-                        if res is None:
+                        if res is None or not free(res):
                             continue
                         pre = T.copy()  # ... and its pre-grasp, backed off along the approach
                         pre[:3, 3] -= config.join.pregrasp * T[:3, 2]
                         r_pre = kins[role.name].ik(pre, res, restarts=0)
-                        if r_pre.q is None or role.scene.collides(r_pre.q):
+                        if r_pre.q is None or not free(r_pre.q):
                             continue
                         cost = float(np.linalg.norm(res - role.arm.q()))
                         if best is None or cost < best[0]:
@@ -642,8 +659,8 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                     # should hang (its droop guessed, found along the fingers and by feel)
                     held_at = (C.arm.tcp() @ np.r_[offset_in_hand(C), 1.0])[:3]
                     reach_out = float((far - held_at) @ along)
-                    cable_at = held_at + reach_out * along - [0.0, 0.0, config.droop_per_m * reach_out]
-                    T_h, q_h = lean_pose(H, far * [1, 1, 0] + [0, 0, cable_at[2]], q_c)
+                    cable_at = held_at + reach_out * along - [0.0, 0.0, config.droop * reach_out ** 2]
+                    T_h, q_h = lean_pose(H, far * [1, 1, 0] + [0, 0, cable_at[2]], C.arm.q(), cable_at=cable_at)
                     approach(H, 0, T_h, q_h, cable_at, record)
                     if last:
                         # 3. both hands down onto the row, the helper's xy brought onto it; then the
