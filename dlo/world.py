@@ -182,7 +182,8 @@ class ClipSpec:
                                "that fingers holding the cable either side of it clear the board (the Pandas' "
                                "fingertips reach 12 mm below the held cable's axis)")
     lip_stiffness: float = field(6e3, "contact stiffness of the clip's plastic, N/m: how much the lips give to a "
-                                 "cable pressed into them (measured push to seat: tests/test_clips.py)")
+                                 "cable pressed into them (the 9.5 mm cable seats under 3 N, the 11 mm under 10 N: "
+                                 "tests/test_clips.py)")
     lip_damping: float = field(60.0, "contact damping of the clip's plastic, N s/m")
     friction: float = field(0.6, "friction of the clip's plastic")
 

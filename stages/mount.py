@@ -567,6 +567,19 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                                  keep_clear=jc.keep_clear, cable_margin=jc.cable_margin,
                                  robot_margin=config.robot_margin)
 
+        def beyond(role: _Role, i: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+            """Where the hand grasps just beyond clip i (the cable lies about as high as the clip's
+            lips there): the nearest of ``walk_offsets`` with a pose free of the other hand.
+            Returns (the cable's point, the pose, its IK)."""
+            why = ""
+            for offset in config.walk_offsets:
+                p = beside(i, 1, offset) + [0, 0, lips_z(fixtures[i])]
+                try:
+                    return (p, *lean_pose(role, p * [1, 1, 0] + [0, 0, push_axis_z(fixtures[i])], other(role).arm.q()))
+                except _Failed as e:
+                    why = str(e)
+            raise _Failed(why)
+
         def lean_pose(role: _Role, p: np.ndarray, q_other: np.ndarray, cable_at: np.ndarray | None = None,
                       ) -> tuple[np.ndarray, np.ndarray]:
             """The hand's top-down pose at p beside the other hand (at q_other), upright if that is
@@ -679,17 +692,7 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                     # 5. a middle clip: the carrier lets go behind and grasps just beyond this clip,
                     # the cable held at the seated clip behind and in the helper's hand ahead; the
                     # helper eases the cable towards it while it pushes
-                    found, why = None, ""
-                    for offset in config.walk_offsets:
-                        p = beside(i, 1, offset) + [0, 0, lips_z(clip)]
-                        try:
-                            found = (p, *lean_pose(C, p * [1, 1, 0] + [0, 0, z_push], H.arm.q()))
-                            break
-                        except _Failed as e:
-                            why = str(e)
-                    if found is None:
-                        raise _Failed(why)
-                    p, T_n, q_n = found
+                    p, T_n, q_n = beyond(C, i)
                     let_go(C, f"the {carrier} letting go at {fixtures[i - 1].name}")
                     approach(C, i, T_n, q_n, p, record)
                     pushers, giver = [C], H
@@ -698,17 +701,7 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                     # grasps just beyond it, the cable held by the seated clips behind
                     if carrier in holding:
                         let_go(C, f"the {carrier} making room", make_room=config.make_room)
-                    found, why = None, ""
-                    for offset in config.walk_offsets:
-                        p = beside(i, 1, offset) + [0, 0, lips_z(clip)]
-                        try:
-                            found = (p, *lean_pose(H, p * [1, 1, 0] + [0, 0, z_push], C.arm.q()))
-                            break
-                        except _Failed as e:
-                            why = str(e)
-                    if found is None:
-                        raise _Failed(why)
-                    p, T_n, q_n = found
+                    p, T_n, q_n = beyond(H, i)
                     let_go(H, f"the {helper} letting go beyond {clip.name}")
                     approach(H, i, T_n, q_n, p, record)
                     pushers = [H]

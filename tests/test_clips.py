@@ -21,19 +21,26 @@ from tests.conftest import SCENES
 PUSH_SPEED = 0.02  # m/s
 PUSHER_MASS = 0.2  # kg
 PAD_HALF = (0.010, 0.006, 0.005)  # m: across the cable, along it, height
+PUSH_BELOW = 0.009  # m: MountConfig.push_below
+BELOW_9_5, ABOVE_9_5 = 2.0, 4.0  # N: the 9.5 mm cable stays out under 2 N; fresh it seats under 3 N (onto the floor,
+# 6.8 mm under the lips), after the 2 N push under 4 N
+BELOW_11, ABOVE_11 = 8.0, 10.0  # N: the stiffer 11 mm bin cable: out under 8 N, in under 10 N
 FULL_RUN_CABLE = CableSpec(length=0.60, diameter=FULL_RUN_CABLE_DIAMETER, mass=0.10)
 
 
-def cell_world(cables=(), bin_spec=None) -> World:
+def cell_world(cables=(), bin_spec=None, only=None) -> World:
+    """The default cell; ``only``: keep just that clip (index) on the board."""
     bin_spec = bin_spec or BinSpec()
     robots, cameras, board, clip_specs = default_cell(bin_spec)
+    if only is not None:
+        clip_specs = [clip_specs[only]]
     return World(backend="sim", seed=0, bin=bin_spec, cables=list(cables), robots=robots, cameras=cameras,
                  board=board, clips=clip_specs, sim=SimParams())
 
 
 def lay_cable(cell: SimCell, spec: CableSpec):
     """A straight cable along the row of clips, centred on the middle one, just above their lips."""
-    clip = cell.world.clips[1]
+    clip = cell.world.clips[len(cell.world.clips) // 2]
     T = np.asarray(clip.T_world_clip)
     lip_top = clip.base_height + clip.slot_depth
     above = lip_top + np.sqrt(spec.radius**2 - (clip.slot_width / 2) ** 2) + 0.0015
@@ -51,7 +58,9 @@ def push(cell: SimCell, clip, force: float, radius: float) -> None:
                                       collisionFramePositions=[[0, gap, 0], [0, -gap, 0]], **kw)
     quat = matrix_to_quat(T[:3, :3]).tolist()
     start = T[:3, 3] + (clip.base_height + clip.slot_depth + 2 * radius + 0.01 + PAD_HALF[2]) * T[:3, 2]
-    end_z = T[2, 3] + clip.base_height + 2 * radius - 0.001 + PAD_HALF[2]  # pads 1 mm below the seated cable's top
+    # the pads stop with the cable's axis under them PUSH_BELOW under the lips' underside, as the
+    # mounting robots' hands push it
+    end_z = T[2, 3] + clip.base_height + clip.slot_depth - clip.lip_height - PUSH_BELOW + radius + PAD_HALF[2]
     body = p.createMultiBody(PUSHER_MASS, col, -1, start.tolist(), quat, **kw)
     drive = p.createConstraint(body, -1, -1, -1, p.JOINT_FIXED, [0, 0, 0], [0, 0, 0], start.tolist(),
                                childFrameOrientation=quat, **kw)
@@ -130,17 +139,18 @@ def test_cable_laid_over_the_clips_rests_on_the_lips(spec):
             assert s.depth < -0.002  # the axis well above the lips' underside
 
 
-@pytest.mark.parametrize("spec,below,above", [(FULL_RUN_CABLE, 4.0, 5.0), (CableSpec(), 10.0, 14.0)],
+@pytest.mark.parametrize("spec,below,above", [(FULL_RUN_CABLE, BELOW_9_5, ABOVE_9_5), (CableSpec(), BELOW_11, ABOVE_11)],
                          ids=["9.5mm", "11mm"])
 def test_push_seats_the_cable_above_a_threshold_and_it_stays(spec, below, above):
-    """The clip holds against a push too weak to squeeze the cable through its entrance and lets it
-    in under a stronger one; once in, the cable stays under the lips. Measured with the default clip
-    (lip stiffness 6000 N/m), the push stepped by 1 N: the 9.5 mm cable seats under 5 N, not under
-    4 N; the stiffer 11 mm bin cable under 12 N, not under 10 N."""
-    with SimCell(cell_world([spec])) as cell:
+    """One clip alone on the board (with its neighbours 10 cm away the cable laid over them bends
+    between their lips, and what a pad push does depends on the whole span: the robots push every
+    clip): it holds against a push too weak to squeeze the cable through its entrance and lets it in
+    under a stronger one; once in, the cable stays under the lips. Thresholds measured with the
+    default clip (lip stiffness 6000 N/m), the push stepped by 1 N: see BELOW_9_5 and the rest."""
+    with SimCell(cell_world([spec], only=1)) as cell:
         lay_cable(cell, spec)
         cell.step(120)
-        middle = cell.world.clips[1]
+        middle = cell.world.clips[0]
         push(cell, middle, below, spec.radius)
         cell.step(240)
         assert not any(s.mounted for s in seats(cell))
@@ -149,11 +159,11 @@ def test_push_seats_the_cable_above_a_threshold_and_it_stays(spec, below, above)
         first = seats(cell)
         cell.step(480)
         later = seats(cell)
-        assert [s.mounted for s in later] == [False, True, False]
-        assert first[1].mounted
-        s = later[1]
-        assert 0.0 < s.depth < 0.004 and s.lateral < 0.0015 and s.covered == 1.0
-        assert abs(s.depth - first[1].depth) < 0.0005  # settled, not creeping out
+        assert [s.mounted for s in later] == [True]
+        assert first[0].mounted
+        s = later[0]
+        assert 0.0 < s.depth < 0.008 and s.lateral < 0.0015 and s.covered == 1.0
+        assert abs(s.depth - first[0].depth) < 0.0005  # settled, not creeping out
         assert clips.mounted(cell.cable_nodes()[0], middle)
 
 

@@ -14,7 +14,9 @@ its 1 mm collision margin) squeezes through the entrance once pushed hard enough
 above it hold it in the pocket. A first model had sprung jaws on prismatic joints (the clip as a
 multibody with moving links); with those in the cell every held cable settled differently — the
 solver couples all multibody constraints — and the handover experiment fell from 32 to 20 of 32
-successes, so the clip's give is in its contact instead. Measured by tests/test_clips.py.
+successes, so the clip's give is in its contact instead. Measured by tests/test_clips.py (one clip
+alone, two pads either side pushing the cable's axis 9 mm under the lips): the 9.5 mm cable seats
+under 3 N and not under 2 N, the 11 mm bin cable under 10 N, not 8 N.
 """
 
 from __future__ import annotations
