@@ -371,7 +371,10 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
             if make_room:  # further up, and back along the row, away from the other hand
                 T[2, 3] += make_room / 2
                 T[:3, 3] -= make_room / 2 * along
-                move_one(role, T, what)
+                try:
+                    move_one(role, T, what)
+                except _Failed:
+                    pass  # it stays where it backed off to: the other hand's poses are checked against it
             holding.discard(role.name)
             watch.grasping, watch.letting_go = set(holding), set()
 
