@@ -355,11 +355,6 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                 path = found.path
             role.arm.follow(list(path[1:]), speed=config.joint_speed)
 
-        def orient_like(role: _Role, p) -> np.ndarray:
-            """The top-down pose at p nearest the role's present hand orientation."""
-            R = role.arm.tcp()[:3, :3]
-            return max((top_down(p, sg) for sg in (1, -1)), key=lambda T: float(np.trace(R.T @ T[:3, :3])))
-
         def let_go(role: _Role, what: str, make_room: float = 0.0) -> None:
             """Open a little, back off up (then ``make_room`` m back along the row, out of the way)."""
             watch.letting_go = {role.name}
