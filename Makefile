@@ -54,13 +54,38 @@ $(OUT)/top.json $(OUT)/top.truth.json $(OUT)/top.png &: $(OUT)/world.json
 # re-runs that stage and those after it, and no other; `make -j2 pipeline SCENE="a b"` runs
 # scenes side by side. Each stage's report line is kept in its .log beside its artifact.
 #   make pipeline TARGET=sim SCENE=fullrun [CONF=fixtures/configs/fullrun]
+# TARGET=real runs the same rules on the real cell's drivers (dlo/real): CELL is its config, the
+# scene's world.json a real cell's world (`dlo cell world --cell CELL --from <a world of the cell>
+# --out cell/lab/world`), and no stage writes truth or scores against it:
+#   make pipeline TARGET=real CELL=cell/lab.toml SCENES=cell SCENE=lab [EXECUTE=1]
+# Without EXECUTE=1 the cameras are read, and the first stage that moves a robot prints its checked
+# motions, sends nothing and stops (exit 3) at the first reading that would depend on them.
 SCENE    ?= fullrun
 SCENES   ?= fixtures/scenes
 CONF     ?= fixtures/configs/fullrun
 PIPE     ?= out
 TARGET   ?= sim
+CELL     ?=
+EXECUTE  ?=
 HANDOVER_TCP ?= 0.80 -0.60 0.55
 P := $(PIPE)/%
+
+ifeq ($(TARGET),sim)
+SIM   := 1
+READ  :=
+ACT   :=
+else ifeq ($(TARGET),real)
+ifeq ($(wildcard $(CELL)),)
+$(error TARGET=real needs CELL=<the real cell's config> (example: fixtures/cells/real-example.toml); got '$(CELL)')
+endif
+SIM   :=
+READ  := --cell $(CELL)
+ACT   := --cell $(CELL)$(if $(EXECUTE), --execute)
+else
+$(error TARGET=$(TARGET): expected sim or real)
+endif
+# --truth PATH in simulation; nothing on the real cell
+truth = $(if $(SIM),--truth $(1))
 
 pipeline: pipeline-$(TARGET)
 
@@ -68,16 +93,14 @@ pipeline: pipeline-$(TARGET)
 # remakes any that is missing: each stage is re-run and debugged from them.
 ARTIFACTS := top.json seg.json grasp.json picked.json carried.json inclined.json tactile.json held.raw.json \
              held.json plan.json handover/handover.json mount/mount.json summary.txt
+PIPELINE_FILES := $(foreach s,$(SCENE),$(addprefix $(PIPE)/$(s)/,$(ARTIFACTS)))
 
-pipeline-sim: $(foreach s,$(SCENE),$(addprefix $(PIPE)/$(s)/,$(ARTIFACTS)))
+pipeline-sim pipeline-real: $(PIPELINE_FILES)
 	@cat $(foreach s,$(SCENE),$(PIPE)/$(s)/summary.txt)
 
-pipeline-real:
-	@echo "TARGET=real: the real cell's drivers are in dlo/real (dlo cell check, dlo cell move); its capture and pick stages are not built yet, so the chain cannot run on it" >&2; exit 2
-
-$(P)/top.json $(P)/top.truth.json $(P)/top.png: $(SCENES)/%/world.json $(CONF)/capture.toml | setup
+$(P)/top.json $(P)/top.png $(if $(SIM),$(P)/top.truth.json): $(SCENES)/%/world.json $(CONF)/capture.toml | setup
 	@mkdir -p $(PIPE)/$*
-	$(DLO) capture --world $< --camera top --config $(CONF)/capture.toml --out $(PIPE)/$*/top --truth $(PIPE)/$*/top.truth --overlay $(PIPE)/$*/top.png 2>&1 | tee $(PIPE)/$*/top.log
+	$(DLO) capture --world $< --camera top $(READ) --config $(CONF)/capture.toml --out $(PIPE)/$*/top $(call truth,$(PIPE)/$*/top.truth) --overlay $(PIPE)/$*/top.png 2>&1 | tee $(PIPE)/$*/top.log
 
 $(P)/seg.json $(P)/seg.png: $(P)/top.json $(CONF)/segment.toml
 	$(DLO) segment --frame $< --config $(CONF)/segment.toml --out $(PIPE)/$*/seg --overlay $(PIPE)/$*/seg.png 2>&1 | tee $(PIPE)/$*/seg.log
@@ -85,17 +108,17 @@ $(P)/seg.json $(P)/seg.png: $(P)/top.json $(CONF)/segment.toml
 $(P)/grasp.json $(P)/grasp.png: $(P)/seg.json $(P)/top.json $(CONF)/select-grasp.toml
 	$(DLO) select-grasp --seg $(PIPE)/$*/seg --frame $(PIPE)/$*/top --config $(CONF)/select-grasp.toml --out $(PIPE)/$*/grasp --overlay $(PIPE)/$*/grasp.png 2>&1 | tee $(PIPE)/$*/grasp.log
 
-$(P)/picked.json $(P)/pick.json $(P)/pick.truth.json: $(SCENES)/%/world.json $(P)/grasp.json $(CONF)/pick.toml
-	$(DLO) pick --world $< --grasp $(PIPE)/$*/grasp --config $(CONF)/pick.toml --out $(PIPE)/$*/picked --log $(PIPE)/$*/pick --truth $(PIPE)/$*/pick.truth 2>&1 | tee $(PIPE)/$*/pick.log
+$(P)/picked.json $(P)/pick.json $(if $(SIM),$(P)/pick.truth.json): $(SCENES)/%/world.json $(P)/grasp.json $(CONF)/pick.toml
+	$(DLO) pick --world $< --grasp $(PIPE)/$*/grasp $(ACT) --config $(CONF)/pick.toml --out $(PIPE)/$*/picked --log $(PIPE)/$*/pick $(call truth,$(PIPE)/$*/pick.truth) 2>&1 | tee $(PIPE)/$*/pick.log
 
 $(P)/carried.json: $(P)/picked.json $(CONF)/move.toml
-	$(DLO) sim move --world $< --to $(HANDOVER_TCP) --config $(CONF)/move.toml --out $(PIPE)/$*/carried 2>&1 | tee $(PIPE)/$*/carried.log
+	$(DLO) move --world $< --to $(HANDOVER_TCP) $(ACT) --config $(CONF)/move.toml --out $(PIPE)/$*/carried 2>&1 | tee $(PIPE)/$*/carried.log
 
-$(P)/inclined.json $(P)/inclined.truth.json $(P)/inclined.png: $(P)/carried.json $(CONF)/capture.toml
-	$(DLO) capture --world $< --camera inclined --config $(CONF)/capture.toml --out $(PIPE)/$*/inclined --truth $(PIPE)/$*/inclined.truth --overlay $(PIPE)/$*/inclined.png 2>&1 | tee $(PIPE)/$*/inclined.log
+$(P)/inclined.json $(P)/inclined.png $(if $(SIM),$(P)/inclined.truth.json): $(P)/carried.json $(CONF)/capture.toml
+	$(DLO) capture --world $< --camera inclined $(READ) --config $(CONF)/capture.toml --out $(PIPE)/$*/inclined $(call truth,$(PIPE)/$*/inclined.truth) --overlay $(PIPE)/$*/inclined.png 2>&1 | tee $(PIPE)/$*/inclined.log
 
-$(P)/tactile.json $(P)/tactile.truth.json $(P)/tactile.png: $(P)/carried.json $(CONF)/capture-tactile.toml
-	$(DLO) capture-tactile --world $< --config $(CONF)/capture-tactile.toml --out $(PIPE)/$*/tactile --truth $(PIPE)/$*/tactile.truth --overlay $(PIPE)/$*/tactile.png 2>&1 | tee $(PIPE)/$*/tactile.log
+$(P)/tactile.json $(P)/tactile.png $(if $(SIM),$(P)/tactile.truth.json): $(P)/carried.json $(CONF)/capture-tactile.toml
+	$(DLO) capture-tactile --world $< $(READ) --config $(CONF)/capture-tactile.toml --out $(PIPE)/$*/tactile $(call truth,$(PIPE)/$*/tactile.truth) --overlay $(PIPE)/$*/tactile.png 2>&1 | tee $(PIPE)/$*/tactile.log
 
 $(P)/held.raw.json $(P)/held.raw.png: $(P)/inclined.json $(P)/tactile.json $(CONF)/reconstruct.toml
 	$(DLO) reconstruct --frame $(PIPE)/$*/inclined.json --tactile $(PIPE)/$*/tactile.json --config $(CONF)/reconstruct.toml --out $(PIPE)/$*/held.raw --overlay $(PIPE)/$*/held.raw.png 2>&1 | tee $(PIPE)/$*/held.raw.log
@@ -106,22 +129,24 @@ $(P)/held.json $(P)/held.png: $(P)/held.raw.json $(P)/tactile.json $(CONF)/corre
 $(P)/plan.json $(P)/plan.png: $(P)/carried.json $(P)/held.json $(CONF)/plan-handover.toml
 	$(DLO) plan-handover --world $(PIPE)/$*/carried.json --shape $(PIPE)/$*/held --config $(CONF)/plan-handover.toml --out $(PIPE)/$*/plan --overlay $(PIPE)/$*/plan.png 2>&1 | grep -v "leaked" | tee $(PIPE)/$*/plan.log
 
-$(P)/handover/handover.json $(P)/handover/world.json $(P)/handover.truth.json $(P)/handover.png: $(P)/carried.json $(P)/plan.json $(CONF)/handover.toml
-	$(DLO) handover --world $(PIPE)/$*/carried.json --plan $(PIPE)/$*/plan --config $(CONF)/handover.toml --out $(PIPE)/$*/handover --truth $(PIPE)/$*/handover.truth --overlay $(PIPE)/$*/handover.png 2>&1 | tee $(PIPE)/$*/handover.log
+$(P)/handover/handover.json $(P)/handover/world.json $(if $(SIM),$(P)/handover.truth.json $(P)/handover.png): $(P)/carried.json $(P)/plan.json $(CONF)/handover.toml
+	$(DLO) handover --world $(PIPE)/$*/carried.json --plan $(PIPE)/$*/plan $(ACT) --config $(CONF)/handover.toml --out $(PIPE)/$*/handover $(call truth,$(PIPE)/$*/handover.truth) $(if $(SIM),--overlay $(PIPE)/$*/handover.png) 2>&1 | tee $(PIPE)/$*/handover.log
 
-$(P)/mount/mount.json $(P)/mount/world.json $(P)/mount.truth.json $(P)/mount.png: $(P)/handover/world.json $(P)/held.json $(CONF)/mount.toml
-	$(DLO) mount --world $(PIPE)/$*/handover/world.json --shape $(PIPE)/$*/held --config $(CONF)/mount.toml --out $(PIPE)/$*/mount --truth $(PIPE)/$*/mount.truth --overlay $(PIPE)/$*/mount.png 2>&1 | grep -v "leaked" | tee $(PIPE)/$*/mount.log
+$(P)/mount/mount.json $(P)/mount/world.json $(if $(SIM),$(P)/mount.truth.json $(P)/mount.png): $(P)/handover/world.json $(P)/held.json $(CONF)/mount.toml
+	$(DLO) mount --world $(PIPE)/$*/handover/world.json --shape $(PIPE)/$*/held $(ACT) --config $(CONF)/mount.toml --out $(PIPE)/$*/mount $(call truth,$(PIPE)/$*/mount.truth) $(if $(SIM),--overlay $(PIPE)/$*/mount.png) 2>&1 | grep -v "leaked" | tee $(PIPE)/$*/mount.log
 
-# Every stage's report and its score against the simulator's truth, with the paths to look at.
+# Every stage's report, its score against the simulator's truth (simulation only), and the paths to look at.
 $(P)/summary.txt: $(P)/mount/mount.json
-	{ echo "== pipeline $(SCENES)/$*/world.json -> $(PIPE)/$* (configs $(CONF))"; \
+	{ echo "== pipeline $(TARGET): $(SCENES)/$*/world.json -> $(PIPE)/$* (configs $(CONF))"; \
 	  for s in top seg grasp pick carried inclined tactile held.raw held plan handover mount; do tail -n 1 $(PIPE)/$*/$$s.log; done; \
+	  if [ -n "$(SIM)" ]; then \
 	  echo "-- scored against the simulator's truth"; \
 	  $(DLO) eval segment --seg $(PIPE)/$*/seg --truth $(PIPE)/$*/top.truth --out $(PIPE)/$*/seg.eval.json | tail -n 1; \
 	  $(DLO) eval select-grasp --grasp $(PIPE)/$*/grasp --truth $(PIPE)/$*/top.truth --out $(PIPE)/$*/grasp.eval.json; \
 	  $(DLO) eval held-shape --shape $(PIPE)/$*/held.raw --truth $(PIPE)/$*/inclined.truth --out $(PIPE)/$*/held.raw.eval.json; \
 	  $(DLO) eval held-shape --shape $(PIPE)/$*/held --truth $(PIPE)/$*/inclined.truth --out $(PIPE)/$*/held.eval.json; \
-	  echo "-- overlays: $(PIPE)/$*/top.png $(PIPE)/$*/seg.png $(PIPE)/$*/grasp.png $(PIPE)/$*/inclined.png $(PIPE)/$*/tactile.png $(PIPE)/$*/held.raw.png $(PIPE)/$*/held.png $(PIPE)/$*/plan.png $(PIPE)/$*/handover.png $(PIPE)/$*/mount.png"; \
+	  fi; \
+	  echo "-- overlays: $(PIPE)/$*/top.png $(PIPE)/$*/seg.png $(PIPE)/$*/grasp.png $(PIPE)/$*/inclined.png $(PIPE)/$*/tactile.png $(PIPE)/$*/held.raw.png $(PIPE)/$*/held.png $(PIPE)/$*/plan.png$(if $(SIM), $(PIPE)/$*/handover.png $(PIPE)/$*/mount.png)"; \
 	} > $@.tmp && mv $@.tmp $@
 
 bench: setup

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import typer
 
-from cli.common import SetOpt, say
+from cli.common import SetOpt, provenance, say
 from dlo.errors import ActionError, InputError
 
 app = typer.Typer(help="The real cell: device check, guarded motions (see fixtures/cells/real-example.toml).",
@@ -122,3 +122,72 @@ def grip(
             say(f"cell grip: {robot}: jaws at {1000 * reached:.1f} mm")
     finally:
         real.close()
+
+
+@app.command("world")
+def world_cmd(
+    cell: Path = CellOpt,
+    world: Path = typer.Option(..., "--from", help="World artifact with the cell's geometry and calibration (robot "
+                               "bases, cameras, bin, clips, the cables' kind): a simulated one, or a real one."),
+    out: Path = typer.Option(..., "--out", help="The real cell's world to write (OUT.json + OUT.npz)."),
+    set_: list[str] = SetOpt,
+) -> None:
+    """Record the real cell as it stands: the geometry of --from with every configured robot's joint
+    angles and jaws as its controller reports them, no simulated state (the acting stages' --world)."""
+    from dlo import artifacts
+    from dlo.real.cell import RealCell, calibration_world
+    from dlo.real.config import load_cell
+    from dlo.real.safety import Gate
+    from dlo.schema import World
+
+    cfg = load_cell(cell, set_)
+    w = artifacts.load(World, world)
+    bare = calibration_world(w)
+    real = RealCell(bare, cfg, Gate(False, cfg.safety, report=say))
+    read, left = [], []
+    with real:
+        for spec in bare.robots:
+            try:
+                real.arm(spec.name)
+            except InputError:
+                left.append(spec.name)  # no driver for it in the cell config
+                continue
+            read.append(spec.name)
+        recorded = real.to_world()
+    # jaws closed on a cable stay commanded closed: what a later stage reads as "holds a cable"
+    for name in read:
+        g = recorded.robot(name).gripper
+        if g is not None:
+            recorded.gripper_command[name] = recorded.gripper_opening[name] if \
+                recorded.gripper_opening[name] < 0.95 * g.stroke else g.stroke
+    path = artifacts.save(recorded, out, provenance("cell world", cfg, inputs={"from": world}))
+    say(f"cell world: joint angles and jaws read from {', '.join(read) or 'no robot'}"
+        + (f"; {', '.join(left)} left at their home (no driver in {cell})" if left else "") + f" -> {path}")
+
+
+@app.command("tactile-reference")
+def tactile_reference_cmd(
+    cell: Path = CellOpt,
+    world: Path = typer.Option(..., "--world", help="World artifact (the robot's gripper and ViTac geometry)."),
+    robot: str = typer.Option(..., "--robot", help="The robot whose GelSight to read."),
+    out: Path = typer.Option(..., "--out", help="PNG to write: the gel with nothing on it."),
+    frames: int = typer.Option(10, "--frames", help="Frames averaged."),
+    set_: list[str] = SetOpt,
+) -> None:
+    """Record a ViTac finger's no-contact reference, the jaws open (name it as the [[gelsight]]
+    table's `reference`): every ViTac frame of that finger is read against it."""
+    from dlo.viz import save_png
+
+    if frames < 1:
+        raise InputError("--frames must be at least 1")
+    real = _cell(cell, world, False, set_)
+    with real:
+        stroke = real.world.robot(robot).gripper.stroke if real.world.robot(robot).gripper else 0.0
+        opening = real.arm(robot).opening()
+        if opening < 0.9 * stroke:
+            raise ActionError(f"the {robot}'s jaws are at {1000 * opening:.1f} mm, not open ({1000 * stroke:.0f} mm): "
+                              "the reference must show the gel with nothing on it")
+        image = real.tactile(robot).reference(frames)
+    save_png(out, image)
+    say(f"cell tactile-reference: {robot}, {image.shape[1]} x {image.shape[0]}, mean of {frames} frames -> {out}; "
+        f"set reference = \"{out}\" in its [[gelsight]] table")

@@ -13,6 +13,11 @@ from dlo.config import load_config, to_dict
 
 ConfigOpt = typer.Option(None, "--config", help="TOML file with the stage's config (see `dlo config show`).")
 SetOpt = typer.Option([], "--set", help="Override one config key: --set key=value (dotted for tables).")
+CellOpt = typer.Option(None, "--cell", help="Run on the real cell: its config (TOML, see "
+                       "fixtures/cells/real-example.toml) and a real world (dlo cell world). Default: the simulator.")
+ExecuteOpt = typer.Option(False, "--execute", help="With --cell: really send the motions. Without it each motion is "
+                          "checked and printed, nothing is sent, and the stage stops (exit 3, nothing written) at the "
+                          "first reading of the world that depends on one.")
 
 
 def config_for(cls, path: Path | None, overrides: list[str], **explicit: Any):
@@ -58,3 +63,28 @@ def progress_bar(done: int, total: int, text: str) -> None:
         print("\r" + line[:120].ljust(120), end="" if done < total else "\n", file=sys.stderr, flush=True)
     else:
         print(line, file=sys.stderr, flush=True)
+
+
+def open_cell(cell: Path | None, world, world_path: Path, execute: bool):
+    """The real cell for a stage that acts (None: the stage builds the simulated one). The world
+    must be of the cell it runs on: a simulated world knows cable states that a real cell does not
+    have, and a real world has no physics to simulate."""
+    from dlo.errors import InputError
+
+    if cell is None:
+        if execute:
+            raise InputError("--execute needs --cell: it sends motions to a real cell")
+        if world.backend != "sim":
+            raise InputError(f"{world_path}: a real cell's world (backend {world.backend!r}); give its --cell config")
+        return None
+    if world.backend != "real":
+        raise InputError(f"{world_path}: backend {world.backend!r}; --cell runs on a real cell's world "
+                         "(dlo cell world writes one)")
+    from dlo.real.cell import RealCell
+    from dlo.real.config import load_cell
+    from dlo.real.safety import Gate
+
+    cfg = load_cell(cell, [])
+    if execute:
+        say(f"cell: --execute: motions are sent (speed scale {cfg.safety.speed_scale:g})")
+    return RealCell(world, cfg, Gate(execute, cfg.safety, report=say))

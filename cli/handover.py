@@ -9,7 +9,7 @@ from pathlib import Path
 
 import typer
 
-from cli.common import ConfigOpt, SetOpt, config_for, provenance, say
+from cli.common import CellOpt, ConfigOpt, ExecuteOpt, SetOpt, config_for, open_cell, provenance, say
 from dlo.errors import InputError
 
 
@@ -32,16 +32,18 @@ def sim_new_held(
         f"{1000 * world.gripper_opening[cfg.robot]:.1f} mm ({time.perf_counter() - t0:.1f} s) -> {path}")
 
 
-def sim_move(
-    world: Path = typer.Option(..., "--world", help="World artifact (the simulated cell)."),
+def move_cmd(
+    world: Path = typer.Option(..., "--world", help="World artifact (the simulated cell, or a real one with --cell)."),
     to: tuple[float, float, float] = typer.Option(..., "--to", help="TCP position x y z, world, m."),
     yaw: float = typer.Option(0.0, "--yaw", help="Rotation of the top-down TCP about the world z, rad."),
     out: Path = typer.Option(..., "--out", help="The new world to write (OUT.json + OUT.npz)."),
     robot: str = typer.Option("ur10e", "--robot"),
+    cell: Path = CellOpt,
+    execute: bool = ExecuteOpt,
     config: Path = ConfigOpt,
     set_: list[str] = SetOpt,
 ) -> None:
-    """Move a robot's TCP (top-down) to a pose, carrying what it holds (exit 1: out of reach)."""
+    """Move the UR10e's TCP (top-down) to a pose, carrying what it holds (exit 1: out of reach)."""
     from dlo import artifacts
     from dlo.planning.kinematics import top_down_tcp
     from dlo.schema import World
@@ -50,18 +52,19 @@ def sim_move(
     cfg = config_for(MoveConfig, config, set_)
     t0 = time.perf_counter()
     w = artifacts.load(World, world)
-    new = move(w, robot, top_down_tcp(list(to), yaw), cfg)
-    path = artifacts.save(new, out, provenance("sim move", cfg, inputs={"world": world}, t0=t0))
+    new = move(w, robot, top_down_tcp(list(to), yaw), cfg, cell=open_cell(cell, w, world, execute))
+    path = artifacts.save(new, out, provenance("move", cfg, inputs={"world": world}, t0=t0))
     say(f"move: {robot} to ({to[0]:.3f}, {to[1]:.3f}, {to[2]:.3f}) m ({time.perf_counter() - t0:.1f} s) -> {path}")
 
 
 def capture_tactile_cmd(
-    world: Path = typer.Option(..., "--world", help="World artifact (the simulated cell)."),
+    world: Path = typer.Option(..., "--world", help="World artifact (the simulated cell, or a real one with --cell)."),
     out: Path = typer.Option(..., "--out", help="Tactile frame to write (OUT.json + OUT.npz)."),
     robot: str = typer.Option("ur10e", "--robot", help="The robot whose ViTac finger to read."),
     truth: Path = typer.Option(None, "--truth", help="Also write the ground truth (true contact centre, TCP)."),
     overlay: Path = typer.Option(None, "--overlay", help="Also write a PNG: image, reference, contact."),
     seed: int = typer.Option(None, "--seed", help="Seed of the image and joint-reading noise."),
+    cell: Path = CellOpt,
     config: Path = ConfigOpt,
     set_: list[str] = SetOpt,
 ) -> None:
@@ -75,11 +78,18 @@ def capture_tactile_cmd(
     cfg = config_for(TactileCaptureConfig, config, set_, seed=seed)
     t0 = time.perf_counter()
     w = artifacts.load(World, world)
-    if w.backend != "sim":
-        raise InputError(f"{world}: backend {w.backend!r}; only the simulated cell captures here")
-    frame, tr = capture_tactile(w, robot, cfg, world_hash=artifacts.content_hash(world))
+    real = open_cell(cell, w, world, execute=False)  # reading a finger moves nothing
+    if real is not None and truth is not None:
+        raise InputError("--truth: a real ViTac frame has no ground truth")
+    frame, tr = capture_tactile(w, robot, cfg, world_hash=artifacts.content_hash(world), cell=real)
     prov = provenance("capture-tactile", cfg, inputs={"world": world}, seed=cfg.seed, t0=t0)
     path = artifacts.save(frame, out, prov)
+    if real is not None:
+        if overlay is not None:
+            _tactile_png(overlay, frame)
+        say(f"capture-tactile: {robot}, jaws {1000 * frame.opening:.1f} mm, from the real cell -> {path}"
+            + (f", overlay {overlay}" if overlay else ""))
+        return
     if truth is not None:
         artifacts.save(dataclasses.replace(tr, frame_hash=artifacts.content_hash(path)), truth, prov)
     if overlay is not None:
@@ -270,6 +280,8 @@ def handover_cmd(
     holder: str = typer.Option("ur10e", "--holder", help="The robot that holds the cable now."),
     no_correction: bool = typer.Option(False, "--no-correction", help="No re-grasp: the first grasp stands."),
     seed: int = typer.Option(None, "--seed", help="Seed of the sensor noise."),
+    cell: Path = CellOpt,
+    execute: bool = ExecuteOpt,
     config: Path = ConfigOpt,
     set_: list[str] = SetOpt,
 ) -> None:
@@ -286,14 +298,17 @@ def handover_cmd(
     world_hash = artifacts.content_hash(world)
     if p.world_hash is not None and p.world_hash != world_hash:
         raise InputError(f"{plan} was planned on another world than {world}")
+    real = open_cell(cell, w, world, execute)
+    if real is not None and truth is not None:
+        raise InputError("--truth: a real cell has no ground truth")
     new_world, log, true = handover(w, p, cfg, holder=holder, world_hash=world_hash,
-                                    plan_hash=artifacts.content_hash(plan))
+                                    plan_hash=artifacts.content_hash(plan), cell=real)
     prov = provenance("handover", cfg, inputs={"world": world, "plan": plan}, seed=cfg.seed, t0=t0)
     artifacts.save(new_world, out / "world", prov)
     path = artifacts.save(log, out / "handover", prov)
     if truth is not None:
         artifacts.save(dataclasses.replace(true, log_hash=artifacts.content_hash(path)), truth, prov)
-    if overlay is not None and log.tries:
+    if overlay is not None and log.tries and real is None:
         from dlo.sim.tactile import sense
 
         frame, _ = sense(new_world, p.robot, cfg.sensing)
@@ -311,7 +326,7 @@ def handover_cmd(
 
 def register(app: typer.Typer, sim_app: typer.Typer, eval_app: typer.Typer) -> None:
     sim_app.command("new-held")(sim_new_held)
-    sim_app.command("move")(sim_move)
+    app.command("move")(move_cmd)
     app.command("capture-tactile")(capture_tactile_cmd)
     app.command("reconstruct")(reconstruct_cmd)
     app.command("correct")(correct_cmd)

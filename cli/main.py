@@ -12,8 +12,8 @@ import typer
 from cli import bag
 from cli import cell
 from cli import handover, mount
-from cli.common import ConfigOpt, SetOpt, config_for, provenance, say
-from dlo.errors import ActionError, DloError, InputError
+from cli.common import CellOpt, ConfigOpt, ExecuteOpt, SetOpt, config_for, open_cell, provenance, say
+from dlo.errors import ActionError, DloError, DryRun, InputError
 
 app = typer.Typer(
     help="dlo: robotic assembly of cables — each stage a command over JSON/NPZ artifacts.",
@@ -86,10 +86,11 @@ def capture_cmd(
     truth: Path = typer.Option(None, "--truth", help="Also write the ground truth artifact here (sim only)."),
     overlay: Path = typer.Option(None, "--overlay", help="Also write a PNG of the truth over the image."),
     seed: int = typer.Option(None, "--seed", help="Seed of the sensor noise."),
+    cell: Path = CellOpt,
     config: Path = ConfigOpt,
     set_: list[str] = SetOpt,
 ) -> None:
-    """Capture one RGB-D frame from a camera of the cell."""
+    """Capture one RGB-D frame from a camera of the cell (simulated, or real with --cell)."""
     import dataclasses
 
     from dlo import artifacts
@@ -100,11 +101,20 @@ def capture_cmd(
     t0 = time.perf_counter()
     w = artifacts.load(World, world)
     w.camera(camera)
-    if w.backend != "sim":
-        raise InputError(f"{world}: backend {w.backend!r}; only the simulated cell captures here")
-    result = capture(w, camera, cfg, world_hash=artifacts.content_hash(world))
+    real = open_cell(cell, w, world, execute=False)  # a camera moves nothing
+    if real is not None and truth is not None:
+        raise InputError("--truth: a real camera's frame has no ground truth")
+    result = capture(w, camera, cfg, world_hash=artifacts.content_hash(world), cell=real)
     prov = provenance("capture", cfg, inputs={"world": world}, seed=cfg.seed, t0=t0)
     frame_path = artifacts.save(result.frame, out, prov)
+    if real is not None:
+        if overlay is not None:
+            from dlo.viz import save_png
+
+            save_png(overlay, result.frame.rgb)
+        say(f"capture: {camera} {result.frame.intrinsics.width}x{result.frame.intrinsics.height} from the real cell "
+            f"-> {frame_path}" + (f", image {overlay}" if overlay else ""))
+        return
     if truth is not None:
         truth_artifact = dataclasses.replace(result.truth, frame_hash=artifacts.content_hash(frame_path))
         artifacts.save(truth_artifact, truth, dataclasses.replace(prov, inputs={**prov.inputs}))
@@ -403,13 +413,15 @@ def select_grasp_cmd(
 
 @app.command("pick")
 def pick_cmd(
-    world: Path = typer.Option(..., "--world", help="World artifact (the simulated cell)."),
+    world: Path = typer.Option(..., "--world", help="World artifact (the simulated cell, or a real one with --cell)."),
     grasp: Path = typer.Option(..., "--grasp", help="Grasp artifact, selected on a frame of this world."),
     out: Path = typer.Option(..., "--out", help="The new world to write (OUT.json + OUT.npz)."),
     log: Path = typer.Option(..., "--log", help="The pick log to write: every transition and its sensor values."),
     truth: Path = typer.Option(None, "--truth", help="Also write what only the simulator knows: the cables "
                                "lifted at each measurement, those placed."),
     end: str = typer.Option(None, "--end", help="place (on the table; default) or hold (for the handover)."),
+    cell: Path = CellOpt,
+    execute: bool = ExecuteOpt,
     config: Path = ConfigOpt,
     set_: list[str] = SetOpt,
 ) -> None:
@@ -426,7 +438,10 @@ def pick_cmd(
     world_hash = artifacts.content_hash(world)
     if g.world_hash is not None and g.world_hash != world_hash:
         raise InputError(f"{grasp} was selected on a frame of another world than {world}")
-    new_world, result, pick_truth = pick(w, g, cfg, world_hash, artifacts.content_hash(grasp))
+    real = open_cell(cell, w, world, execute)
+    if real is not None and truth is not None:
+        raise InputError("--truth: a real cell has no ground truth")
+    new_world, result, pick_truth = pick(w, g, cfg, world_hash, artifacts.content_hash(grasp), cell=real)
     if cfg.end == "hold" and result.outcome != "held":
         # what comes next (the carry, the handover) needs the cable in the jaws
         raise ActionError(f"the pick ended {result.outcome}, not holding a cable: "
@@ -439,7 +454,7 @@ def pick_cmd(
     loads = [t.load for t in result.transitions if t.load is not None]
     say(f"pick: {result.outcome} after {len(result.transitions)} transitions"
         + (f", loads {', '.join(f'{x:.2f}' for x in loads)} N (T_Fz {result.threshold:.2f} N)" if loads else "")
-        + f", {result.sim_steps} steps ({time.perf_counter() - t0:.1f} s) -> {path}, log {log}")
+        + (f", {result.sim_steps} steps" if real is None else "") + f" ({time.perf_counter() - t0:.1f} s) -> {path}, log {log}")
 
 
 @eval_app.command("select-grasp")
@@ -721,7 +736,7 @@ def main() -> None:
     try:
         app()  # usage errors are typer's: one message, exit code 2
     except DloError as e:
-        say(f"dlo: error: {e}")
+        say(f"dlo: {e}" if isinstance(e, DryRun) else f"dlo: error: {e}")
         sys.exit(e.exit_code)
     except Exception as e:  # a bug: one line, the traceback on request
         if os.environ.get("DLO_DEBUG"):

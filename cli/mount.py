@@ -9,7 +9,7 @@ from pathlib import Path
 
 import typer
 
-from cli.common import ConfigOpt, SetOpt, config_for, provenance, say
+from cli.common import CellOpt, ConfigOpt, ExecuteOpt, SetOpt, config_for, open_cell, provenance, say
 from dlo.errors import InputError
 
 
@@ -26,6 +26,8 @@ def mount_cmd(
     overlay: Path = typer.Option(None, "--overlay", help="Also write a PNG of the cell's overview camera after "
                                  "the mount."),
     seed: int = typer.Option(None, "--seed", help="Seed of the sensor noise and the planner."),
+    cell: Path = CellOpt,
+    execute: bool = ExecuteOpt,
     config: Path = ConfigOpt,
     set_: list[str] = SetOpt,
 ) -> None:
@@ -40,13 +42,17 @@ def mount_cmd(
     t0 = time.perf_counter()
     w = artifacts.load(World, world)
     s = artifacts.load(HeldShape, shape) if shape is not None else None
-    new_world, log, true = mount(w, s, cfg, world_hash=artifacts.content_hash(world))
+    real = open_cell(cell, w, world, execute)
+    if real is not None and (truth is not None or overlay is not None):
+        raise InputError("--truth and --overlay (the simulator's overview camera) are for the simulated cell")
+    new_world, log, true = mount(w, s, cfg, world_hash=artifacts.content_hash(world), cell=real)
     seated = sum(p.seated for p in log.pushes)
     line = f"mount: {log.outcome}, {seated} of {len(log.clips)} clip(s) seated by the robots' check"
     if truth is not None:
         mounted = sum(true.mounted.values())
         line += f"; truth: {mounted} of {len(log.clips)} mounted, {len(true.collisions)} collision(s)"
-    line += f" ({log.sim_steps * w.sim.timestep:.0f} s simulated, {time.perf_counter() - t0:.0f} s)"
+    line += (f" ({log.sim_steps * w.sim.timestep:.0f} s simulated, " if real is None else " (") \
+        + f"{time.perf_counter() - t0:.0f} s)"
     if log.outcome != "mounted":
         say(f"{line}: {log.failure}")
         raise typer.Exit(1)

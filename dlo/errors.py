@@ -17,3 +17,10 @@ class ActionError(DloError):
     """A well-formed request that could not be carried out (nothing grasped, unreachable pose)."""
 
     exit_code = 1
+
+
+class DryRun(DloError):
+    """A real-cell stage run without --execute reached a step that needs a reading of the world
+    after motions it only printed: it stops there and writes nothing."""
+
+    exit_code = 3

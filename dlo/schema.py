@@ -364,7 +364,7 @@ class ClipPush:
 
     clip: str
     grasp: list[GraspTry] = dataclasses.field(default_factory=list)  # the helper's grasp tries beside it
-    grasp_outcome: str = ""  # held | missed | off-gel (dlo/sim/vitac_grasp.py)
+    grasp_outcome: str = ""  # held | missed | off-gel (dlo/control/vitac_grasp.py)
     push_depth: float | None = None  # how far the pushing hand went down, m
     reached: bool = False  # the pushing hand reached the push height
     peak_force: float | None = None  # the largest push force it felt (estimated from its joint torques), N

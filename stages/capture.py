@@ -9,6 +9,7 @@ import numpy as np
 from dlo.config import field
 from dlo.schema import Frame, FrameTruth
 from dlo.schema import World
+from dlo.calibration import bin_floor, bin_floor_polygon
 from dlo.world import SensorNoise
 
 
@@ -42,36 +43,27 @@ class CaptureConfig:
         )
 
 
-def bin_floor(world: World) -> np.ndarray:
-    """The bin's inner floor outline in the world (4 x 3, counter-clockwise seen from above)."""
-    L, W, _ = world.bin.inner_size
-    cx, cy = world.bin.centre
-    return np.array([[cx + sx * L / 2, cy + sy * W / 2, world.bin.floor_z]
-                     for sx, sy in ((-1, -1), (1, -1), (1, 1), (-1, 1))])
-
-
-def bin_floor_polygon(world: World, intr, T_world_camera: np.ndarray) -> list[list[float]]:
-    """The bin's inner floor outline in the image, from the cell's calibration (not the truth).
-    At floor height the polygon leaves out the inner wall faces, which perspective shows."""
-    from dlo.geometry import project
-
-    uv, z = project(intr.matrix(), T_world_camera, bin_floor(world))
-    return [] if np.any(z <= 0) else uv.round(2).tolist()
-
-
 @dataclasses.dataclass
 class Capture:
     frame: Frame
-    truth: FrameTruth
+    truth: FrameTruth | None
     truth_pixels: dict[int, np.ndarray]  # visible centreline pixels per cable, for the overlay
 
 
-def capture(world: World, camera: str, config: CaptureConfig, world_hash: str | None = None) -> Capture:
+def capture(world: World, camera: str, config: CaptureConfig, world_hash: str | None = None,
+            cell=None) -> Capture:
+    """Render the camera's frame in simulation (with its truth), or, given a real ``cell``, read
+    the camera (no truth: ``Capture.truth`` None)."""
     from dlo.sim.camera import apply_sensor_model, render
     from dlo.sim.cell import SimCell
     from dlo.sim.truth import covered_by, sample_centrelines, visible_samples
 
     cam = world.camera(camera)  # an unknown name is an InputError before anything is built
+    if cell is not None:
+        with cell:
+            frame = cell.frame(camera)
+        frame.world_hash = world_hash
+        return Capture(frame, None, {})
     noise = config.sensor_noise(cam.noise)
     rng = np.random.default_rng([world.seed, config.seed, sum(map(ord, camera))])
     T_true = np.asarray(cam.T_world_camera, dtype=float)

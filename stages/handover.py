@@ -5,7 +5,7 @@ world (the holder has the cable) + handover plan -> new world + handover log (+ 
 
 1. **transfer**: the Panda follows the planned joint trajectory to the pre-grasp, jaws open; then
    the straight approach to the co-grasp, slowly;
-2. **grasp** and **re-grasp** (dlo/sim/vitac_grasp.py): it closes under its force limit; its ViTac
+2. **grasp** and **re-grasp** (dlo/control/vitac_grasp.py): it closes under its force limit; its ViTac
    finger and its joint encoders give the cable's distance from the TCP, the **gap**; with
    correction it re-grasps while the gap exceeds ``regrasp_above`` (0.93 cm: the gel's field of
    view, Sec. IV-B) and tries are left (3);
@@ -17,7 +17,9 @@ each trial both ways (together with planning on the raw or the corrected shape).
 
 The simulator's truth (``HandoverTruth``): the true gap at every try and at the end, whether the
 cable stayed between the Panda's fingers, and every contact of either robot that is not part of the
-task (dlo/sim/contacts.py) — the executed trajectory's collision check.
+task (dlo/sim/contacts.py) — the executed trajectory's collision check. On the real cell
+(``cell``) the same steps run on the drivers, and there is no truth: the outcome is what the
+Panda's jaws and ViTac report.
 """
 
 from __future__ import annotations
@@ -32,7 +34,7 @@ from dlo.geometry import distance_to_polyline
 from dlo.perception.tactile import TactileConfig
 from dlo.schema import HandoverLog, HandoverPlan, HandoverTruth, Transition, World
 from dlo.sim.tactile import TactileCaptureConfig
-from dlo.sim.vitac_grasp import HANDOVER_GAP, VitacGraspConfig
+from dlo.control.vitac_grasp import HANDOVER_GAP, VitacGraspConfig
 
 
 @dataclasses.dataclass
@@ -53,19 +55,18 @@ class HandoverConfig:
     seed: int = field(0, "seed of the sensor noise")
 
     def grasp_config(self) -> VitacGraspConfig:
-        """The grasp's own settings (dlo/sim/vitac_grasp.py), which this config carries flat."""
+        """The grasp's own settings (dlo/control/vitac_grasp.py), which this config carries flat."""
         return VitacGraspConfig(**{f.name: getattr(self, f.name) for f in dataclasses.fields(VitacGraspConfig)})
 
 
 def handover(world: World, plan: HandoverPlan, config: HandoverConfig, holder: str = "ur10e",
-             world_hash: str | None = None, plan_hash: str | None = None,
-             ) -> tuple[World, HandoverLog, HandoverTruth]:
+             world_hash: str | None = None, plan_hash: str | None = None, cell=None,
+             ) -> tuple[World, HandoverLog, HandoverTruth | None]:
+    from dlo.control.vitac_grasp import vitac_grasp
     from dlo.geometry import transform
+    from dlo.holding import holders
     from dlo.planning.kinematics import Arm
     from dlo.sim.cell import SimCell
-    from dlo.sim.contacts import ContactWatch
-    from dlo.sim.robot import SimArm
-    from dlo.sim.vitac_grasp import vitac_grasp
 
     spec = world.robot(plan.robot)
     if spec.gripper is None or not spec.gripper.vitac_finger:
@@ -74,10 +75,10 @@ def handover(world: World, plan: HandoverPlan, config: HandoverConfig, holder: s
     if holder_spec.gripper is None:
         raise InputError(f"the holder {holder!r} has no gripper")
     stroke = holder_spec.gripper.stroke
-    held = [i for i in _cables_in_jaws(world, holder) if i not in world.removed]
-    if world.gripper_command.get(holder, stroke) >= stroke or not held:
+    held = holders(world).get(holder)
+    if held is None:
         raise InputError(f"the {holder} holds no cable in this world")
-    cable = world.cables[held[0]]
+    cable = world.cables[held]
     q_now = np.asarray(world.robot_q.get(plan.robot, spec.home), float)
     if len(plan.waypoints) < 2 or plan.waypoints.shape[1] != len(q_now):
         raise InputError(f"the plan has {plan.waypoints.shape} waypoints for a {len(q_now)}-joint {plan.robot}")
@@ -86,24 +87,26 @@ def handover(world: World, plan: HandoverPlan, config: HandoverConfig, holder: s
 
     rng = np.random.default_rng([world.seed, config.seed, 21])
     log: list[Transition] = []
-    with SimCell(world) as cell:
-        panda = SimArm(cell, plan.robot, Arm.for_robot(spec), rng, joint_speed=config.joint_speed)
-        holding = SimArm(cell, holder, Arm.for_robot(holder_spec), rng)
-        holding.finger_target = world.gripper_command.get(holder, 0.0) / 2
-        watch = ContactWatch(cell, [plan.robot, holder])
+    with (SimCell(world) if cell is None else cell) as cell:
+        panda = cell.arm(plan.robot, rng, joint_speed=config.joint_speed, kinematics=Arm.for_robot(spec))
+        holding = cell.arm(holder, rng, kinematics=Arm.for_robot(holder_spec))
+        watch = cell.contact_watch([plan.robot, holder])
+        built = [c.index for c in cell.cables] if cell.simulated else []
+
+        def distance_to_axis() -> float:
+            axis = cell.cable_nodes()[built.index(held)]
+            return float(distance_to_polyline(panda.tcp()[:3, 3][None], axis)[0][0])
+
+        true_gap = distance_to_axis if cell.simulated else None
+        if not cell.simulated:
+            cell.check_stands(plan.robot, q_now)
+            cell.check_stands(holder, world.robot_q.get(holder, holder_spec.home))
         watch.grasping = {holder}
-        dt = world.sim.timestep
 
         def note(state: str, text: str = "") -> None:
-            log.append(Transition(state, round(panda.steps * dt, 4),
+            log.append(Transition(state, round(panda.elapsed(), 4),
                                   [round(float(v), 5) for v in panda.tcp()[:3, 3]], round(panda.opening(), 5),
                                   note=text))
-
-        built = [c.index for c in cell.cables]
-
-        def true_gap() -> float:
-            axis = cell.cable_nodes()[built.index(held[0])]
-            return float(distance_to_polyline(panda.tcp()[:3, 3][None], axis)[0][0])
 
         panda.grip(spec.gripper.stroke)
         watch.phase = "transfer"
@@ -133,30 +136,25 @@ def handover(world: World, plan: HandoverPlan, config: HandoverConfig, holder: s
             released = True
             note("released", f"the {holder} opened and backed off {100 * config.retreat:.0f} cm")
             panda.hold(config.hold_s)
-        final_gap = true_gap()
-        in_hand = panda.opening() > 0.3 * cable.diameter and final_gap < spec.gripper.finger_length
+        jaws_on_it = panda.opening() > 0.3 * cable.diameter
+        truth = None
+        if cell.simulated:
+            final_gap = distance_to_axis()
+            in_hand = jaws_on_it and final_gap < spec.gripper.finger_length
+            truth = HandoverTruth(gaps=true_gaps, gap=round(final_gap, 6), held=bool(in_hand),
+                                  collisions=[dataclasses.asdict(c) for c in watch.collisions()])
+        else:
+            in_hand = jaws_on_it  # the robot's own check: its jaws stopped on something
         if outcome == "held" and released and not in_hand:
             outcome = "dropped"
         note(outcome)
         new_world = cell.to_world()
-        steps = panda.steps
-        collisions = [dataclasses.asdict(c) for c in watch.collisions()]
+        steps = panda.steps if cell.simulated else 0
     last = tries[-1].gap if tries else None
     return (
         new_world,
         HandoverLog(robot=plan.robot, holder=holder, world_hash=world_hash, plan_hash=plan_hash,
                     correction=config.correction, outcome=outcome, tries=tries, transitions=log, gap=last,
                     released=released, sim_steps=steps),
-        HandoverTruth(gaps=true_gaps, gap=round(final_gap, 6), held=bool(in_hand), collisions=collisions),
+        truth,
     )
-
-
-def _cables_in_jaws(world: World, robot: str) -> list[int]:
-    """Cables whose true axis passes within the jaws' reach of the robot's TCP."""
-    from dlo.planning.kinematics import Arm
-    from dlo.sim.cable import world_centrelines
-
-    spec = world.robot(robot)
-    tcp = Arm.for_robot(spec).fk(world.robot_q.get(robot, spec.home))[:3, 3]
-    reach = spec.gripper.finger_length / 2
-    return [i for i, axis in enumerate(world_centrelines(world)) if distance_to_polyline(tcp[None], axis)[0][0] < reach]

@@ -13,7 +13,7 @@ segment into the clip; then the helper walks on from clip to clip.
    A straight line, IK per waypoint, each waypoint checked against the cell (dlo/planning/scene.py).
 2. **join**: the helper's co-grasp just beyond the clip, on the cable as it leaves the carrier's
    jaws (where the carrier's ViTac puts it), top-down: the plan-handover machinery (candidates, IK,
-   OMPL; dlo/planning/cograsp.py), then the ViTac grasp with re-grasps (dlo/sim/vitac_grasp.py).
+   OMPL; dlo/planning/cograsp.py), then the ViTac grasp with re-grasps (dlo/control/vitac_grasp.py).
 3. **push**: both TCPs go down together to the push height — the cable's axis (where the ViTac puts
    it in each hand) ``push_below`` under the lips' underside — quasi-statically in 1 mm legs, a
    feedforward push: the descent pauses while the pushing hand feels more than
@@ -32,7 +32,8 @@ segment into the clip; then the helper walks on from clip to clip.
 
 The simulator's truth (``MountTruth``): for each clip whether the cable's true centreline lies in
 its pocket after the robots let go (dlo/sim/clips.py), the true gaps of every grasp, and every
-contact of either Panda that is not part of the task (dlo/sim/contacts.py).
+contact of either Panda that is not part of the task (dlo/sim/contacts.py). On the real cell
+(``cell``) the same steps run on the drivers, judged by the robots' own seat checks only.
 """
 
 from __future__ import annotations
@@ -46,7 +47,7 @@ from dlo.errors import ActionError, InputError
 from dlo.geometry import arc_length, distance_to_polyline
 from dlo.planning.cograsp import PlanHandoverConfig
 from dlo.schema import ClipPush, HeldShape, MountLog, MountTruth, Transition, World
-from dlo.sim.vitac_grasp import VitacGraspConfig
+from dlo.control.vitac_grasp import VitacGraspConfig
 
 
 @dataclasses.dataclass
@@ -128,40 +129,15 @@ class _Failed(Exception):
     """A step of the mount that did not work out: the log says which, and the stage exits 1."""
 
 
-def holding_pandas(world: World) -> dict[str, int]:
-    """Which Pandas hold which cable (the true centreline within the jaws' reach of the TCP and the
-    jaws closed on it: the simulated cell's own bookkeeping, like handover's holder check)."""
-    from dlo.planning.kinematics import Arm
-    from dlo.sim.cable import world_centrelines
-
-    lines = world_centrelines(world)
-    out = {}
-    for spec in world.robots:
-        if spec.model != "panda" or spec.gripper is None:
-            continue
-        if world.gripper_command.get(spec.name, spec.gripper.stroke) >= spec.gripper.stroke:
-            continue
-        tcp = Arm.for_robot(spec).fk(world.robot_q.get(spec.name, spec.home))[:3, 3]
-        near = [(distance_to_polyline(tcp[None], line)[0][0], i) for i, line in enumerate(lines)
-                if i not in world.removed]
-        if near and min(near)[0] < spec.gripper.finger_length / 2:
-            out[spec.name] = min(near)[1]
-    return out
-
-
 def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash: str | None = None,
-          ) -> tuple[World, MountLog, MountTruth]:
+          cell=None) -> tuple[World, MountLog, MountTruth | None]:
+    from dlo.control.vitac_grasp import in_hand, vitac_grasp
+    from dlo.holding import holders
     from dlo.planning.kinematics import Arm
     from dlo.planning.scene import PlanningScene
-    from dlo.sim import clips as clip_model
     from dlo.sim.cell import SimCell
-    from dlo.sim.contacts import ContactWatch
-    from dlo.sim.robot import SimArm
-    from dlo.sim.vitac_grasp import in_hand, vitac_grasp
 
-    if world.backend != "sim":
-        raise InputError(f"backend {world.backend!r}: only the simulated cell mounts here")
-    held = holding_pandas(world)
+    held = {r: c for r, c in holders(world).items() if world.robot(r).model == "panda"}
     if not held:
         raise InputError("no Panda holds a cable in this world")
     if len(held) > 1:
@@ -218,7 +194,7 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
         return T
 
     # which way the carrier turns its hand: the cable's longer free part ahead along the row
-    T_carrier = kins[carrier].fk(world.robot_q[carrier])
+    T_carrier = kins[carrier].fk(world.robot_q.get(carrier, world.robot(carrier).home))
     sign = None
     if shape is not None:
         if len(shape.points) < 3:
@@ -249,25 +225,32 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
     rng_ik = np.random.default_rng([config.seed, 37])
     log = MountLog(carrier=carrier, helper=helper, world_hash=world_hash, clips=names, outcome="failed")
     truth = MountTruth()
-    with SimCell(world) as cell:
+    with (SimCell(world) if cell is None else cell) as cell:
         roles = {}
         for name in (carrier, helper):
-            arm = SimArm(cell, name, kins[name], rng, linear_speed=config.linear_speed)
-            arm.finger_target = cell.gripper_command.get(name, arm.spec.gripper.stroke) / 2
+            arm = cell.arm(name, rng, linear_speed=config.linear_speed, kinematics=kins[name])
+            if cell.simulated:
+                arm.finger_target = cell.gripper_command.get(name, arm.spec.gripper.stroke) / 2
+            else:
+                cell.check_stands(name, world.robot_q.get(name, world.robot(name).home))
             roles[name] = _Role(name, arm, PlanningScene(world, name, robot_margin=config.robot_margin))
         C, H = roles[carrier], roles[helper]
-        watch = ContactWatch(cell, [carrier, helper])
+        watch = cell.contact_watch([carrier, helper])
         holding = {carrier}
         watch.grasping = set(holding)
         dt = world.sim.timestep
-        built = [c.index for c in cell.cables]
         clock = [0]  # physics steps since the mount began, whichever arm moved
-        cell.after_step.append(lambda: clock.__setitem__(0, clock[0] + 1))
+        if cell.simulated:
+            built = [c.index for c in cell.cables]
+            cell.after_step.append(lambda: clock.__setitem__(0, clock[0] + 1))
+
+        def now() -> float:
+            return clock[0] * dt if cell.simulated else cell.elapsed()
 
         def note(state: str, text: str = "", role: _Role | None = None) -> None:
             """A transition, with the TCP and jaws of the hand it concerns (the helper's by default)."""
             role = role or H
-            log.transitions.append(Transition(state, round(clock[0] * dt, 4),
+            log.transitions.append(Transition(state, round(now(), 4),
                                               [round(float(v), 5) for v in role.arm.tcp()[:3, 3]],
                                               round(role.arm.opening(), 5), note=f"{role.name}: {text}"))
 
@@ -307,8 +290,6 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
         def move_pair(targets: dict[str, np.ndarray], what: str, speed: float | None = None) -> None:
             """The hands along straight lines to their targets at once, each waypoint of each arm
             checked against the cell and the other arm where it then stands."""
-            from dlo.sim.robot import move_together
-
             starts = {n: roles[n].arm.tcp() for n in targets}
             length = max(float(np.linalg.norm(targets[n][:3, 3] - starts[n][:3, 3])) for n in targets)
             n_way = max(2, int(np.ceil(length / 0.005)))
@@ -326,7 +307,7 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                     if roles[n].scene.collides(paths[n][i]):
                         raise _Failed(f"{what}: the {n}'s path collides ({roles[n].scene.first_contact(paths[n][i])})")
             steps = max(1, int(np.ceil(length / (speed or config.linear_speed) / dt / n_way)))
-            move_together([roles[n].arm for n in targets], [paths[n] for n in targets], steps)
+            cell.move_together([roles[n].arm for n in targets], [paths[n] for n in targets], steps)
 
         def move_one(role: _Role, T_target: np.ndarray, what: str) -> None:
             move_pair({role.name: T_target}, what)
@@ -376,8 +357,10 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
         def grasp_here(role: _Role, i: int, record: ClipPush) -> None:
             clip = fixtures[i]
 
-            def true_gap() -> float:
+            def distance_to_axis() -> float:
                 return float(distance_to_polyline(role.arm.tcp()[:3, 3][None], axis_now())[0][0])
+
+            true_gap = distance_to_axis if cell.simulated else None
 
             def phase(p: str) -> None:
                 watch.phase = f"{p} at {clip.name}"
@@ -747,12 +730,15 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
         except _Failed as e:
             log.failure = str(e)
             note("failed", str(e))
-        nodes = axis_now()
-        for clip in fixtures:
-            seat = clip_model.seat(nodes, clip)
-            truth.mounted[clip.name] = bool(seat.mounted and log.released)
-            truth.depth[clip.name] = None if seat.depth is None else round(seat.depth, 6)
-        truth.collisions = [dataclasses.asdict(c) for c in watch.collisions()]
+        if cell.simulated:
+            from dlo.sim import clips as clip_model
+
+            nodes = axis_now()
+            for clip in fixtures:
+                seat = clip_model.seat(nodes, clip)
+                truth.mounted[clip.name] = bool(seat.mounted and log.released)
+                truth.depth[clip.name] = None if seat.depth is None else round(seat.depth, 6)
+            truth.collisions = [dataclasses.asdict(c) for c in watch.collisions()]
         log.sim_steps = clock[0]
         new_world = cell.to_world()
-    return new_world, log, truth
+    return new_world, log, truth if cell.simulated else None

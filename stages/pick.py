@@ -7,6 +7,10 @@ above T_Fz = m_DLO g eta_Fz the cable drags something (entanglement) -> pendular
 measure again (up to ``max_disentangle`` times); below half of m_DLO g nothing is held
 (dropped). Isolated -> place it on the table (the experiment) or hold it (the pipeline).
 Every transition is logged with the sensor values it was taken on.
+
+The same state machine drives the simulated cell (the default) or the real one (``cell``: a
+``dlo.real.cell.RealCell``); only in simulation does it also record the truth (which cables the
+lift raised, which left the bin).
 """
 
 from __future__ import annotations
@@ -22,10 +26,9 @@ RAISED = 0.05  # truth: a cable with a node this far above the rim was lifted of
 
 
 def pick(world: World, grasp: Grasp, config: PickConfig, world_hash: str, grasp_hash: str | None = None,
-         robot: str = "ur10e") -> tuple[World, PickLog, PickTruth]:
+         robot: str = "ur10e", cell=None) -> tuple[World, PickLog, PickTruth | None]:
     from dlo.planning.kinematics import Arm, top_down_tcp
     from dlo.sim.cell import SimCell
-    from dlo.sim.robot import SimArm
 
     if config.end not in ("place", "hold"):
         raise ActionError(f"pick end {config.end!r}: expected place or hold")
@@ -64,12 +67,14 @@ def pick(world: World, grasp: Grasp, config: PickConfig, world_hash: str, grasp_
     placed: list[int] = []
     outcome = ""
     attempts = 0
-    with SimCell(world) as cell:
-        arm = SimArm(cell, robot, kin, np.random.default_rng(config.seed), config.joint_speed, config.linear_speed)
-        dt = world.sim.timestep
+    with (SimCell(world) if cell is None else cell) as cell:
+        arm = cell.arm(robot, np.random.default_rng(config.seed), config.joint_speed, config.linear_speed,
+                       kinematics=kin)
+        if not cell.simulated:
+            cell.check_stands(robot, q0)
 
         def note(state: str, load: float | None = None, text: str = "") -> None:
-            log.append(Transition(state, round(arm.steps * dt, 4), [round(float(v), 5) for v in arm.tcp()[:3, 3]],
+            log.append(Transition(state, round(arm.elapsed(), 4), [round(float(v), 5) for v in arm.tcp()[:3, 3]],
                                   round(arm.opening(), 5), None if load is None else round(float(load), 4), text))
 
         def blocked(target: str, T) -> bool:
@@ -119,8 +124,9 @@ def pick(world: World, grasp: Grasp, config: PickConfig, world_hash: str, grasp_
                 arm.hold(config.settle_time)
                 load = tare - arm.wrench(config.ft_samples)[2]
                 note("measure", load, f"T_Fz {threshold:.3f} N")
-                airborne.append(cell.cables_raised(rim, entirely=True))
-                raised.append(cell.cables_raised(rim + RAISED, entirely=False))
+                if cell.simulated:
+                    airborne.append(cell.cables_raised(rim, entirely=True))
+                    raised.append(cell.cables_raised(rim + RAISED, entirely=False))
                 # the jaws closed on nothing: dropped, whatever the swing left on the F/T (a cable shaken
                 # out by a pendular motion read 0.55 N, above the load threshold, with the jaws 0.9 mm apart)
                 empty = arm.opening() < config.closed_fraction * config.cable_diameter
@@ -141,7 +147,8 @@ def pick(world: World, grasp: Grasp, config: PickConfig, world_hash: str, grasp_
                 arm.grip(spec.gripper.stroke)
                 arm.hold(0.5)
                 note("place")
-                placed = cell.cables_out_of_bin()  # on the table: they leave the simulation
+                if cell.simulated:
+                    placed = cell.cables_out_of_bin()  # on the table: they leave the simulation
                 arm.move_to(q0)
                 note("home")
                 outcome = "placed" if outcome == "isolated" else "entangled"
@@ -153,10 +160,10 @@ def pick(world: World, grasp: Grasp, config: PickConfig, world_hash: str, grasp_
                 arm.move_to(q0)
                 note("home")
         new_world = cell.to_world(removed=placed)
-        steps = arm.steps
+        steps = arm.steps if cell.simulated else 0
     return new_world, PickLog(world_hash=world_hash, grasp_hash=grasp_hash, outcome=outcome, threshold=threshold,
                               transitions=log, disentangle_attempts=attempts, sim_steps=steps), \
-        PickTruth(airborne=airborne, raised=raised, placed=placed)
+        (PickTruth(airborne=airborne, raised=raised, placed=placed) if cell.simulated else None)
 
 
 def _pendulum(arm, kin, T_measure: np.ndarray, q_measure: np.ndarray, config: PickConfig) -> None:
@@ -173,4 +180,4 @@ def _pendulum(arm, kin, T_measure: np.ndarray, q_measure: np.ndarray, config: Pi
             break
         q = r.q
         waypoints.append(q)
-    arm.track(waypoints, max(1, int(round(config.pendulum_period / n / arm.cell.world.sim.timestep))))
+    arm.sweep(waypoints, config.pendulum_period / n)

@@ -13,7 +13,8 @@ from dlo.schema import World
 from dlo.sim import clips
 from dlo.sim.cable import world_centrelines
 from dlo.world import CableSpec, FULL_RUN_CABLE_DIAMETER
-from stages.mount import MountConfig, holding_pandas, mount
+from dlo.holding import holders
+from stages.mount import MountConfig, mount
 from stages.new_held import NewHeldConfig, new_held
 from tests.conftest import SCENES, run_dlo
 
@@ -26,7 +27,7 @@ def held_by_panda():
 
 
 def test_the_fixture_world_has_panda_a_holding_the_cable(held_by_panda):
-    assert holding_pandas(held_by_panda) == {"panda_a": 0}
+    assert holders(held_by_panda) == {"panda_a": 0}
 
 
 def test_one_clip_mount(held_by_panda):
@@ -38,7 +39,7 @@ def test_one_clip_mount(held_by_panda):
     assert truth.mounted == {"clip2": True}
     assert truth.depth["clip2"] > 0  # under the lips
     assert truth.collisions == []
-    assert holding_pandas(after) == {}  # both let go
+    assert holders(after) == {}  # both let go
     assert clips.mounted(world_centrelines(after)[0], after.clips[1])
 
 

@@ -38,7 +38,7 @@ def commands(dry_run: str) -> list[str]:
     """The dlo stage commands a `make -n` would run, in order (the summary's evals left out)."""
     out = []
     for line in dry_run.splitlines():
-        m = re.search(r"cli\.main (sim move|capture-tactile|[a-z-]+)", line)
+        m = re.search(r"cli\.main (capture-tactile|[a-z-]+)", line)
         if not m or m.group(1) == "eval":
             continue
         camera = re.search(r"--camera (\w+)", line)
@@ -66,7 +66,7 @@ def test_a_touched_config_reruns_that_stage_and_the_ones_after(pipeline):
                                                               "mount"]
     os.utime(conf / "segment.toml")
     assert commands(make("-n", "pipeline", *args).stdout) == [
-        "segment", "select-grasp", "pick", "sim move", "capture inclined", "capture-tactile", "reconstruct", "correct",
+        "segment", "select-grasp", "pick", "move", "capture inclined", "capture-tactile", "reconstruct", "correct",
         "plan-handover", "handover", "mount"]
 
 
@@ -87,6 +87,22 @@ def test_touching_the_mount_config_reruns_the_mount_alone(pipeline):
     assert commands(make("-n", "pipeline", *args).stdout)[-1:] == ["mount"]
 
 
-def test_the_real_target_says_what_is_missing():
+def test_the_real_target_runs_the_same_chain_on_the_cell_config(tmp_path):
+    """TARGET=real: the same stages in the same order, each that touches the cell with --cell, those
+    that move with --execute only when asked, and nothing that writes or scores against truth."""
     r = make("pipeline", "TARGET=real")
-    assert r.returncode != 0 and "not built yet" in r.stderr
+    assert r.returncode != 0 and "TARGET=real needs CELL=" in r.stderr
+    cell = ROOT / "fixtures" / "cells" / "real-example.toml"
+    args = ["-n", "-o", ".venv/.installed", "pipeline", "TARGET=real", f"CELL={cell}", f"PIPE={tmp_path}",
+            f"DLO={sys.executable} -m cli.main"]
+    dry, sent = make(*args).stdout, make(*args, "EXECUTE=1").stdout
+    assert commands(dry) == commands(sent) == [
+        "capture top", "segment", "select-grasp", "pick", "move", "capture inclined", "capture-tactile",
+        "reconstruct", "correct", "plan-handover", "handover", "mount"]
+    stages = {m.group(1): line for line in sent.splitlines()
+              if (m := re.search(r"cli\.main ([a-z-]+)", line)) and m.group(1) != "eval"}
+    for stage in ("pick", "move", "handover", "mount"):
+        assert f"--cell {cell} --execute" in stages[stage], stage
+    for stage in ("capture", "capture-tactile"):
+        assert f"--cell {cell}" in stages[stage] and "--execute" not in stages[stage], stage
+    assert "--execute" not in dry and not any("--truth" in line for line in stages.values())

@@ -25,7 +25,7 @@ import numpy as np
 import pytest
 
 from conftest import ROOT, run_dlo
-from dlo.errors import ActionError, InputError
+from dlo.errors import ActionError, DryRun, InputError
 from dlo.real.config import Box, CellConfig, GelSightConfig, PandaConfig, SafetyConfig, URConfig, load_cell
 from dlo.real.safety import Gate, Refused
 from dlo.world import BinSpec, default_cell
@@ -227,11 +227,22 @@ def test_sim_and_real_arms_share_the_interface():
     from dlo.sim.robot import SimArm
 
     members = [m for m in Arm.__dict__ if not m.startswith("_") and callable(Arm.__dict__[m])]
-    assert set(members) >= {"q", "opening", "tcp", "wrench", "follow", "move_to", "line_to", "grip", "hold"}
+    assert set(members) >= {"q", "opening", "tcp", "wrench", "follow", "move_to", "line_to", "grip", "hold",
+                            "line_waypoints", "sweep", "elapsed"}
     for cls in (SimArm, URArm, PandaArm):
         for m in members:
             want = list(inspect.signature(getattr(Arm, m)).parameters)
             assert list(inspect.signature(getattr(cls, m)).parameters) == want, (cls.__name__, m)
+    from dlo.real.cell import RealCell
+    from dlo.real.interface import Cell
+    from dlo.sim.cell import SimCell
+
+    members = [m for m in Cell.__dict__ if not m.startswith("_") and callable(Cell.__dict__[m])]
+    for cls in (SimCell, RealCell):
+        assert cls.simulated in (True, False)
+        for m in members:
+            want = [p for p in inspect.signature(getattr(Cell, m)).parameters]
+            assert list(inspect.signature(getattr(cls, m)).parameters)[:len(want)] == want, (cls.__name__, m)
     from dlo.real.bota import BotaSensONE
     from dlo.real.gelsight import GelSightMini
     from dlo.real.rc_visard import RcVisard
@@ -348,18 +359,27 @@ def test_without_execute_no_moving_call_reaches_any_driver():
     arm, log = ur_arm(execute=False, reports=reports, q=Q_PICK)
     arm.follow([Q_PICK + 0.1], speed=1.0)
     arm.move_to(Q_PICK - 0.1)
-    T, waypoints = line_waypoints(arm.kin, Q_PICK)
+    # the next motion is planned from where the last would have left the arm
+    assert np.allclose(arm.q(), Q_PICK - 0.1)
+    T, waypoints = line_waypoints(arm.kin, Q_PICK - 0.1)
     arm.line_to(T, waypoints)
-    assert arm.grip(0.02) == 0.085  # nothing sent: the jaws stay open (POS 0, read back)
+    assert arm.grip(0.02) == 0.02  # nothing sent: the opening commanded, not a reading
     arm.activate_gripper()
     panda, plog = panda_arm(execute=False)
     panda.follow([PANDA_HOME + 0.05])
-    panda.grip(0.0)
+    with pytest.raises(DryRun, match="jaw opening after closing"):  # closed on what? only a real grasp says
+        panda.grip(0.0)
     assert log.motions() == [] and plog.motions() == []
-    assert "getActualQ" in log.names() and "robotiq.GET" in log.names()  # reading is allowed
+    assert "getActualQ" in log.names()  # reading is allowed
     assert len(arm.gate.planned) == 5 and arm.gate.sent == []
     assert sum("not sent: dry run" in r for r in reports) == 5
     assert any("leading joint 0.300 rad/s" in r for r in reports)  # what would be sent, printed
+    # a reading of the world after motions that were not sent: the dry run stops there
+    arm.ft = types.SimpleNamespace(wrench=lambda samples: pytest.fail("the F/T sensor was read"))
+    with pytest.raises(DryRun, match="F/T reading"):
+        arm.wrench()
+    with pytest.raises(DryRun, match="external force"):
+        panda.external_force(np.zeros(3))
 
 
 # -- the gate: every refusal comes before anything is sent -------------------------------------------

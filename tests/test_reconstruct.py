@@ -192,7 +192,7 @@ def test_tracking_experiment_small(tmp_path):
 
 
 def test_move_carries_the_held_cable(tmp_path):
-    """sim move: the TCP ends at the pose, the cable still in the jaws and moved along; a pose out of
+    """move: the TCP ends at the pose, the cable still in the jaws and moved along; a pose out of
     reach is exit 1 with nothing written."""
     from dlo.planning.kinematics import Arm
     from dlo.schema import World
@@ -201,7 +201,7 @@ def test_move_carries_the_held_cable(tmp_path):
 
     r = run_dlo("sim", "new-held", "--out", tmp_path / "h", "--seed", "1")
     assert r.returncode == 0, r.stderr
-    r = run_dlo("sim", "move", "--world", tmp_path / "h" / "world.json", "--to", "0.85", "-0.55", "0.60",
+    r = run_dlo("move", "--world", tmp_path / "h" / "world.json", "--to", "0.85", "-0.55", "0.60",
                 "--yaw", "0.3", "--out", tmp_path / "moved")
     assert r.returncode == 0, r.stderr
     before, after = artifacts.load(World, tmp_path / "h" / "world"), artifacts.load(World, tmp_path / "moved")
@@ -211,7 +211,7 @@ def test_move_carries_the_held_cable(tmp_path):
     assert after.gripper_opening["ur10e"] > 0.5 * after.cables[0].diameter
     near = lambda w, p: np.linalg.norm(resample(world_centrelines(w)[0], 0.001) - p, axis=1).min()  # noqa: E731
     assert near(after, tcp[:3, 3]) < 0.01  # the cable came along
-    r = run_dlo("sim", "move", "--world", tmp_path / "h" / "world.json", "--to", "3.0", "0.0", "0.5",
+    r = run_dlo("move", "--world", tmp_path / "h" / "world.json", "--to", "3.0", "0.0", "0.5",
                 "--out", tmp_path / "far")
     assert r.returncode == 1 and "out of the ur10e's reach" in r.stderr and not (tmp_path / "far.json").exists()
     assert near(before, tcp[:3, 3]) > 0.03  # and it was elsewhere before

@@ -101,6 +101,24 @@ class Arm:
                 best = (ep + er, q, ep, er)
         return IkResult(None, total, restarts, float(best[2]), float(best[3]))
 
+    def line_waypoints(self, q, T_target, spacing: float = 0.005) -> list[np.ndarray] | None:
+        """IK along the straight line from the TCP at ``q`` to ``T_target`` (the target's
+        orientation all along), a point every ``spacing`` m, each solved from the one before (so
+        the arm stays on its branch); None when some point has no solution. Simulated and real
+        arms move along these."""
+        q = np.asarray(q, float)
+        p0, p1 = self.fk(q)[:3, 3], np.asarray(T_target)[:3, 3]
+        n = max(1, int(np.ceil(np.linalg.norm(p1 - p0) / spacing)))
+        out = []
+        for k in range(1, n + 1):
+            T = np.array(T_target, float)
+            T[:3, 3] = p0 + k / n * (p1 - p0)
+            r = self.ik(T, q, restarts=0)
+            if r.q is None:
+                return None
+            q = r.q
+            out.append(q)
+        return out
 
     def _nearest_turn(self, q: np.ndarray, reference: np.ndarray) -> np.ndarray:
         """Each joint moved by whole turns to the value nearest the reference, within limits: the

@@ -93,6 +93,8 @@ class GelSightConfig:
     rotate: int = field(0, "clockwise rotation, deg (0, 90, 180, 270), from the sensor's image to the "
                         "finger's (world: vitac.sensing_area, long side along the finger)")
     warmup_frames: int = field(10, "frames dropped after opening while the camera's exposure settles")
+    reference: str = field("", "PNG of the gel with nothing on it, the finger's image (`dlo cell tactile-reference` "
+                           "records it with the jaws open): every ViTac frame is read against it")
 
 
 @dataclass

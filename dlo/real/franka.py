@@ -22,12 +22,12 @@ epsilon_outer)``.
 
 from __future__ import annotations
 
-import time
 
 import numpy as np
 
 from dlo.errors import ActionError
 from dlo.real import vendor
+from dlo.real.arm import GatedArm
 from dlo.real.config import PandaConfig
 from dlo.real.safety import Gate, PlannedMotion
 
@@ -46,11 +46,12 @@ class PandaPy:
         return vendor("panda_py.libfranka", "panda-python").Gripper(host)
 
 
-class PandaArm:
+class PandaArm(GatedArm):
     def __init__(self, spec, cfg: PandaConfig, gate: Gate, panda_py=None, kinematics=None,
                  joint_speed: float = 1.2, linear_speed: float = 0.25):
         if not cfg.host:
             raise ActionError(f"{spec.name}: no FCI address in the cell config")
+        super().__init__()
         self.name, self.spec, self.cfg, self.gate = spec.name, spec, cfg, gate
         if kinematics is None:
             from dlo.planning.kinematics import Arm
@@ -92,20 +93,31 @@ class PandaArm:
 
     # -- reading -------------------------------------------------------------------------------
 
-    def q(self) -> np.ndarray:
+    def _read_q(self) -> np.ndarray:
         q = np.asarray(self.robot.q, float).reshape(-1)
         if q.shape != (self.kin.n,):
             raise ActionError(f"{self.name}: panda-py returned {q.size} joint angles, expected {self.kin.n}")
         return q
 
-    def opening(self) -> float:
+    def _read_opening(self) -> float:
         return float(self.hand.read_once().width)
-
-    def tcp(self) -> np.ndarray:
-        return self.kin.fk(self.q())
 
     def wrench(self, samples: int = 60) -> np.ndarray:
         raise ActionError(f"{self.name}: the cell has no F/T sensor on this Panda")
+
+    def external_force(self, tare, samples: int = 24) -> np.ndarray:
+        """The force on the TCP from outside, world frame, N, less ``tare``: libfranka's estimate
+        from the joint torque sensors (``O_F_ext_hat_K``, base frame) averaged over ``samples``
+        states, like ``SimArm.external_force``."""
+        self.gate.reading(f"the {self.name}'s external force")
+        R = np.asarray(self.spec.T_world_base, float)[:3, :3]
+        acc = np.zeros(3)
+        for _ in range(samples):
+            try:
+                acc += np.asarray(self.robot.get_state().O_F_ext_hat_K, float)[:3]
+            except Exception as e:
+                raise self._vendor_error("reading the robot state", e) from None
+        return R @ (acc / samples) - np.asarray(tare, float)
 
     # -- acting --------------------------------------------------------------------------------
 
@@ -113,9 +125,6 @@ class PandaArm:
         motion = self.gate.joint_path(self.name, self.kin, self.cfg.workspace, self.q(), waypoints,
                                       speed or self.joint_speed)
         self.gate.send(motion, self._send)
-
-    def move_to(self, q) -> None:
-        self.follow([np.asarray(q, float)])
 
     def line_to(self, T_target, q_solution: list[np.ndarray]) -> None:
         motion = self.gate.line_path(self.name, self.kin, self.cfg.workspace, self.q(), q_solution, T_target,
@@ -128,11 +137,9 @@ class PandaArm:
         limit = min(g.force_limit, FORCE_HAND[1]) if g else FORCE_HAND[1]
         motion = self.gate.gripper(self.name, opening, stroke, self.cfg.gripper_speed, SPEED_HAND,
                                    self.cfg.gripper_force, limit, FORCE_HAND)
+        self.jaw_command = float(opening)
         reached = self.gate.send(motion, self._send_hand)
         return self.opening() if reached is None else reached
-
-    def hold(self, seconds: float) -> None:
-        time.sleep(seconds)
 
     def close(self) -> None:
         self._robot = self._gripper = None  # libfranka disconnects when its objects go
@@ -142,12 +149,15 @@ class PandaArm:
     def factor(self, m: PlannedMotion) -> float:
         """panda-py's speed factor for a checked motion: the leading joint's speed over
         the rated one (for a line, the fastest leg's)."""
-        if m.kind == "line":
+        if m.kind in ("line", "timed"):
             steps = np.max(np.abs(np.diff(np.vstack([m.start, m.waypoints]), axis=0)), axis=1)
             speed = float(np.max(steps / m.leg_times))
         else:
             speed = m.joint_speed
         return float(min(1.0, max(0.01, speed / self.rated)))
+
+    def _send_stream(self, m: PlannedMotion) -> None:
+        self._send(m)
 
     def _send(self, m: PlannedMotion) -> None:
         robot = self.robot

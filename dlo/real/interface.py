@@ -1,5 +1,6 @@
 """What a stage may ask of the cell's hardware, simulated or real: the methods that
-``dlo.sim.robot.SimArm`` has and the real drivers implement the same way (tested).
+``dlo.sim.robot.SimArm`` has and the real drivers implement the same way, and what
+``dlo.sim.cell.SimCell`` and ``dlo.real.cell.RealCell`` both offer the stages that act (tested).
 
 Units as everywhere (DESIGN.md): joint angles rad, openings m, wrenches N and N m in the
 sensor's frame, poses 4 x 4 in the world frame.
@@ -46,6 +47,37 @@ class Arm(Protocol):
 
     def hold(self, seconds: float) -> None:
         """Stay still for ``seconds``."""
+
+    def line_waypoints(self, T_target, spacing: float = 0.005) -> list[np.ndarray] | None:
+        """IK every ``spacing`` m along the straight line from the TCP to ``T_target`` (None: some point has none)."""
+
+    def sweep(self, waypoints: list[np.ndarray], leg_time: float) -> None:
+        """Dense joint waypoints, ``leg_time`` s each (a swing: the pick's pendular motion)."""
+
+    def elapsed(self) -> float:
+        """Seconds since the arm's driver was made (simulated seconds in simulation)."""
+
+
+@runtime_checkable
+class Cell(Protocol):
+    """The cell as the acting stages see it."""
+
+    simulated: bool  # False: no truth to read (cable nodes, contacts)
+
+    def arm(self, robot: str, rng=None, joint_speed: float = ..., linear_speed: float = ..., kinematics=None):
+        """The robot's ``Arm``."""
+
+    def tactile_frame(self, robot: str, sensing):
+        """The robot's ViTac frame now (``dlo.schema.TactileFrame``)."""
+
+    def move_together(self, arms, paths, steps_per_leg: int) -> None:
+        """Arms along joint paths of equal length at once, a leg per ``steps_per_leg`` world timesteps."""
+
+    def contact_watch(self, robots: list[str]):
+        """The record of contacts not part of the task (phase, grasping, letting_go; ``collisions()``)."""
+
+    def to_world(self, removed: list[int] | None = None, **changes):
+        """The world as the cell stands now."""
 
 
 @runtime_checkable

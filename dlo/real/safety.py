@@ -18,6 +18,10 @@ before anything reaches a vendor API:
 checked, never the raw request) only when the gate was made with ``execute=True``; otherwise it
 prints the motion and returns None. A driver creates its vendor control handle inside that
 function, so without ``--execute`` no command channel is even opened.
+
+In a dry run the gate keeps what each robot was last commanded (joint angles, jaw opening): the
+arms plan their next motion from there (dlo/real/arm.py), and ``reading`` stops the stage
+(``DryRun``, exit 3) before any reading of the world that would depend on a motion not sent.
 """
 
 from __future__ import annotations
@@ -28,12 +32,13 @@ from typing import Callable, TypeVar
 
 import numpy as np
 
-from dlo.errors import InputError
+from dlo.errors import DryRun, InputError
 from dlo.real.config import Box, SafetyConfig
 
 R = TypeVar("R")
 
 LINE_END_TOLERANCE = (0.001, 0.01)  # m, rad: the IK waypoints of a line must end at its target
+CLOSING = 0.001  # m: a jaw command to this opening or less closes on whatever is there (a grasp)
 
 
 class Refused(InputError):
@@ -43,7 +48,7 @@ class Refused(InputError):
 @dataclasses.dataclass
 class PlannedMotion:
     robot: str
-    kind: str  # "joints", "line", "gripper", "gripper-activation"
+    kind: str  # "joints", "line", "timed", "gripper", "gripper-activation"
     start: np.ndarray | None = None  # joint angles the motion starts from, rad
     waypoints: np.ndarray | None = None  # K x n joint angles, rad (the start not included)
     tcp: np.ndarray | None = None  # K x 3 TCP positions at the waypoints, world, m
@@ -85,6 +90,30 @@ class Gate:
         self.report = report
         self.planned: list[PlannedMotion] = []
         self.sent: list[PlannedMotion] = []
+        self._commanded_q: dict[str, np.ndarray] = {}
+        self._commanded_opening: dict[str, float] = {}
+
+    # -- dry-run bookkeeping ---------------------------------------------------------------------
+
+    def planned_q(self, robot: str) -> np.ndarray | None:
+        """Dry run: the joint angles the robot was last commanded to (None: none yet, or executing)."""
+        q = self._commanded_q.get(robot)
+        return None if q is None else q.copy()
+
+    def planned_opening(self, robot: str) -> float | None:
+        """Dry run: the jaw opening last commanded (None: none yet, or executing). A command to
+        close fully is a grasp: where the jaws stop depends on what lies between them, so reading
+        the opening after one stops the dry run."""
+        opening = self._commanded_opening.get(robot)
+        if opening is not None and opening <= CLOSING:
+            self.reading(f"the {robot}'s jaw opening after closing on what lies between them")
+        return opening
+
+    def reading(self, what: str) -> None:
+        """Before a reading of the world: in a dry run that has printed motions, stop here."""
+        if not self.execute and self.planned:
+            raise DryRun(f"dry run: stopped before {what}, which depends on the {len(self.planned)} motion(s) "
+                         "printed above; nothing was sent and nothing is written (add --execute to run it)")
 
     # -- checks --------------------------------------------------------------------------------
 
@@ -178,6 +207,33 @@ class Gate:
         return PlannedMotion(robot, "line", start, W, tcp, tcp_speed=sent, leg_times=leg_times,
                              duration=float(np.sum(leg_times)))
 
+    def timed_path(self, robot: str, kin, box: Box, q_now, waypoints, leg_time: float) -> PlannedMotion:
+        """Dense joint waypoints, each leg ``leg_time`` s asked (/ speed_scale sent): a swing, or one
+        of two arms moving together along one cable. A leg that would exceed a joint or TCP speed
+        limit is refused, never slowed alone: slowed, one arm would fall out of step with the other."""
+        self._rated(robot, kin)
+        start, W = self._joints(robot, kin, q_now, waypoints)
+        if not (leg_time > 0 and math.isfinite(leg_time)):
+            raise Refused(f"{robot}: time per leg must be positive, got {leg_time}")
+        steps = np.abs(np.diff(np.vstack([start, W]), axis=0))
+        if np.max(steps) > self.safety.max_line_step:
+            i = int(np.argmax(np.max(steps, axis=1)))
+            raise Refused(f"{robot}: waypoint {i + 1} is {np.max(steps[i]):.3f} rad from the one before "
+                          f"(at most {self.safety.max_line_step})")
+        tcp = self._workspace(robot, kin, box, start, W)
+        sent = leg_time / self.safety.speed_scale
+        lengths = np.linalg.norm(np.diff(np.vstack([kin.fk(start)[:3, 3], tcp]), axis=0), axis=1)
+        joint_speed, tcp_speed = float(np.max(steps) / sent), float(np.max(lengths) / sent)
+        if joint_speed > self.safety.max_joint_speed:
+            raise Refused(f"{robot}: a leg of {np.max(steps):.3f} rad in {sent:.3f} s is {joint_speed:.3f} rad/s, "
+                          f"above safety.max_joint_speed {self.safety.max_joint_speed}")
+        if tcp_speed > self.safety.max_tcp_speed:
+            raise Refused(f"{robot}: a leg of {1000 * np.max(lengths):.1f} mm in {sent:.3f} s is {tcp_speed:.3f} m/s, "
+                          f"above safety.max_tcp_speed {self.safety.max_tcp_speed}")
+        leg_times = np.full(len(W), sent)
+        return PlannedMotion(robot, "timed", start, W, tcp, joint_speed=joint_speed, tcp_speed=tcp_speed,
+                             leg_times=leg_times, duration=float(np.sum(leg_times)))
+
     def gripper(self, robot: str, opening: float, stroke: float, speed: float, speed_range: tuple[float, float],
                 force: float, force_limit: float, force_range: tuple[float, float]) -> PlannedMotion:
         if not (math.isfinite(opening) and 0.0 <= opening <= stroke):
@@ -203,6 +259,10 @@ class Gate:
             for line in lines:
                 self.report(line)
             self.report("  not sent: dry run (add --execute to move the robot)")
+            if motion.waypoints is not None:
+                self._commanded_q[motion.robot] = np.array(motion.waypoints[-1], float)
+            if motion.kind == "gripper":
+                self._commanded_opening[motion.robot] = float(motion.opening)
             return None
         for line in lines:
             self.report(line)

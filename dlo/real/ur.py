@@ -27,6 +27,7 @@ import numpy as np
 
 from dlo.errors import ActionError
 from dlo.real import vendor
+from dlo.real.arm import GatedArm
 from dlo.real.config import URConfig
 from dlo.real.safety import Gate, PlannedMotion
 
@@ -157,13 +158,14 @@ class Robotiq2F85:
         time.sleep(poll)
 
 
-class URArm:
+class URArm(GatedArm):
     """The UR10e of a world (``spec``) at the address in ``cfg``; every motion through ``gate``."""
 
     def __init__(self, spec, cfg: URConfig, gate: Gate, rtde=None, gripper: Robotiq2F85 | None = None,
                  ft=None, kinematics=None, joint_speed: float = 1.2, linear_speed: float = 0.25):
         if not cfg.host:
             raise ActionError(f"{spec.name}: no UR controller address in the cell config (ur.host)")
+        super().__init__()
         self.name, self.spec, self.cfg, self.gate = spec.name, spec, cfg, gate
         if kinematics is None:
             from dlo.planning.kinematics import Arm
@@ -200,23 +202,21 @@ class URArm:
 
     # -- reading -------------------------------------------------------------------------------
 
-    def q(self) -> np.ndarray:
+    def _read_q(self) -> np.ndarray:
         q = np.asarray(self.receive.getActualQ(), float)
         if q.shape != (self.kin.n,):
             raise ActionError(f"{self.name}: RTDE returned {q.size} joint angles, expected {self.kin.n}")
         return q
 
-    def opening(self) -> float:
+    def _read_opening(self) -> float:
         if self.gripper is None:
             raise ActionError(f"{self.name}: no gripper in the cell config")
         return self.gripper.opening()
 
-    def tcp(self) -> np.ndarray:
-        return self.kin.fk(self.q())
-
     def wrench(self, samples: int = 60) -> np.ndarray:
         if self.ft is None:
             raise ActionError(f"{self.name}: no F/T sensor in the cell config (bota.port)")
+        self.gate.reading(f"the {self.name}'s F/T reading")
         return self.ft.wrench(samples)
 
     # -- acting (every motion through the gate) ------------------------------------------------
@@ -226,13 +226,10 @@ class URArm:
                                       speed or self.joint_speed)
         self.gate.send(motion, self._send_move_j)
 
-    def move_to(self, q) -> None:
-        self.follow([np.asarray(q, float)])
-
     def line_to(self, T_target, q_solution: list[np.ndarray]) -> None:
         motion = self.gate.line_path(self.name, self.kin, self.cfg.workspace, self.q(), q_solution, T_target,
                                      self.linear_speed)
-        self.gate.send(motion, self._send_servo_j)
+        self.gate.send(motion, self._send_stream)
 
     def grip(self, opening: float, max_time: float = 1.5) -> float:
         if self.gripper is None:
@@ -241,16 +238,14 @@ class URArm:
                                    self.spec.gripper.force_limit, self.spec.gripper.force_limit, FORCE_2F85)
         # a full stroke at the jaw speed, and then some: the real jaws take longer than the simulated ones
         timeout = max(max_time, STROKE_2F85 / motion.gripper_speed + 1.0)
+        self.jaw_command = float(opening)
         reached = self.gate.send(motion, lambda m: self.gripper.move(m, timeout))
-        return self.gripper.opening() if reached is None else reached
+        return self.opening() if reached is None else reached
 
     def activate_gripper(self) -> None:
         if self.gripper is None:
             raise ActionError(f"{self.name}: no gripper in the cell config")
         self.gate.send(self.gate.gripper_activation(self.name), lambda m: self.gripper.activate())
-
-    def hold(self, seconds: float) -> None:
-        time.sleep(seconds)  # the controller holds the arm where it stands
 
     def close(self) -> None:
         for handle in (self._control, self._receive):
@@ -272,7 +267,8 @@ class URArm:
         if not self._control_interface().moveJ(path, False):
             raise ActionError(f"{self.name}: the controller refused or aborted the moveJ path")
 
-    def _send_servo_j(self, m: PlannedMotion) -> None:
+    def _send_stream(self, m: PlannedMotion) -> None:
+        """A line's or a sweep's dense waypoints streamed with servoJ, each leg in its checked time."""
         self._ready()
         c = self._control_interface()
         dt = 1.0 / self.cfg.rtde_frequency

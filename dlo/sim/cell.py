@@ -40,7 +40,13 @@ class CableBodies:
 class SimCell:
     """``physics=False`` builds the scene for rendering only: each cable is one tube mesh (plus
     its two connector boxes) instead of ~18 dynamic bodies, ten times faster to build; such a
-    cell cannot step."""
+    cell cannot step.
+
+    The stages that act see it through the interface it shares with ``dlo.real.cell.RealCell``:
+    ``arm``, ``tactile_frame``, ``move_together``, ``contact_watch``, ``to_world``, ``simulated``; the rest (cable
+    nodes, raised cables, contacts) is the simulator's truth, read only where ``simulated``."""
+
+    simulated = True
 
     def __init__(self, world: World, physics: bool = True):
         with c_stdout_silenced():
@@ -415,6 +421,33 @@ class SimCell:
         its rim, within its walls): on the table, or hanging from a gripper."""
         return [c.index for c, nodes in zip(self.cables, self.cable_nodes())
                 if self.world.bin.inside(nodes).mean() < 0.5]
+
+    # -- the interface shared with the real cell ----------------------------------------------------
+
+    def arm(self, robot: str, rng: np.random.Generator, joint_speed: float = 1.2, linear_speed: float = 0.25,
+            kinematics=None):
+        from dlo.planning.kinematics import Arm
+        from dlo.sim.robot import SimArm
+
+        kin = kinematics or Arm.for_robot(self.world.robot(robot))
+        return SimArm(self, robot, kin, rng, joint_speed=joint_speed, linear_speed=linear_speed)
+
+    def tactile_frame(self, robot: str, sensing):
+        """The robot's ViTac frame now, rendered from the true state (dlo/sim/tactile.py)."""
+        from dlo.sim.tactile import sense
+
+        return sense(self.to_world(), robot, sensing)[0]
+
+    def contact_watch(self, robots: list[str]):
+        """Every contact of these robots that is not part of the task, from now on (truth)."""
+        from dlo.sim.contacts import ContactWatch
+
+        return ContactWatch(self, robots)
+
+    def move_together(self, arms, paths, steps_per_leg: int) -> None:
+        from dlo.sim.robot import move_together
+
+        move_together(arms, paths, steps_per_leg)
 
     def body_to_cable(self) -> dict[int, int]:
         return {b: c.index for c in self.cables for b in c.body_ids}

@@ -44,6 +44,10 @@ class SimArm:
     def tcp(self) -> np.ndarray:
         return self.kin.fk(self.q())
 
+    def elapsed(self) -> float:
+        """Simulated seconds this arm has stepped the cell: the time stamp of a stage's log entries."""
+        return self.steps * self.cell.world.sim.timestep
+
     def joint_torques(self) -> np.ndarray:
         """The torques the joint motors apply now, N m (a Panda's joint torque sensors)."""
         return np.array([self.p.getJointState(self.body, j, **self.kw)[3] for j in self.joints])
@@ -125,22 +129,8 @@ class SimArm:
             q = target
 
     def line_waypoints(self, T_target, spacing: float = 0.005) -> list[np.ndarray] | None:
-        """IK along the straight line from the present TCP to ``T_target`` (same orientation as
-        the target all along); None when some point of it has no solution."""
-        T0 = self.tcp()
-        p0, p1 = T0[:3, 3], np.asarray(T_target)[:3, 3]
-        n = max(1, int(np.ceil(np.linalg.norm(p1 - p0) / spacing)))
-        q = self.q()
-        out = []
-        for k in range(1, n + 1):
-            T = np.array(T_target, float)
-            T[:3, 3] = p0 + k / n * (p1 - p0)
-            r = self.kin.ik(T, q, restarts=0)
-            if r.q is None:
-                return None
-            q = r.q
-            out.append(q)
-        return out
+        """IK along the straight line from the present TCP to ``T_target`` (``Arm.line_waypoints``)."""
+        return self.kin.line_waypoints(self.q(), T_target, spacing)
 
     def grip(self, opening: float, max_time: float = 1.5) -> float:
         """Drive the jaws towards ``opening`` (m) under the force limit; returns the opening
@@ -183,17 +173,19 @@ class SimArm:
                 self.cell.set_cable_damping(sim.linear_damping, sim.angular_damping)
         return waited
 
+    def sweep(self, waypoints: list[np.ndarray], leg_time: float) -> None:
+        """Dense joint waypoints, ``leg_time`` s each (a swing that is no straight line)."""
+        self.track(waypoints, max(1, int(round(leg_time / self.cell.world.sim.timestep))))
+
     def hold(self, seconds: float) -> None:
         self._command(getattr(self, "q_cmd", self.q()))
         for _ in range(int(seconds / self.cell.world.sim.timestep)):
             self._step()
 
 
-def move_together(arms: list[SimArm], paths: list[list[np.ndarray]], steps_per_leg: int,
-                  each_step=None) -> None:
+def move_together(arms: list[SimArm], paths: list[list[np.ndarray]], steps_per_leg: int) -> None:
     """Several arms along joint paths of equal length at once (a dual-arm motion: both hold one
-    cable), each leg linearly interpolated over ``steps_per_leg`` physics steps; ``each_step()``
-    after every step (e.g. a force check that may stop the motion by returning True)."""
+    cable), each leg linearly interpolated over ``steps_per_leg`` physics steps."""
     if len({len(p) for p in paths}) != 1:
         raise ValueError("the arms' paths differ in length")
     starts = [a.q() for a in arms]
@@ -205,6 +197,4 @@ def move_together(arms: list[SimArm], paths: list[list[np.ndarray]], steps_per_l
                 arm.cell.command_gripper(arm.name, 2 * arm.finger_target)
                 arm.steps += 1
             arms[0]._step()
-            if each_step is not None and each_step():
-                return
         starts = [np.asarray(path[leg], float) for path in paths]

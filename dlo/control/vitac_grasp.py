@@ -1,5 +1,6 @@
 """A Panda closes its ViTac jaws on a cable and re-grasps from what the gel sees (paper, Sec.
-III-B end): the handover's co-grasp and the mounting robots' grasps share it.
+III-B end): the handover's co-grasp and the mounting robots' grasps share it, on the simulated or
+the real cell (``cell.tactile_frame``: rendered, or the GelSight's image).
 
 It closes under its force limit; the ViTac finger (dlo/sim/tactile.py) and the joint encoders give
 the cable's in-hand position ``tcp_p_g`` (dlo/perception/tactile.py), whose distance from the TCP
@@ -47,14 +48,13 @@ class GraspResult:
 
 
 def vitac_grasp(cell, arm, cable_diameter: float, config: VitacGraspConfig, *, seed: int,
-                true_gap: Callable[[], float], note: Callable[[str, str], None],
+                true_gap: Callable[[], float] | None, note: Callable[[str, str], None],
                 phase: Callable[[str], None] = lambda name: None) -> GraspResult:
     """Close ``arm``'s jaws where it stands, and re-grasp as above. ``true_gap`` reads the
-    simulator's truth after each closing (for the record, never for the decision); ``note`` logs a
+    simulator's truth after each closing (for the record, never for the decision; None on the real cell); ``note`` logs a
     transition; ``phase`` names the phase for a contact watch."""
     from dlo.geometry import transform
     from dlo.perception.tactile import axis_in_tcp, find_contact, grasp_centre_in_tcp
-    from dlo.sim.tactile import sense
 
     gripper = arm.spec.gripper
     half_gel = gripper.vitac.sensing_area[1] / 2
@@ -66,9 +66,10 @@ def vitac_grasp(cell, arm, cable_diameter: float, config: VitacGraspConfig, *, s
         arm.grip(0.0)
         arm.hold(config.settle_s)
         opening = arm.opening()
-        gaps.append(round(true_gap(), 6))
-        frame, _ = sense(cell.to_world(), arm.name,
-                         dataclasses.replace(config.sensing, seed=config.sensing.seed + 100 * seed + attempt))
+        if true_gap is not None:
+            gaps.append(round(true_gap(), 6))
+        frame = cell.tactile_frame(arm.name, dataclasses.replace(config.sensing,
+                                                                 seed=config.sensing.seed + 100 * seed + attempt))
         attempt_log = GraspTry(T_world_tcp=np.asarray(frame.T_world_tcp, float).round(9).tolist(),
                                opening=round(opening, 6), contact=False)
         tries.append(attempt_log)
@@ -120,9 +121,8 @@ def in_hand(cell, arm, config: VitacGraspConfig, *, seed: int) -> tuple[np.ndarr
     """Where the ViTac sees the held cable now: (its axis point in the TCP frame, the gap, its
     direction in the TCP frame), or None when the gel shows no imprint."""
     from dlo.perception.tactile import axis_in_tcp, find_contact, grasp_centre_in_tcp
-    from dlo.sim.tactile import sense
 
-    frame, _ = sense(cell.to_world(), arm.name, dataclasses.replace(config.sensing, seed=config.sensing.seed + seed))
+    frame = cell.tactile_frame(arm.name, dataclasses.replace(config.sensing, seed=config.sensing.seed + seed))
     try:
         contact = find_contact(frame.image, frame.reference, tuple(arm.spec.gripper.vitac.sensing_area), config.tactile)
     except InputError:
