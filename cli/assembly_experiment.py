@@ -11,7 +11,10 @@ each run records where along the cable the bin grasp was (the paper's most commo
 grasp too close to the cable's end leaves too little of it for the clips).
 
 One run's image sequence (like Fig. 5) is rendered by the cell's overview camera: the bin, the
-cable picked, carried, handed over, mounted.
+cable picked, carried, handed over, mounted. With ``keep`` each run's world before and after the
+handover, its plan and the held shape are written (``<out>/run<i>/carried``, ``plan``,
+``handed_over``, ``shape``), so that its handover or mount can be re-run and debugged alone:
+``dlo mount --world <out>/run<i>/handed_over.json --shape <out>/run<i>/shape``.
 """
 
 from __future__ import annotations
@@ -38,6 +41,7 @@ class AssemblyExperimentConfig:
     sequence_run: int = 0  # the run whose image sequence is written (-1: none)
     pick_attempts: int = 3  # picks per run before it counts as failed in bin picking
     jobs: int = 1
+    keep: bool = False  # write each run's world after the handover and the held shape: its mount re-runs alone
 
 
 def one_run(cfg: AssemblyExperimentConfig, i: int, out: Path | None) -> dict:
@@ -129,12 +133,23 @@ def one_run(cfg: AssemblyExperimentConfig, i: int, out: Path | None) -> dict:
             shape, row["corrected"], row["correct_failure"] = raw, False, str(e)
         stage = "plan-handover"
         plan = plan_handover(carried, shape, c(PlanHandoverConfig, "plan-handover"))
+        if cfg.keep and out is not None:
+            from cli.common import provenance
+            from dlo import artifacts
+
+            prov = provenance("experiment assembly", c(PlanHandoverConfig, "plan-handover"), seed=seed)
+            artifacts.save(carried, out / f"run{i}" / "carried", prov)
+            artifacts.save(plan, out / f"run{i}" / "plan", prov)
         stage = "handover"
         after, log, truth = handover(carried, plan, c(HandoverConfig, "handover"))
         row["handover_outcome"], row["handover_gap_mm"] = log.outcome, round(1000 * truth.gaps[-1], 2)
         if log.outcome != "held" or not truth.held:
             raise DloError(f"the handover ended {log.outcome}" + ("" if truth.held else ", the cable not in hand"))
         picture(4, "handed_over", after)
+        if cfg.keep and out is not None:
+            prov = provenance("experiment assembly", c(HandoverConfig, "handover"), seed=seed)
+            artifacts.save(after, out / f"run{i}" / "handed_over", prov)
+            artifacts.save(shape, out / f"run{i}" / "shape", prov)
         stage = "mount"
         mounted_world, mlog, mtruth = mount(after, shape, c(MountConfig, "mount"))
         row["mount_outcome"] = mlog.outcome

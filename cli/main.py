@@ -557,6 +557,8 @@ def experiment_assembly(
     jobs: int = typer.Option(1, "--jobs", help="Runs side by side (processes)."),
     sequence: int = typer.Option(0, "--sequence", help="Write the image sequence of this run (-1: none)."),
     out: Path = typer.Option(None, "--out", help="Folder for assembly.json/.md and the image sequence."),
+    keep: bool = typer.Option(False, "--keep", help="Also write each run's worlds before and after the handover, "
+                              "its plan and the held shape (OUT/run<i>/): its handover or mount re-runs alone."),
 ) -> None:
     """The full assembly (Sec. IV-C, Fig. 5): bin picking, handover and mounting into three clips,
     N runs; per-stage and overall success, every failure classified (minutes per run)."""
@@ -567,7 +569,10 @@ def experiment_assembly(
         raise InputError("--runs and --jobs must be at least 1")
     if not configs.is_dir():
         raise InputError(f"{configs}: no such folder of configs")
-    cfg = AssemblyExperimentConfig(runs=runs, seed=seed, configs=str(configs), jobs=jobs, sequence_run=sequence)
+    if keep and out is None:
+        raise InputError("--keep needs --out (the folder the worlds go to)")
+    cfg = AssemblyExperimentConfig(runs=runs, seed=seed, configs=str(configs), jobs=jobs, sequence_run=sequence,
+                                   keep=keep)
     for line in run(cfg, out, progress_bar):
         print(line, flush=True)
 
