@@ -157,7 +157,7 @@ def world_cmd(
     # jaws closed on a cable stay commanded closed: what a later stage reads as "holds a cable"
     for name in read:
         g = recorded.robot(name).gripper
-        if g is not None:
+        if g is not None and name in recorded.gripper_opening:
             recorded.gripper_command[name] = recorded.gripper_opening[name] if \
                 recorded.gripper_opening[name] < 0.95 * g.stroke else g.stroke
     path = artifacts.save(recorded, out, provenance("cell world", cfg, inputs={"from": world}))

@@ -6,8 +6,9 @@ feels the cable's weight once it is lifted).
 What is asserted: the same state machine as in simulation decides from the drivers' readings; the
 world a real stage writes is what the controllers report; without --execute nothing that moves
 reaches a fake and the stage stops, writing nothing, before its first reading of the world; a world
-whose robot stands elsewhere than the robot is refused before anything moves; and a dual-arm motion
-is checked for both arms before either is sent.
+whose robot stands elsewhere than the robot is refused before anything moves; a dual-arm motion
+is checked for both arms before either is sent; `dlo cell world` records what the controllers
+report, and `dlo cell tactile-reference` refuses jaws that are not open.
 """
 
 from __future__ import annotations
@@ -315,3 +316,67 @@ def test_the_pendular_motion_is_refused_at_the_example_cells_speed_limit(real_wo
     with pytest.raises(Refused, match=r"0\.2\d\d m/s, above safety.max_tcp_speed 0.1"):
         _pendulum(arm, kin, T, q, cfg)
     assert log.motions() == []
+
+
+def test_cell_world_records_the_controllers_joints_and_jaws(tmp_path, monkeypatch, capsys):
+    """`dlo cell world`: the geometry of a simulated world, none of its state, the joint angles and jaws
+    the (fake) controllers report; a robot with no driver keeps its home."""
+    import dlo.real.franka as franka
+    import dlo.real.ur as ur
+    from test_real import FakeRTDE, _dlo_in_process
+
+    q_ur = np.asarray(artifacts.load(World, SCENES / "fullrun" / "world.json").robot("ur10e").home) + 0.1
+    log = Log()
+    monkeypatch.setattr(ur, "RTDE", lambda: FakeRTDE(log, q_ur))
+    monkeypatch.setattr(franka, "PandaPy", lambda: FakePandaPy(log))  # its hand reads 80 mm: open
+    cell = tmp_path / "cell.toml"
+    cell.write_text('[ur]\nhost = "127.0.0.1"\ngripper = false\n[[pandas]]\nrobot = "panda_a"\nhost = "127.0.0.1"\n')
+    code, out, err = _dlo_in_process(monkeypatch, capsys, "cell", "world", "--cell", cell,
+                                     "--from", SCENES / "fullrun" / "world.json", "--out", tmp_path / "w")
+    assert code == 0, err
+    assert "ur10e, panda_a" in err and "panda_b left at their home" in err
+    w = artifacts.load(World, tmp_path / "w.json")
+    assert w.backend == "real" and w.seg_pos.size == 0 and len(w.cables) == 18 and w.clips
+    assert np.allclose(w.robot_q["ur10e"], q_ur) and "panda_b" not in w.robot_q
+    assert w.gripper_opening == {"panda_a": 0.08} and w.gripper_command == {"panda_a": 0.08}
+    assert holders(w) == {} and log.motions() == []
+
+
+def test_tactile_reference_is_recorded_with_the_jaws_open_only(tmp_path, monkeypatch, capsys):
+    import cv2
+
+    import dlo.real.franka as franka
+    import dlo.real.gelsight as gelsight
+    from test_real import _dlo_in_process
+
+    frame = np.full((240, 320, 3), 90, np.uint8)
+
+    class Capture:
+        def isOpened(self):
+            return True
+
+        def read(self):
+            return True, frame.copy()
+
+        def release(self):
+            pass
+
+    py = FakePandaPy(Log())
+    monkeypatch.setattr(franka, "PandaPy", lambda: py)
+    monkeypatch.setattr(gelsight, "open_capture", lambda cv2, index: Capture())
+    cell = tmp_path / "cell.toml"
+    cell.write_text('[[pandas]]\nrobot = "panda_a"\nhost = "127.0.0.1"\n[[gelsight]]\nrobot = "panda_a"\ndevice = 3\n'
+                    'warmup_frames = 0\n')
+    real = calibration_world(artifacts.load(World, SCENES / "fullrun" / "world.json"))
+    artifacts.save(real, tmp_path / "real", artifacts.Provenance(stage="test", config={}, config_hash=""))
+    args = ["cell", "tactile-reference", "--cell", cell, "--world", tmp_path / "real.json", "--robot", "panda_a",
+            "--out", tmp_path / "ref.png"]
+    code, _, err = _dlo_in_process(monkeypatch, capsys, *args)
+    assert code == 0, err
+    ref = cv2.imread(str(tmp_path / "ref.png"))
+    width, height = real.robot("panda_a").gripper.vitac.resolution
+    assert ref.shape == (height, width, 3) and np.all(ref == 90)
+    py.hand.width = 0.01  # jaws closed on something: no reference
+    code, _, err = _dlo_in_process(monkeypatch, capsys, *args[:-1], tmp_path / "closed.png")
+    assert code == 1 and "not open" in err and not (tmp_path / "closed.png").exists()
+

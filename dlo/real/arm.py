@@ -36,6 +36,10 @@ class GatedArm:
     def _read_opening(self) -> float:
         raise NotImplementedError
 
+    def has_jaws(self) -> bool:
+        """Whether the cell config gives this arm a gripper to drive and read."""
+        raise NotImplementedError
+
     def q(self) -> np.ndarray:
         planned = self.gate.planned_q(self.name)
         return self._read_q() if planned is None else planned

@@ -171,7 +171,7 @@ class RealCell:
             dict(self.world.gripper_command)
         for name, arm in self._arms.items():
             q[name] = [round(float(v), 9) for v in arm.q()]
-            if self.world.robot(name).gripper is not None:
+            if self.world.robot(name).gripper is not None and arm.has_jaws():
                 opening[name] = round(float(arm.opening()), 6)
                 if arm.jaw_command is not None:
                     command[name] = round(float(arm.jaw_command), 6)

@@ -99,6 +99,9 @@ class PandaArm(GatedArm):
             raise ActionError(f"{self.name}: panda-py returned {q.size} joint angles, expected {self.kin.n}")
         return q
 
+    def has_jaws(self) -> bool:
+        return bool(self.cfg.gripper)
+
     def _read_opening(self) -> float:
         return float(self.hand.read_once().width)
 

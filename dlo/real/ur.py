@@ -208,6 +208,9 @@ class URArm(GatedArm):
             raise ActionError(f"{self.name}: RTDE returned {q.size} joint angles, expected {self.kin.n}")
         return q
 
+    def has_jaws(self) -> bool:
+        return self.gripper is not None
+
     def _read_opening(self) -> float:
         if self.gripper is None:
             raise ActionError(f"{self.name}: no gripper in the cell config")
