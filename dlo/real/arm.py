@@ -4,8 +4,9 @@ bookkeeping rather than a device's protocol. ``URArm`` and ``PandaArm`` derive f
 In a dry run (no ``--execute``) the gate sends nothing; a stage still plans its next motion from
 where the last one would have left the arm, so ``q()`` and ``opening()`` return what was last
 commanded (the gate's record) instead of the device's reading, and every reading of the world
-(force, torque, a ViTac or camera image) stops the stage there (``DryRun``, exit 3): what would
-follow depends on motions that did not happen.
+(force, torque, a ViTac or camera image, the jaws' opening after closing on what lies between
+them) stops the stage there (``DryRun``, exit 3): what would follow depends on motions that did
+not happen.
 """
 
 from __future__ import annotations
