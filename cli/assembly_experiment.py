@@ -74,6 +74,16 @@ def one_run(cfg: AssemblyExperimentConfig, i: int, out: Path | None) -> dict:
     t0 = time.perf_counter()
     frames = out / f"sequence_run{i}" if out is not None and i == cfg.sequence_run else None
 
+    def keep(config, **saved) -> None:
+        """With ``keep``: artifacts a stage of this run re-runs from, in <out>/run<i>/."""
+        if cfg.keep and out is not None:
+            from cli.common import provenance
+            from dlo import artifacts
+
+            prov = provenance("experiment assembly", config, seed=seed)
+            for name, artifact in saved.items():
+                artifacts.save(artifact, out / f"run{i}" / name, prov)
+
     def picture(step: int, name: str, world) -> None:
         if frames is not None:
             frames.mkdir(parents=True, exist_ok=True)
@@ -133,23 +143,14 @@ def one_run(cfg: AssemblyExperimentConfig, i: int, out: Path | None) -> dict:
             shape, row["corrected"], row["correct_failure"] = raw, False, str(e)
         stage = "plan-handover"
         plan = plan_handover(carried, shape, c(PlanHandoverConfig, "plan-handover"))
-        if cfg.keep and out is not None:
-            from cli.common import provenance
-            from dlo import artifacts
-
-            prov = provenance("experiment assembly", c(PlanHandoverConfig, "plan-handover"), seed=seed)
-            artifacts.save(carried, out / f"run{i}" / "carried", prov)
-            artifacts.save(plan, out / f"run{i}" / "plan", prov)
+        keep(c(PlanHandoverConfig, "plan-handover"), carried=carried, plan=plan)
         stage = "handover"
         after, log, truth = handover(carried, plan, c(HandoverConfig, "handover"))
         row["handover_outcome"], row["handover_gap_mm"] = log.outcome, round(1000 * truth.gaps[-1], 2)
         if log.outcome != "held" or not truth.held:
             raise DloError(f"the handover ended {log.outcome}" + ("" if truth.held else ", the cable not in hand"))
         picture(4, "handed_over", after)
-        if cfg.keep and out is not None:
-            prov = provenance("experiment assembly", c(HandoverConfig, "handover"), seed=seed)
-            artifacts.save(after, out / f"run{i}" / "handed_over", prov)
-            artifacts.save(shape, out / f"run{i}" / "shape", prov)
+        keep(c(HandoverConfig, "handover"), handed_over=after, shape=shape)
         stage = "mount"
         mounted_world, mlog, mtruth = mount(after, shape, c(MountConfig, "mount"))
         row["mount_outcome"] = mlog.outcome
