@@ -171,6 +171,17 @@ class Gate:
                           f"{sent:.3f} {unit} exceeds safety.{limit_name} {limit}")
         return sent
 
+    def _dense(self, robot: str, start: np.ndarray, W: np.ndarray, label: str, why: str = "") -> np.ndarray:
+        """Each joint's change per leg (K x n), refused where one exceeds ``max_line_step``: dense
+        waypoints are streamed leg by leg, and a big leg would leave the checked path."""
+        steps = np.abs(np.diff(np.vstack([start, W]), axis=0))
+        max_step = self.safety.max_line_step
+        if np.max(steps) > max_step:
+            i = int(np.argmax(np.max(steps, axis=1)))
+            raise Refused(f"{robot}: {label} {i + 1} is {np.max(steps[i]):.3f} rad from the one before "
+                          f"(at most {max_step}){why}")
+        return steps
+
     def joint_path(self, robot: str, kin, box: Box, q_now, waypoints, speed: float) -> PlannedMotion:
         """Joint waypoints from ``q_now``, straight in joint space, the leading joint at ``speed`` x scale."""
         self._rated(robot, kin)
@@ -188,12 +199,7 @@ class Gate:
         self._rated(robot, kin)
         start, W = self._joints(robot, kin, q_now, waypoints)
         sent = self._scaled(robot, "TCP speed", tcp_speed, "m/s", "max_tcp_speed", self.safety.max_tcp_speed)
-        steps = np.abs(np.diff(np.vstack([start, W]), axis=0))
-        max_step = self.safety.max_line_step
-        if np.max(steps) > max_step:
-            i = int(np.argmax(np.max(steps, axis=1)))
-            raise Refused(f"{robot}: line waypoint {i + 1} is {np.max(steps[i]):.3f} rad from the one before "
-                          f"(at most {max_step}): not a straight line")
+        steps = self._dense(robot, start, W, "line waypoint", ": not a straight line")
         T_end = kin.fk(W[-1])
         T_target = np.asarray(T_target, float)
         dp = float(np.linalg.norm(T_end[:3, 3] - T_target[:3, 3]))
@@ -215,11 +221,7 @@ class Gate:
         start, W = self._joints(robot, kin, q_now, waypoints)
         if not (leg_time > 0 and math.isfinite(leg_time)):
             raise Refused(f"{robot}: time per leg must be positive, got {leg_time}")
-        steps = np.abs(np.diff(np.vstack([start, W]), axis=0))
-        if np.max(steps) > self.safety.max_line_step:
-            i = int(np.argmax(np.max(steps, axis=1)))
-            raise Refused(f"{robot}: waypoint {i + 1} is {np.max(steps[i]):.3f} rad from the one before "
-                          f"(at most {self.safety.max_line_step})")
+        steps = self._dense(robot, start, W, "waypoint")
         tcp = self._workspace(robot, kin, box, start, W)
         sent = leg_time / self.safety.speed_scale
         lengths = np.linalg.norm(np.diff(np.vstack([kin.fk(start)[:3, 3], tcp]), axis=0), axis=1)
