@@ -18,26 +18,21 @@ EMPTY_FRACTION = 0.3  # jaws closed narrower than this share of the cable's diam
 
 def holders(world: World) -> dict[str, int]:
     """Robot name -> index of the cable it holds, for every robot that holds one."""
-    out = {}
+    closed = [spec for spec in world.robots if spec.gripper is not None
+              and world.gripper_command.get(spec.name, spec.gripper.stroke) < spec.gripper.stroke]
     if world.backend != "sim":
         if not world.cables:
             raise InputError("the world describes no cable (its diameter and mass are needed)")
         diameter = world.cables[0].diameter
-        for spec in world.robots:
-            g = spec.gripper
-            if g is None or world.gripper_command.get(spec.name, g.stroke) >= g.stroke:
-                continue
-            if world.gripper_opening.get(spec.name, 0.0) > EMPTY_FRACTION * diameter:
-                out[spec.name] = 0
-        return out
+        return {spec.name: 0 for spec in closed
+                if world.gripper_opening.get(spec.name, 0.0) > EMPTY_FRACTION * diameter}
     from dlo.geometry import distance_to_polyline
     from dlo.planning.kinematics import Arm
     from dlo.sim.cable import world_centrelines
 
     lines = world_centrelines(world)
-    for spec in world.robots:
-        if spec.gripper is None or world.gripper_command.get(spec.name, spec.gripper.stroke) >= spec.gripper.stroke:
-            continue
+    out = {}
+    for spec in closed:
         tcp = Arm.for_robot(spec).fk(world.robot_q.get(spec.name, spec.home))[:3, 3]
         near = [(distance_to_polyline(tcp[None], line)[0][0], i) for i, line in enumerate(lines)
                 if i not in world.removed]
