@@ -408,7 +408,9 @@ def select_grasp_cmd(
     c = result.chosen
     say(f"select-grasp: mask {c.mask} ({result.length:.2f} m visible), p_g ({c.position[0]:.3f}, "
         f"{c.position[1]:.3f}, {c.position[2]:.3f}) m, o_gz {np.degrees(c.yaw):.1f} deg, "
-        f"{len(result.alternatives)} alternatives -> {path}" + (f", overlay {overlay}" if overlay else ""))
+        f"{len(result.alternatives)} alternatives"
+        + (f", {len(result.covered)} of {len(s.masks)} masks seem to lie under another" if result.covered else "")
+        + f" -> {path}" + (f", overlay {overlay}" if overlay else ""))
 
 
 @app.command("pick")

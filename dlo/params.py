@@ -71,6 +71,8 @@ class SelectGraspConfig:
     wrist_margin: float = field(0.020, "the gripper body keeps this much more: the wrist above it is wider "
                                 "(a grasp 45 mm from a wall stopped the descent 14 cm short)")
     alternatives: int = field(8, "ranked alternative grasps kept for retries")
+    prefer_free: bool = field(True, "a cable seen to pass under another comes after every one that is not "
+                              "(beyond the paper, which takes the longest)")
     gripper: GripperSpec = field(GripperSpec(), "finger geometry (the handling robot's gripper)")
 
 

@@ -152,7 +152,7 @@ class Grasp(Artifact):
     XY plane (o_gz), z pointing down (the approach), y the direction the jaws close along."""
 
     KIND = "grasp"
-    VERSION = (1, 0)
+    VERSION = (1, 1)
 
     frame_hash: str | None
     segmentation_hash: str | None
@@ -162,6 +162,7 @@ class Grasp(Artifact):
     length: float  # m, the chosen cable's visible length (arc length of S)
     alternatives: list[GraspPose] = dataclasses.field(default_factory=list)  # ranked, for retries
     rejected: dict[str, int] = dataclasses.field(default_factory=dict)  # candidate grasps refused, by reason
+    covered: dict[str, str] = dataclasses.field(default_factory=dict)  # mask id -> why it seems to lie under another
     world_hash: str | None = None  # the world the frame was captured from (simulation)
     shape: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 3)))  # S: N x 3, uniform spacing
     skeleton: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 2)))  # its pixels, x y

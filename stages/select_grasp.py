@@ -4,7 +4,9 @@ Paper, Sec. III-A (end) and Fig. 2a: every kept mask's skeleton is lifted to 3D;
 the longest visible shape is the most accessible; the grasp lies at fraction R of its length
 with o_gx = o_gy = 0 and o_gz from the tangent there. Beyond the paper, the open fingers must
 fit (dlo/perception/grasp.py); a refused position gives way to the next one along the same
-cable (R -+ k r_step), then to the next-longest cable.
+cable (R -+ k r_step), then to the next-longest cable. Also beyond the paper, with
+``prefer_free`` a cable seen to pass under another one comes after every cable that is not
+(``grasp.passes_under``): lifting it would drag the other one along.
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ def grasp_frame(position: np.ndarray, yaw: float) -> np.ndarray:
 
 
 def select_grasp(seg: Segmentation, frame: Frame, config: SelectGraspConfig) -> Grasp:
-    from dlo.perception.grasp import FingerCheck, from_lower_end, pose_on, positions
+    from dlo.perception.grasp import FingerCheck, from_lower_end, passes_under, pose_on, positions
     from dlo.perception.shape import shape_from_mask
 
     if len(seg.masks) == 0:
@@ -59,7 +61,14 @@ def select_grasp(seg: Segmentation, frame: Frame, config: SelectGraspConfig) -> 
             del shapes[k]
         if not shapes:
             raise ActionError("every mask lies on the bin's floor: no cable left to grasp")
-    order = sorted(shapes, key=lambda k: -shapes[k].length)  # the longest visible cable first
+    covered = {}
+    if config.prefer_free:
+        for k, shape in shapes.items():
+            why = passes_under(seg.masks[k], shape.pixels, frame.depth, frame.intrinsics, frame.T_world_camera,
+                               config.cable_diameter, reach=config.prune, workspace=frame.workspace)
+            if why:
+                covered[k] = why
+    order = sorted(shapes, key=lambda k: (k in covered, -shapes[k].length))  # the longest free cable first
     radius = config.cable_diameter / 2
     passed: list[list[GraspPose]] = []
     rejected: dict[str, int] = {}
@@ -91,5 +100,6 @@ def select_grasp(seg: Segmentation, frame: Frame, config: SelectGraspConfig) -> 
         T_world_grasp=grasp_frame(np.array(chosen.position), chosen.yaw).round(12).tolist(),
         jaw_opening=config.jaw_opening, length=shapes[chosen.mask].length,
         alternatives=ranked[1:1 + config.alternatives], rejected=rejected,
+        covered={str(k): why for k, why in sorted(covered.items())},
         shape=S, skeleton=shapes[chosen.mask].pixels,
     )

@@ -138,6 +138,33 @@ def test_a_grasp_by_the_wall_gives_way_to_an_alternative():
     assert g.chosen.mask == 1 and g.rejected["bin wall"] > 0
 
 
+def test_a_cable_that_goes_under_another_gives_way_to_a_free_one():
+    # A (160 px, on the floor) ends under B (120 px, lying across A's end): the paper's rule takes
+    # the longer A, whose lifting would drag B along; the free B is preferred
+    frame, masks = frame_with([((40, 120, 211, 120), D / 2), ((210, 60, 210, 180), 1.5 * D)])
+    assert masks[0][:, 207:].sum() == 0, "A's end is hidden under B"
+    g = select_grasp(segmentation_of(masks), frame, SelectGraspConfig())
+    assert g.chosen.mask == 1 and list(g.covered) == ["0"]
+    x, y = (int(v) for v in g.covered["0"].split("(")[1].rstrip(")").split(", "))
+    assert 206 <= x <= 214 and y == 120, "where B lies on A"
+    paper = select_grasp(segmentation_of(masks), frame, SelectGraspConfig(prefer_free=False))
+    assert paper.chosen.mask == 0 and paper.covered == {}
+    # B across A's middle: A is seen in two pieces
+    frame, masks = frame_with([((40, 120, 280, 120), D / 2), ((160, 60, 160, 180), 1.5 * D)])
+    g = select_grasp(segmentation_of(masks), frame, SelectGraspConfig())
+    assert g.chosen.mask == 1 and g.covered == {"0": "mask in 2 pieces"}
+
+
+def test_a_cable_ending_at_the_bin_wall_is_not_under_it():
+    # beyond the floor's outline (x > 250 px) the wall, 4 cm higher than the cable, 7 px past its end
+    frame, masks = frame_with([((40, 120, 245, 120), D / 2), ((255, 20, 255, 220), 0.05)])
+    seg = segmentation_of(masks[:1])
+    frame.workspace = [[10.0, 10.0], [250.0, 10.0], [250.0, 230.0], [10.0, 230.0]]
+    assert select_grasp(seg, frame, SelectGraspConfig()).covered == {}
+    frame.workspace = []
+    assert "passes under something" in select_grasp(seg, frame, SelectGraspConfig()).covered["0"]
+
+
 def test_bad_input_is_refused():
     frame, masks = frame_with([((40, 60, 280, 180), 0.10)])
     with pytest.raises(InputError, match="no masks"):

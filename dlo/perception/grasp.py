@@ -6,6 +6,15 @@ the footprint of an open finger, or a finger that would hit the bin's wall. The 
 the gripper-aware step beyond the paper: the two finger footprints (finger width along the cable,
 finger thickness across it, one on each side at half the jaw opening) must be free of anything
 higher than the target cable's top, and lie inside the bin's walls with a clearance.
+
+Which cable is most accessible: the paper takes the longest visible skeleton. A long cable can
+still pass under another one (a crossing, or an end buried in the pile), and lifting it drags
+what lies on it along: the entanglement the pick then has to detect and undo. ``passes_under``
+reads that from the same depth frame: a visible piece that ends where the surface just beyond it,
+along the cable's own direction, is higher than the cable by half a diameter or more has dived
+under what lies there; a mask in several pieces is a cable whose hidden stretches are covered.
+select-grasp prefers the longest cable without that evidence (the longest overall where every
+cable shows it), which is the paper's rule wherever the top layer has a free cable.
 """
 
 from __future__ import annotations
@@ -77,17 +86,89 @@ def finger_rectangles(position: np.ndarray, yaw: float, opening: float, finger_w
     return out
 
 
-def _inside_convex(points: np.ndarray, polygon: np.ndarray, margin: float) -> bool:
-    """All points at least ``margin`` inside a convex polygon (XY, either winding)."""
+def _inside_convex_each(points: np.ndarray, polygon: np.ndarray, margin: float = 0.0) -> np.ndarray:
+    """Per point: at least ``margin`` inside a convex polygon (2D, either winding)."""
     P = np.asarray(polygon, float)[:, :2]
+    points = np.asarray(points, float)
     area = 0.5 * np.sum(P[:, 0] * np.roll(P[:, 1], -1) - np.roll(P[:, 0], -1) * P[:, 1])
     sign = 1.0 if area > 0 else -1.0
+    inside = np.ones(len(points), bool)
     for a, b in zip(P, np.roll(P, -1, axis=0)):
         edge = b - a
         normal = sign * np.array([-edge[1], edge[0]]) / np.linalg.norm(edge)  # points inwards
-        if np.any((points - a) @ normal < margin):
-            return False
-    return True
+        inside &= (points - a) @ normal >= margin
+    return inside
+
+
+def _inside_convex(points: np.ndarray, polygon: np.ndarray, margin: float) -> bool:
+    """All points at least ``margin`` inside a convex polygon (XY, either winding)."""
+    return bool(_inside_convex_each(points, polygon, margin).all())
+
+
+def heights_at(depth: np.ndarray, intrinsics: Intrinsics, T_world_camera: np.ndarray, xs: np.ndarray,
+               ys: np.ndarray) -> np.ndarray:
+    """World z of the seen surface at integer pixels (NaN where the depth is missing)."""
+    K = intrinsics
+    d = depth[ys, xs].astype(float)
+    rays = np.column_stack([(xs - K.cx) / K.fx, (ys - K.cy) / K.fy, np.ones(len(xs))])
+    return (rays * d[:, None]) @ T_world_camera[2, :3] + T_world_camera[2, 3]
+
+
+def passes_under(mask: np.ndarray, path: np.ndarray, depth: np.ndarray, intrinsics: Intrinsics,
+                 T_world_camera, diameter: float, reach: float, workspace=None, tangent_px: int = 10) -> str:
+    """Why a cable seems to have something on it ('' where nothing says so): see the module
+    docstring. ``path`` is the mask's pruned skeleton path (x y); each of its ends is followed
+    outwards for ``reach`` px plus two diameters, and two consecutive pixels outside the mask
+    higher than the end's top by half a diameter mean the cable went under them. Pixels outside
+    ``workspace`` (the bin floor's outline in the image, where known) are not looked at: a cable
+    that ends against the bin's wall is not under it."""
+    import cv2
+
+    T = np.asarray(T_world_camera, float)
+    if len(path) < 2:
+        return ""
+    my_y, my_x = np.nonzero(mask)
+    crop = mask[my_y.min():my_y.max() + 1, my_x.min():my_x.max() + 1].astype(np.uint8)
+    _, _, stats, _ = cv2.connectedComponentsWithStats(crop, connectivity=8)
+    H, W = depth.shape
+    K = intrinsics
+    z_path = depth[path[:, 1].astype(int), path[:, 0].astype(int)].astype(float)
+    if not np.isfinite(z_path).any():
+        return ""
+    diameter_px = diameter * K.fx / float(np.nanmedian(z_path))
+    pieces = int(np.sum(stats[1:, cv2.CC_STAT_AREA] >= 2 * diameter_px ** 2))
+    if pieces > 1:
+        return f"mask in {pieces} pieces"
+    seen = np.isfinite(depth[my_y, my_x])
+    my_x, my_y = my_x[seen], my_y[seen]
+    my_top = heights_at(depth, K, T, my_x, my_y)
+    m = min(tangent_px, len(path) - 1)
+    for end, inner in ((path[0], path[m]), (path[-1], path[-1 - m])):
+        direction = end - inner
+        norm = float(np.linalg.norm(direction))
+        if norm == 0:
+            continue
+        length = reach + 2 * diameter_px
+        # the cable's own top there, connector included: a connector only partly inside the mask
+        # is no higher than its masked part
+        near = np.hypot(my_x - end[0], my_y - end[1]) <= length
+        if not near.any():
+            continue
+        own_top = float(np.percentile(my_top[near], 90))
+        steps = np.arange(1, int(np.ceil(length)) + 1)
+        ahead = np.round(end + steps[:, None] * direction / norm).astype(int)
+        inside = (ahead[:, 0] >= 0) & (ahead[:, 0] < W) & (ahead[:, 1] >= 0) & (ahead[:, 1] < H)
+        ahead = ahead[inside]
+        if workspace is not None and len(workspace):
+            ahead = ahead[np.cumprod(_inside_convex_each(ahead, workspace)).astype(bool)]  # up to where the floor ends
+        if len(ahead) < 2:
+            continue
+        outside = ~mask[ahead[:, 1], ahead[:, 0]]
+        higher = outside & (heights_at(depth, K, T, ahead[:, 0], ahead[:, 1]) > own_top + 0.5 * diameter)
+        if np.any(higher[1:] & higher[:-1]):
+            x, y = ahead[int(np.argmax(higher[1:] & higher[:-1]))]
+            return f"passes under something at pixel ({x}, {y})"
+    return ""
 
 
 class FingerCheck:
@@ -138,9 +219,7 @@ class FingerCheck:
             ok = np.isfinite(d)
             if not ok.any():
                 continue  # no depth, no evidence against the finger
-            xs, ys, d = xs[ok] + x0, ys[ok] + y0, d[ok]
-            rays = np.column_stack([(xs - self.K.cx) / self.K.fx, (ys - self.K.cy) / self.K.fy, np.ones(len(xs))])
-            heights = (rays * d[:, None]) @ self.T[2, :3] + self.T[2, 3]
+            heights = heights_at(self.depth, self.K, self.T, xs[ok] + x0, ys[ok] + y0)
             if np.mean(heights > top_z + self.height_clearance) >= self.blocked_fraction:
                 return "higher object under a finger"
         return ""
