@@ -307,10 +307,47 @@ def _avoiding(grasp, missed: list, radius: float = 0.02):
 
 
 def bin_picking(bins: int, cables: int, seed: int, out: Path | None, pick_config, progress: Callable[[str], None],
-                bar: Callable[[int, int, str], None]) -> Iterator[str]:
+                bar: Callable[[int, int, str], None], jobs: int = 1) -> Iterator[str]:
     """The paper's bin-picking experiment (Sec. IV-A, Table I) on seeded simulated bins: capture,
     segment, select-grasp, pick and place, until the bin is empty or no grasp pose is found twice
-    in a row. Each pick is saved (world before, grasp, log, truth) and can be re-run alone."""
+    in a row. Each pick is saved (world before, grasp, log, truth) and can be re-run alone.
+    Bins are independent (bin b is seeded seed + b): with ``jobs`` > 1 they run side by side in
+    processes, with the same table; the progress bar is then a line per finished bin."""
+    rows, picks = [], []
+    if jobs > 1:
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(jobs) as pool:
+            futures = [pool.submit(_one_bin, b, bins, seed + b, cables, out, pick_config, _quiet, _quiet)
+                       for b in range(bins)]
+            for f in futures:
+                row, bin_picks = f.result()
+                rows.append(row)
+                picks += bin_picks
+                yield _bin_line(row)
+    else:
+        for b in range(bins):
+            row, bin_picks = _one_bin(b, bins, seed + b, cables, out, pick_config, progress, bar)
+            rows.append(row)
+            picks += bin_picks
+            yield _bin_line(row)
+    yield from _bin_picking_summary(rows, picks, out)
+
+
+def _quiet(*_args) -> None:
+    """No progress from a bin running in another process (its row is printed when it ends)."""
+
+
+def _bin_line(r: dict) -> str:
+    return (f"{r['bin']:3d}  {r['dlos']:6d}  {r['successful_picks']:10d}  {r['errors']:6d}  "
+            f"{r['entanglements_detected']:13d}  {100 * r['success_rate']:7.1f}   "
+            f"({', '.join(f'{n} {k}' for k, n in sorted(r['results'].items()))}; {r['left_in_bin']} left; "
+            f"{r['wall_s']:.0f} s)")
+
+
+def _one_bin(b: int, bins: int, s: int, cables: int, out: Path | None, pick_config, progress,
+             bar) -> tuple[dict, list[dict]]:
+    """Bin b (seed s) picked until empty: its Table I row and the record of every pick."""
     import dataclasses
 
     from dlo import artifacts
@@ -323,87 +360,81 @@ def bin_picking(bins: int, cables: int, seed: int, out: Path | None, pick_config
     from stages.segment import segment
     from stages.select_grasp import select_grasp
 
-    rows, picks = [], []
-    for b in range(bins):
-        s = seed + b
-        progress(f"bin {b + 1}/{bins} (seed {s}): settling {cables} cables")
-        t_bin = time.perf_counter()
-        world = new_bin(NewBinConfig(cables=cables, seed=s))
-        attempts = successes = detected = no_grasp = 0
-        missed: list[np.ndarray] = []
-        counts: dict[str, int] = {}
-        attempt = 0
-        while len(world.removed) < cables and attempt < 2 * cables:
-            attempt += 1
-            prov = Provenance(stage="experiment bin-picking", seed=s)
-            world_doc = artifacts.save(world, out / f"bin{s}" / f"pick{attempt:02d}.world", prov) if out else None
-            cap = capture(world, "top", CaptureConfig(seed=s * 1000 + attempt),
-                          artifacts.content_hash(world_doc) if world_doc else None)
-            f = cap.frame
+    picks = []
+    progress(f"bin {b + 1}/{bins} (seed {s}): settling {cables} cables")
+    t_bin = time.perf_counter()
+    world = new_bin(NewBinConfig(cables=cables, seed=s))
+    attempts = successes = detected = no_grasp = 0
+    missed: list[np.ndarray] = []
+    counts: dict[str, int] = {}
+    attempt = 0
+    while len(world.removed) < cables and attempt < 2 * cables:
+        attempt += 1
+        prov = Provenance(stage="experiment bin-picking", seed=s)
+        world_doc = artifacts.save(world, out / f"bin{s}" / f"pick{attempt:02d}.world", prov) if out else None
+        cap = capture(world, "top", CaptureConfig(seed=s * 1000 + attempt),
+                      artifacts.content_hash(world_doc) if world_doc else None)
+        f = cap.frame
+        grasp = None
+        try:
+            seg = segment(f.rgb, f.depth, f.intrinsics, SegmentConfig(), f.workspace)
+            if len(seg.masks):
+                grasp = select_grasp(seg, f, SelectGraspConfig())
+        except ActionError:
             grasp = None
-            try:
-                seg = segment(f.rgb, f.depth, f.intrinsics, SegmentConfig(), f.workspace)
-                if len(seg.masks):
-                    grasp = select_grasp(seg, f, SelectGraspConfig())
-            except ActionError:
-                grasp = None
-            if grasp is None:
-                no_grasp += 1
-                if no_grasp >= pick_config.max_grasp_attempts:
-                    attempts += 1
-                    counts["no grasp pose"] = counts.get("no grasp pose", 0) + 1
-                    break
-                continue
-            no_grasp = 0
-            # where a pick closed on nothing or the arm was blocked, the next one takes the best
-            # alternative elsewhere
-            grasp = _avoiding(grasp, missed)
-            if grasp is None:
+        if grasp is None:
+            no_grasp += 1
+            if no_grasp >= pick_config.max_grasp_attempts:
                 attempts += 1
                 counts["no grasp pose"] = counts.get("no grasp pose", 0) + 1
                 break
-            world_hash = artifacts.content_hash(world_doc) if world_doc else "unsaved"
-            grasp = dataclasses.replace(grasp, world_hash=world_hash if world_doc else None)
-            cfg = dataclasses.replace(pick_config, end="place", seed=s * 1000 + attempt)
-            try:
-                new_world, log, truth = pick(world, grasp, cfg, world_hash)
-            except ActionError as e:
-                attempts += 1
-                counts["unreachable"] = counts.get("unreachable", 0) + 1
-                progress(f"bin {b + 1} pick {attempt}: {e}")
-                world = dataclasses.replace(world)  # unchanged
-                continue
+            continue
+        no_grasp = 0
+        # where a pick closed on nothing or the arm was blocked, the next one takes the best
+        # alternative elsewhere
+        grasp = _avoiding(grasp, missed)
+        if grasp is None:
             attempts += 1
-            result = _classify(log, truth)
-            if result in ("missed", "arm blocked"):
-                missed.append(np.asarray(grasp.chosen.position))
-            counts[result] = counts.get(result, 0) + 1
-            successes += result == "success"
-            loads = [t.load for t in log.transitions if t.load is not None]
-            first_detected = bool(loads) and loads[0] > log.threshold
-            detected += first_detected
-            truly = bool(truth.raised) and len(truth.raised[0]) > 1
-            picks.append({"seed": s, "attempt": attempt, "outcome": log.outcome, "result": result,
-                          "placed": truth.placed, "raised_first": truth.raised[0] if truth.raised else [],
-                          "loads": loads, "detected": first_detected, "entangled": truly,
-                          "disentangle_attempts": log.disentangle_attempts, "sim_steps": log.sim_steps})
-            if out:
-                artifacts.save(grasp, out / f"bin{s}" / f"pick{attempt:02d}.grasp", prov)
-                artifacts.save(log, out / f"bin{s}" / f"pick{attempt:02d}.log", prov)
-                artifacts.save(truth, out / f"bin{s}" / f"pick{attempt:02d}.truth", prov)
-            world = new_world
-            bar(len(world.removed), cables, f"bin {b + 1}/{bins}: pick {attempt} {result}"
-                + (f" ({len(truth.placed)} cables)" if len(truth.placed) > 1 else ""))
-        rate = successes / attempts if attempts else 0.0
-        rows.append({"bin": b + 1, "seed": s, "dlos": cables, "successful_picks": successes,
-                     "errors": attempts - successes, "entanglements_detected": detected, "success_rate": rate,
-                     "attempts": attempts, "left_in_bin": cables - len(world.removed), "results": counts,
-                     "wall_s": round(time.perf_counter() - t_bin, 1)})
-        r = rows[-1]
-        yield (f"{b + 1:3d}  {cables:6d}  {successes:10d}  {r['errors']:6d}  {detected:13d}  {100 * rate:7.1f}   "
-               f"({', '.join(f'{n} {k}' for k, n in sorted(counts.items()))}; {r['left_in_bin']} left; "
-               f"{r['wall_s']:.0f} s)")
-    yield from _bin_picking_summary(rows, picks, out)
+            counts["no grasp pose"] = counts.get("no grasp pose", 0) + 1
+            break
+        world_hash = artifacts.content_hash(world_doc) if world_doc else "unsaved"
+        grasp = dataclasses.replace(grasp, world_hash=world_hash if world_doc else None)
+        cfg = dataclasses.replace(pick_config, end="place", seed=s * 1000 + attempt)
+        try:
+            new_world, log, truth = pick(world, grasp, cfg, world_hash)
+        except ActionError as e:
+            attempts += 1
+            counts["unreachable"] = counts.get("unreachable", 0) + 1
+            progress(f"bin {b + 1} pick {attempt}: {e}")
+            world = dataclasses.replace(world)  # unchanged
+            continue
+        attempts += 1
+        result = _classify(log, truth)
+        if result in ("missed", "arm blocked"):
+            missed.append(np.asarray(grasp.chosen.position))
+        counts[result] = counts.get(result, 0) + 1
+        successes += result == "success"
+        loads = [t.load for t in log.transitions if t.load is not None]
+        first_detected = bool(loads) and loads[0] > log.threshold
+        detected += first_detected
+        truly = bool(truth.raised) and len(truth.raised[0]) > 1
+        picks.append({"seed": s, "attempt": attempt, "outcome": log.outcome, "result": result,
+                      "placed": truth.placed, "raised_first": truth.raised[0] if truth.raised else [],
+                      "loads": loads, "detected": first_detected, "entangled": truly,
+                      "disentangle_attempts": log.disentangle_attempts, "sim_steps": log.sim_steps})
+        if out:
+            artifacts.save(grasp, out / f"bin{s}" / f"pick{attempt:02d}.grasp", prov)
+            artifacts.save(log, out / f"bin{s}" / f"pick{attempt:02d}.log", prov)
+            artifacts.save(truth, out / f"bin{s}" / f"pick{attempt:02d}.truth", prov)
+        world = new_world
+        bar(len(world.removed), cables, f"bin {b + 1}/{bins}: pick {attempt} {result}"
+            + (f" ({len(truth.placed)} cables)" if len(truth.placed) > 1 else ""))
+    rate = successes / attempts if attempts else 0.0
+    row = {"bin": b + 1, "seed": s, "dlos": cables, "successful_picks": successes,
+           "errors": attempts - successes, "entanglements_detected": detected, "success_rate": rate,
+           "attempts": attempts, "left_in_bin": cables - len(world.removed), "results": counts,
+           "wall_s": round(time.perf_counter() - t_bin, 1)}
+    return row, picks
 
 
 def _bin_picking_summary(rows: list[dict], picks: list[dict], out: Path | None) -> Iterator[str]:

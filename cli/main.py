@@ -586,6 +586,7 @@ def experiment_bin_picking(
     seed: int = typer.Option(1, "--seed", help="Seed of the first bin; bin i uses seed + i."),
     out: Path = typer.Option(None, "--out", help="Folder for every pick's world, grasp, log and truth, and "
                              "table1.json / table1.md."),
+    jobs: int = typer.Option(1, "--jobs", help="Bins side by side (processes); the same table."),
     config: Path = ConfigOpt,
     set_: list[str] = SetOpt,
 ) -> None:
@@ -594,11 +595,11 @@ def experiment_bin_picking(
     from cli.experiments import bin_picking
     from dlo.params import PickConfig
 
-    if bins < 1 or cables < 1:
-        raise InputError("--bins and --cables must be at least 1")
+    if bins < 1 or cables < 1 or jobs < 1:
+        raise InputError("--bins, --cables and --jobs must be at least 1")
     cfg = config_for(PickConfig, config, set_)
     print("bin  DLOs  successful  errors  entanglements  rate[%]")
-    for line in bin_picking(bins, cables, seed, out, cfg, say, progress_bar):
+    for line in bin_picking(bins, cables, seed, out, cfg, say, progress_bar, jobs=jobs):
         print(line, flush=True)
 
 

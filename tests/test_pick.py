@@ -132,16 +132,16 @@ def test_bin_picking_experiment_empties_a_small_bin_reproducibly_and_each_pick_r
     import json
 
     tables = []
-    for run in ("a", "b"):
+    for run, side_by_side in (("a", []), ("b", ["--jobs", "2"])):  # b: the bin in a worker process
         r = run_dlo("experiment", "bin-picking", "--bins", "1", "--cables", "6", "--seed", "1",
-                    "--out", tmp_path / run, timeout=170)
+                    "--out", tmp_path / run, *side_by_side, timeout=170)
         assert r.returncode == 0, r.stderr
         assert "successful picks" in r.stdout
         doc = json.loads((tmp_path / run / "table1.json").read_text())
         for row in doc["bins"]:
             row.pop("wall_s")
         tables.append(doc)
-    assert tables[0] == tables[1], "the same seed gives the same table"
+    assert tables[0] == tables[1], "the same seed gives the same table, in this process or another"
     row = tables[0]["bins"][0]
     assert row["successful_picks"] + row["errors"] == row["attempts"]
     picks = tables[0]["picks"]
