@@ -86,23 +86,25 @@ def finger_rectangles(position: np.ndarray, yaw: float, opening: float, finger_w
     return out
 
 
-def _inside_convex_each(points: np.ndarray, polygon: np.ndarray, margin: float = 0.0) -> np.ndarray:
-    """Per point: at least ``margin`` inside a convex polygon (2D, either winding)."""
-    P = np.asarray(polygon, float)[:, :2]
-    points = np.asarray(points, float)
-    area = 0.5 * np.sum(P[:, 0] * np.roll(P[:, 1], -1) - np.roll(P[:, 0], -1) * P[:, 1])
-    sign = 1.0 if area > 0 else -1.0
-    inside = np.ones(len(points), bool)
-    for a, b in zip(P, np.roll(P, -1, axis=0)):
-        edge = b - a
-        normal = sign * np.array([-edge[1], edge[0]]) / np.linalg.norm(edge)  # points inwards
-        inside &= (points - a) @ normal >= margin
-    return inside
+class ConvexPolygon:
+    """A convex polygon in the plane (either winding), its inward edge normals computed once."""
 
+    def __init__(self, corners):
+        P = np.asarray(corners, float)[:, :2]
+        area = 0.5 * np.sum(P[:, 0] * np.roll(P[:, 1], -1) - np.roll(P[:, 0], -1) * P[:, 1])
+        edges = np.roll(P, -1, axis=0) - P
+        inward = np.sign(area or 1.0) * np.column_stack([-edges[:, 1], edges[:, 0]])
+        self.starts = P
+        self.normals = inward / np.linalg.norm(inward, axis=1, keepdims=True)
 
-def _inside_convex(points: np.ndarray, polygon: np.ndarray, margin: float) -> bool:
-    """All points at least ``margin`` inside a convex polygon (XY, either winding)."""
-    return bool(_inside_convex_each(points, polygon, margin).all())
+    def inside_each(self, points: np.ndarray, margin: float = 0.0) -> np.ndarray:
+        """Per point: at least ``margin`` inside."""
+        offsets = np.einsum("pk,ek->pe", np.asarray(points, float)[:, :2], self.normals) \
+            - np.sum(self.starts * self.normals, axis=1)
+        return np.all(offsets >= margin, axis=1)
+
+    def inside(self, points: np.ndarray, margin: float = 0.0) -> bool:
+        return bool(self.inside_each(points, margin).all())
 
 
 def heights_at(depth: np.ndarray, intrinsics: Intrinsics, T_world_camera: np.ndarray, xs: np.ndarray,
@@ -160,7 +162,8 @@ def passes_under(mask: np.ndarray, path: np.ndarray, depth: np.ndarray, intrinsi
         inside = (ahead[:, 0] >= 0) & (ahead[:, 0] < W) & (ahead[:, 1] >= 0) & (ahead[:, 1] < H)
         ahead = ahead[inside]
         if workspace is not None and len(workspace):
-            ahead = ahead[np.cumprod(_inside_convex_each(ahead, workspace)).astype(bool)]  # up to where the floor ends
+            on_floor = ConvexPolygon(workspace).inside_each(ahead)
+            ahead = ahead[np.cumprod(on_floor).astype(bool)]  # up to where the floor ends
         if len(ahead) < 2:
             continue
         outside = ~mask[ahead[:, 1], ahead[:, 0]]
@@ -180,7 +183,7 @@ class FingerCheck:
         self.depth = depth
         self.K = intrinsics
         self.T = np.asarray(T_world_camera, float)
-        self.floor = np.asarray(floor, float) if floor else None
+        self.floor = ConvexPolygon(floor) if floor else None
         self.opening, self.width, self.thickness = opening, finger_width, finger_thickness
         self.height_clearance, self.blocked_fraction = height_clearance, blocked_fraction
         self.wall_clearance = wall_clearance
@@ -195,12 +198,12 @@ class FingerCheck:
 
         rects = self.rectangles(position, yaw)
         if self.floor is not None:
-            if not all(_inside_convex(r, self.floor, self.wall_clearance) for r in rects):
+            if not all(self.floor.inside(r, self.wall_clearance) for r in rects):
                 return "bin wall"
             # the gripper's body and the wrist above it come down into the bin too
             # (two half-bodies side by side: across the jaws body_size[0], along them body_size[1])
             hull = np.vstack(finger_rectangles(position, yaw, 0.0, self.body_size[1], self.body_size[0] / 2))
-            if not _inside_convex(hull, self.floor, self.wall_clearance + self.wrist_margin):
+            if not self.floor.inside(hull, self.wall_clearance + self.wrist_margin):
                 return "bin wall (gripper body)"
         H, W = self.depth.shape
         for rect in rects:
