@@ -9,7 +9,6 @@ import numpy as np
 from dlo.config import field
 from dlo.schema import Frame, FrameTruth
 from dlo.schema import World
-from dlo.calibration import bin_floor, bin_floor_polygon
 from dlo.world import SensorNoise
 
 
@@ -54,7 +53,7 @@ def capture(world: World, camera: str, config: CaptureConfig, world_hash: str | 
             cell=None) -> Capture:
     """Render the camera's frame in simulation (with its truth), or, given a real ``cell``, read
     the camera (no truth: ``Capture.truth`` None)."""
-    from dlo.sim.camera import apply_sensor_model, render
+    from dlo.sim.camera import render, sensed_frame
     from dlo.sim.cell import SimCell
     from dlo.sim.truth import covered_by, sample_centrelines, visible_samples
 
@@ -64,8 +63,6 @@ def capture(world: World, camera: str, config: CaptureConfig, world_hash: str | 
             frame = cell.frame(camera)
         frame.world_hash = world_hash
         return Capture(frame, None, {})
-    noise = config.sensor_noise(cam.noise)
-    rng = np.random.default_rng([world.seed, config.seed, sum(map(ord, camera))])
     T_true = np.asarray(cam.T_world_camera, dtype=float)
     with SimCell(world, physics=False) as cell:
         rgb_clean, depth_clean, seg = render(cell.client, cam)
@@ -78,18 +75,9 @@ def capture(world: World, camera: str, config: CaptureConfig, world_hash: str | 
         lut = np.full(int(max(lut_keys.max(), seg.max())) + 1, -1, np.int16)
         lut[lut_keys] = np.array(list(body_to_cable.values()), np.int16)
         cable_ids[hit] = lut[seg[hit]]
-    if config.noise:
-        calibration = np.random.default_rng([world.seed, sum(map(ord, camera)), 11])
-        rgb, depth, T_reported = apply_sensor_model(rgb_clean, depth_clean, T_true, noise, rng, calibration)
-    else:
-        rgb, depth, T_reported = rgb_clean, depth_clean, T_true
-    intr = dataclasses.replace(cam.intrinsics)
-    frame = Frame(
-        camera=cam.name, model=cam.model, intrinsics=intr, T_world_camera=T_reported.round(12).tolist(),
-        source="sim", world_hash=world_hash, stamp=float(world.settle.get("sim_time", 0.0)),
-        workspace=bin_floor_polygon(world, intr, T_reported), workspace_floor=bin_floor(world).round(6).tolist(),
-        rgb=rgb, depth=depth,
-    )
+    frame = sensed_frame(world, cam, rgb_clean, depth_clean, config.sensor_noise(cam.noise) if config.noise else None,
+                         config.seed, world_hash)
+    intr = frame.intrinsics
     C = len(world.cables)
     points, owner = sample_centrelines(nodes)
     radius = np.array([c.radius for c in world.cables], float)

@@ -182,6 +182,22 @@ def test_capture_from_a_saved_world_is_reproducible(tmp_path, scenes):
     assert artifacts.content_hash(tmp_path / "a" / "top") == artifacts.content_hash(scenes / "small" / "top")
 
 
+def test_a_live_cells_frame_is_the_capture_stages_frame(scenes):
+    # the acting stages read cameras mid-stage through SimCell.frame: the same render and sensor
+    # model (noise, calibration error, bin outline) as `dlo capture`
+    from dlo.sim.cell import SimCell
+    from stages.capture import CaptureConfig, capture
+
+    world = artifacts.load(World, scenes / "small" / "world")
+    captured = capture(world, "inclined", CaptureConfig(seed=5)).frame
+    with SimCell(world, physics=False) as cell:
+        live = cell.frame("inclined", seed=5)
+    assert np.array_equal(live.rgb, captured.rgb)
+    assert np.array_equal(live.depth, captured.depth, equal_nan=True)
+    assert live.T_world_camera == captured.T_world_camera
+    assert live.workspace == captured.workspace
+
+
 def test_rendered_cable_has_its_true_width():
     """capture draws each cable as a tube mesh: its mask is as wide as the cable's projected diameter."""
     from dlo.sim.camera import render

@@ -118,8 +118,9 @@ class RealCell:
 
     # -- what the stages read ----------------------------------------------------------------------
 
-    def frame(self, camera: str) -> Frame:
-        """One RGB-D frame, with the bin's outline from the calibration (as the simulated capture)."""
+    def frame(self, camera: str, seed: int = 0) -> Frame:
+        """One RGB-D frame, with the bin's outline from the calibration (as the simulated capture);
+        ``seed`` draws the simulated sensor's noise, unused here."""
         from dlo.calibration import bin_floor, bin_floor_polygon
 
         self.gate.reading(f"the {camera} camera's image")

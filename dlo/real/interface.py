@@ -67,6 +67,9 @@ class Cell(Protocol):
     def arm(self, robot: str, rng=None, joint_speed: float = ..., linear_speed: float = ..., kinematics=None):
         """The robot's ``Arm``."""
 
+    def frame(self, camera: str, seed: int = 0):
+        """The camera's RGB-D frame now (``dlo.schema.Frame``)."""
+
     def tactile_frame(self, robot: str, sensing):
         """The robot's ViTac frame now (``dlo.schema.TactileFrame``)."""
 

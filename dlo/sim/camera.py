@@ -119,3 +119,30 @@ def live_frame(cell, camera: str, seed: int):
     rgb, depth, T_reported = apply_sensor_model(rgb, depth, T_true, cam.noise, rng, calibration)
     return Frame(camera=cam.name, model=cam.model, intrinsics=cam.intrinsics,
                  T_world_camera=T_reported.round(12).tolist(), source="sim", rgb=rgb, depth=depth)
+
+
+def sensed_frame(world, cam: CameraSpec, rgb_clean: np.ndarray, depth_clean: np.ndarray, noise: SensorNoise | None,
+                 seed: int, world_hash: str | None = None):
+    """The frame the camera delivers from a noise-free render of ``world``: the sensor model
+    (``noise``; None: the render itself) drawn from ``seed``, the pose as the calibration reports
+    it (its error drawn from the world and the camera alone, see the module docstring) and the
+    bin floor's outline from the calibration."""
+    import dataclasses
+
+    from dlo.calibration import bin_floor, bin_floor_polygon
+    from dlo.schema import Frame
+
+    T_true = np.asarray(cam.T_world_camera, dtype=float)
+    if noise is not None:
+        rng = np.random.default_rng([world.seed, seed, sum(map(ord, cam.name))])
+        calibration = np.random.default_rng([world.seed, sum(map(ord, cam.name)), 11])
+        rgb, depth, T_reported = apply_sensor_model(rgb_clean, depth_clean, T_true, noise, rng, calibration)
+    else:
+        rgb, depth, T_reported = rgb_clean, depth_clean, T_true
+    intr = dataclasses.replace(cam.intrinsics)
+    return Frame(
+        camera=cam.name, model=cam.model, intrinsics=intr, T_world_camera=T_reported.round(12).tolist(),
+        source="sim", world_hash=world_hash, stamp=float(world.settle.get("sim_time", 0.0)),
+        workspace=bin_floor_polygon(world, intr, T_reported), workspace_floor=bin_floor(world).round(6).tolist(),
+        rgb=rgb, depth=depth,
+    )

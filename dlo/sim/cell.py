@@ -43,7 +43,7 @@ class SimCell:
     cell cannot step.
 
     The stages that act see it through the interface it shares with ``dlo.real.cell.RealCell``:
-    ``arm``, ``tactile_frame``, ``move_together``, ``contact_watch``, ``to_world``, ``simulated``; the rest (cable
+    ``arm``, ``frame``, ``tactile_frame``, ``move_together``, ``contact_watch``, ``to_world``, ``simulated``; the rest (cable
     nodes, raised cables, contacts) is the simulator's truth, read only where ``simulated``."""
 
     simulated = True
@@ -431,6 +431,15 @@ class SimCell:
 
         kin = kinematics or Arm.for_robot(self.world.robot(robot))
         return SimArm(self, robot, kin, rng, joint_speed=joint_speed, linear_speed=linear_speed)
+
+    def frame(self, camera: str, seed: int = 0):
+        """The camera's RGB-D frame now: the scene as it stands rendered, through the camera's
+        sensor model drawn from ``seed`` (dlo/sim/camera.py; the capture stage's frames, mid-stage)."""
+        from dlo.sim.camera import render, sensed_frame
+
+        cam = self.world.camera(camera)
+        rgb, depth, _ = render(self.client, cam)
+        return sensed_frame(self.world, cam, rgb, depth, cam.noise, seed)
 
     def tactile_frame(self, robot: str, sensing):
         """The robot's ViTac frame now, rendered from the true state (dlo/sim/tactile.py)."""
