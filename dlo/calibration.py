@@ -23,3 +23,52 @@ def bin_floor_polygon(world: World, intr, T_world_camera: np.ndarray) -> list[li
 
     uv, z = project(intr.matrix(), T_world_camera, bin_floor(world))
     return [] if np.any(z <= 0) else uv.round(2).tolist()
+
+
+def level_on_plane(frame, footprint: np.ndarray, plane_z: float, *, window: float = 0.04,
+                   inlier: float = 0.005, min_points: int = 500):
+    """The frame with its camera pose refined on a horizontal plane of known height that it sees
+    (a board, a table): the points over ``footprint`` (a convex outline in XY, world) within
+    ``window`` of ``plane_z`` are fitted with a plane (least squares, then again on the points
+    within ``inlier`` of the first fit), and the pose is turned and lifted so that the plane lies
+    level at ``plane_z``. This removes a calibration's tilt and height error (the two rotations
+    about horizontal axes and the vertical offset), not its error along the plane. The frame
+    unchanged, and None, where too few points lie on the plane; else (frame, its tilt in rad,
+    its lift in m)."""
+    import dataclasses
+
+    from dlo.geometry import apply
+    from dlo.perception.grasp import ConvexPolygon
+
+    T = np.asarray(frame.T_world_camera, float)
+    H, W = frame.depth.shape
+    K = frame.intrinsics
+    xs, ys = np.meshgrid(np.arange(W), np.arange(H))
+    rays = np.stack([(xs - K.cx) / K.fx, (ys - K.cy) / K.fy, np.ones((H, W))], -1)
+    pts = apply(T, (rays * frame.depth[..., None]).reshape(-1, 3))
+    pts = pts[np.isfinite(pts[:, 2])]
+    pts = pts[(np.abs(pts[:, 2] - plane_z) < window) & ConvexPolygon(footprint).inside_each(pts[:, :2])]
+    if len(pts) < min_points:
+        return frame, None
+    keep = np.ones(len(pts), bool)
+    for _ in range(2):
+        A = np.column_stack([pts[keep, 0], pts[keep, 1], np.ones(keep.sum())])
+        (a, b, c), *_ = np.linalg.lstsq(A, pts[keep, 2], rcond=None)
+        keep = np.abs(pts[:, 0] * a + pts[:, 1] * b + c - pts[:, 2]) < inlier
+        if keep.sum() < min_points:
+            return frame, None
+    centre = pts[keep].mean(0)
+    centre[2] = a * centre[0] + b * centre[1] + c
+    normal = np.array([-a, -b, 1.0]) / np.linalg.norm([-a, -b, 1.0])
+    axis = np.cross(normal, [0.0, 0.0, 1.0])
+    angle = float(np.arcsin(min(np.linalg.norm(axis), 1.0)))
+    R = np.eye(3)
+    if angle > 1e-9:
+        k = axis / np.linalg.norm(axis)
+        Kx = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+        R = np.eye(3) + np.sin(angle) * Kx + (1 - np.cos(angle)) * Kx @ Kx
+    fix = np.eye(4)
+    fix[:3, :3] = R
+    fix[:3, 3] = centre - R @ centre + [0.0, 0.0, plane_z - centre[2]]
+    refined = dataclasses.replace(frame, T_world_camera=(fix @ T).round(12).tolist())
+    return refined, (angle, float(plane_z - centre[2]))

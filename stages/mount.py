@@ -11,9 +11,15 @@ segment into the clip; then the helper walks on from clip to clip.
    along the row), jaws vertical and closing across the row, the cable along the row with its
    longer free part (from the shape, when given) ahead, ``approach_height`` above the push height.
    A straight line, IK per waypoint, each waypoint checked against the cell (dlo/planning/scene.py).
-2. **join**: the helper's co-grasp just beyond the clip, on the cable as it leaves the carrier's
-   jaws (where the carrier's ViTac puts it), top-down: the plan-handover machinery (candidates, IK,
-   OMPL; dlo/planning/cograsp.py), then the ViTac grasp with re-grasps (dlo/control/vitac_grasp.py).
+2. **join**: the helper's co-grasp beyond the last clip, top-down, where the inclined camera sees
+   the carrier's free cable (``sight``): the view levelled on the board (dlo/calibration.py: the
+   camera's calibration tilts and lifts it by centimetres), the held cable reconstructed as at the
+   handover (dlo/perception/held.py; looked for beside the jaws and near where its droop should
+   put it, above the board, below the hand: the arm over it hides the stretch at the jaws),
+   corrected by the carrier's ViTac when that sees it, and read where it crosses the grasp's
+   distance along the row. Where the camera does not see so far, the droop guess from where the
+   carrier's ViTac puts the cable. Then the plan-handover machinery (candidates, IK, OMPL;
+   dlo/planning/cograsp.py) and the ViTac grasp with re-grasps (dlo/control/vitac_grasp.py).
 3. **push**: both TCPs go down together to the push height — the cable's axis (where the ViTac puts
    it in each hand) ``push_below`` under the lips' underside — quasi-statically in 1 mm legs, a
    feedforward push: the descent pauses while the pushing hand feels more than
@@ -45,9 +51,30 @@ import numpy as np
 from dlo.config import field
 from dlo.errors import ActionError, InputError
 from dlo.geometry import arc_length, distance_to_polyline
+from dlo.params import CorrectConfig, ReconstructConfig
 from dlo.planning.cograsp import PlanHandoverConfig
 from dlo.schema import ClipPush, HeldShape, MountLog, MountTruth, Transition, World
 from dlo.control.vitac_grasp import VitacGraspConfig
+
+
+@dataclasses.dataclass
+class SightConfig:
+    enabled: bool = field(True, "the helper's first grasp goes where the camera sees the carrier's free cable "
+                          "(reconstructed, corrected by the carrier's ViTac); off, or where the camera does not "
+                          "see that far: the droop guess")
+    camera: str = field("inclined", "the camera")
+    extrapolate: float = field(0.05, "past the farthest point it sees, the cable is followed straight this far at "
+                               "most, m")
+    tip_clearance: float = field(0.003, "the fingertips grasping where it is seen stay this far above the board, m")
+    above_board: float = field(0.012, "the cable is looked for no lower than this above the board (the view levelled "
+                               "on it), m (the cable's top lies a diameter above it where it lies on it)")
+    ceiling: float = field(0.02, "... and no higher than this above the carrier's TCP, m (the arm over it)")
+    near_guess: float = field(0.06, "... beside the jaws, and this near where the droop guess puts it, m")
+    reconstruct: ReconstructConfig = field(
+        dataclasses.replace(ReconstructConfig(), near_gripper=0.10),
+        "the held cable's reconstruction (the cable's diameter is the world's; the hand's body hides the cable "
+        "within 6-9 cm of a level grasp from the inclined camera)")
+    correct: CorrectConfig = field(CorrectConfig(), "its correction from the carrier's ViTac")
 
 
 @dataclasses.dataclass
@@ -66,6 +93,8 @@ class MountConfig:
                          "x out, 1/m (a cantilever's sag grows with the square of the distance: the 9.5 mm cable "
                          "25.5 cm out hung 5.2 cm lower; a guess too low is the safe side, the cable then lands "
                          "towards the palm and is re-grasped)")
+    sight: SightConfig = field(SightConfig(), "the helper's first grasp where the inclined camera sees the "
+                               "carrier's free cable")
     tension_force: float = field(1.0, "the helper draws the cable straight until it pulls back with this, N")
     tension_travel: float = field(0.03, "... moving out along the row at most this far, m")
     give_travel: float = field(0.01, "... the hand ahead easing the cable towards the pusher at most this far, m")
@@ -108,6 +137,37 @@ class MountConfig:
     grasp: VitacGraspConfig = field(VitacGraspConfig(max_regrasps=5), "every grasp beside a clip and its re-grasps "
                                     "(5: the first guess of where the cable lies can be 2-3 cm off)")
     seed: int = field(0, "seed of the sensor noise and the planner")
+
+
+def point_out_along(points: np.ndarray, observed: np.ndarray, held_at: np.ndarray, along: np.ndarray,
+                    reach_out: float, extrapolate: float) -> tuple[np.ndarray | None, str]:
+    """The point of a held cable's shape ``reach_out`` along the unit vector ``along`` from its
+    jaws at ``held_at``, on the observed stretch beyond them (straight from the jaws to the first
+    point seen), or up to ``extrapolate`` past the farthest point seen, followed straight along
+    the last 4 cm seen; (None, why) beyond that."""
+    out = (points - held_at) @ along
+    ahead = np.flatnonzero(observed & (out > 0))
+    if len(ahead) < 2:
+        return None, "no cable seen beyond the jaws"
+    # the shape's stretch from the jaws outwards (the shape may run either way)
+    first, last = (ahead[0], ahead[-1]) if out[ahead[-1]] >= out[ahead[0]] else (ahead[-1], ahead[0])
+    run = points[first:last + 1] if first <= last else points[last:first + 1][::-1]
+    # the stretch that the hand and arm hide between the jaws and the first point seen: straight
+    run = np.vstack([held_at, run[(run - held_at) @ along > 0]])
+    s = (run - held_at) @ along
+    seen_to = float(s.max())
+    if reach_out <= seen_to:
+        k = max(int(np.argmax(s >= reach_out)), 1)
+        w = (reach_out - s[k - 1]) / max(s[k] - s[k - 1], 1e-9)
+        return (1 - w) * run[k - 1] + w * run[k], f"seen {100 * seen_to:.1f} cm out"
+    if reach_out - seen_to > extrapolate:
+        return None, f"seen {100 * seen_to:.1f} cm out, the grasp is {100 * reach_out:.1f} cm out"
+    tail = run[s >= seen_to - 0.04]
+    direction = tail[-1] - tail[0]
+    if len(tail) < 2 or direction @ along <= 1e-3:
+        return None, "no direction at the farthest point seen"
+    p = tail[-1] + direction * (reach_out - seen_to) / float(direction @ along)
+    return p, f"seen {100 * seen_to:.1f} cm out, followed straight to {100 * reach_out:.1f} cm"
 
 
 @dataclasses.dataclass
@@ -171,6 +231,10 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
         if np.any(np.diff((origins - origins[0]) @ along) <= 0):
             raise InputError(f"the clips {', '.join(names)} do not follow each other along one row")
     across = np.cross([0.0, 0.0, 1.0], along)
+    T_board = np.asarray(world.board.T_world_board, float)
+    board_top = float(T_board[2, 3] + world.board.size[2] / 2)
+    board_outline = np.array([(T_board @ [sx * world.board.size[0] / 2, sy * world.board.size[1] / 2, 0.0, 1.0])[:2]
+                              for sx, sy in ((-1, -1), (1, -1), (1, 1), (-1, 1))])
     top_of = {c.name: float(np.asarray(c.T_world_clip, float)[2, 3]) for c in fixtures}
     kins = {p: Arm.for_robot(world.robot(p)) for p in (carrier, helper)}
 
@@ -343,7 +407,10 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
             role.arm.hold(config.release_settle)
             T = role.arm.tcp()
             T[2, 3] += config.retreat
-            move_one(role, T, what)
+            try:
+                move_one(role, T, what)
+            except _Failed:  # straight up meets the other arm (its wrist over the row): a way round it
+                plan_to(role, T, what)
             if make_room:  # further up, and back along the row, away from the other hand
                 T[2, 3] += make_room / 2
                 T[:3, 3] -= make_room / 2 * along
@@ -535,14 +602,22 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
 
         def cable_scene(role: _Role, cable_at: np.ndarray):
             """The cell for a hand about to grasp at cable_at: the held cable an obstacle, from the
-            other hand along the row through cable_at, except near the grasp."""
+            other hand straight through cable_at (along the row behind the other hand; level beyond
+            cable_at), except near the grasp."""
             jc = config.join
             holder = other(role)
             held_at = (holder.arm.tcp() @ np.r_[offset_in_hand(holder), 1.0])[:3]
-            line = held_at + np.arange(-0.05, 0.30, 0.005)[:, None] * along
+            s = np.arange(-0.05, 0.30, 0.005)
+            line = held_at + s[:, None] * along
             out = float((cable_at - held_at) @ along)
             if abs(out) > 1e-3:
-                line[:, 2] = np.interp((line - held_at) @ along, sorted([0.0, out]),
+                # where the cable is seen beside the row, the line runs there too (a line along the
+                # row crossed the fingers of a grasp 4.6 cm beside it)
+                sideways = (cable_at - held_at) - out * along
+                sideways[2] = 0.0
+                toward = s / out >= 0
+                line[toward] += (s[toward] / out)[:, None] * sideways
+                line[:, 2] = np.interp(s, sorted([0.0, out]),
                                        [held_at[2], cable_at[2]] if out > 0 else [cable_at[2], held_at[2]])
             return PlanningScene(cell.to_world(), role.name, cable=line, cable_radius=r, grasp_point=cable_at,
                                  keep_clear=jc.keep_clear, cable_margin=jc.cable_margin,
@@ -560,6 +635,54 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                 except _Failed as e:
                     why = str(e)
             raise _Failed(why)
+
+        def sighted(role: _Role, held_at: np.ndarray, reach_out: float, guess) -> tuple[np.ndarray | None, str]:
+            """Where the camera sees the cable that ``role`` holds, ``reach_out`` along the row from
+            its jaws (at ``held_at``): the held shape reconstructed from one frame (the handover's
+            perception, dlo/perception/held.py), moved onto the ViTac's grasp centre (Algorithm 2's
+            correction: the camera's calibration error), read where it crosses that distance along
+            the row. ``guess(x)``: where the cable should be x out; the view looks for it there too,
+            beyond a stretch that the arm may hide. None, and why, where it is not seen so far out."""
+            from dlo.calibration import level_on_plane
+            from dlo.perception.held import reconstruct
+            from stages.correct import correct
+
+            try:
+                frame = cell.frame(config.sight.camera, seed=config.seed + 31)
+            except InputError as e:
+                return None, f"no {config.sight.camera} camera ({e})"
+            tactile = cell.tactile_frame(role.name, dataclasses.replace(
+                config.grasp.sensing, seed=config.grasp.sensing.seed + config.seed + 37))
+            # The camera's calibration tilts and lifts the board's points by up to 2-3 cm (1.4 cm
+            # and 0.5 deg off): the board, flat and of known height, levels the view first; then the
+            # cable is what lies above the board and below the carrier's hand (the arm over it is not).
+            frame, levelled = level_on_plane(frame, board_outline, board_top)
+            ceiling = float(np.asarray(tactile.T_world_tcp)[2, 3]) + config.sight.ceiling
+            try:
+                shape = reconstruct(frame, tactile, dataclasses.replace(
+                    config.sight.reconstruct, cable_diameter=cable.diameter,
+                    table_clearance=board_top + config.sight.above_board), ceiling=ceiling,
+                    also_near=np.array([guess(x) for x in np.arange(0.0, reach_out + 0.05, 0.01)]),
+                    near_radius=config.sight.near_guess).shape
+            except InputError as e:
+                return None, f"the {config.sight.camera} view: {e}"
+            corrected = "corrected by the ViTac"
+            try:
+                shape = correct(shape, tactile, config.sight.correct)
+            except (InputError, ActionError) as e:
+                corrected = f"uncorrected ({e})"
+            p, how = point_out_along(shape.points, shape.observed, held_at, along, reach_out,
+                                     config.sight.extrapolate)
+            if levelled is None:
+                how += ", the view not levelled (too little of the board seen)"
+            if p is not None:
+                # seen lower than the fingertips may go (the view is a few mm off): the grasp as low
+                # as they may, the cable then lands towards the palm and is re-grasped
+                lowest = board_top + role.arm.spec.gripper.tcp_above_tips + config.grasp_bias + config.sight.tip_clearance
+                if p[2] < lowest:
+                    how += f", {1000 * (lowest - p[2]):.0f} mm lower than the fingertips may go"
+                    p = p * [1, 1, 0] + [0.0, 0.0, lowest]
+            return p, f"the {config.sight.camera} view: {how}, {corrected}"
 
         def lean_pose(role: _Role, p: np.ndarray, q_other: np.ndarray, cable_at: np.ndarray | None = None,
                       ) -> tuple[np.ndarray, np.ndarray]:
@@ -654,6 +777,14 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                     held_at = (C.arm.tcp() @ np.r_[offset_in_hand(C), 1.0])[:3]
                     reach_out = float((far - held_at) @ along)
                     cable_at = held_at + reach_out * along - [0.0, 0.0, config.droop * reach_out ** 2]
+                    if config.sight.enabled:
+                        seen_at, how = sighted(C, held_at, reach_out, guess=lambda x: held_at + x * along
+                                           - [0.0, 0.0, config.droop * x ** 2])
+                        if seen_at is not None:
+                            off = 1000 * (seen_at - cable_at)
+                            how += f"; {off @ across:+.0f} mm across the row, {off[2]:+.0f} mm up from the droop guess"
+                            cable_at = seen_at
+                        note("sight", how, C)
                     T_h, q_h = lean_pose(H, far * [1, 1, 0] + [0, 0, cable_at[2]], C.arm.q(), cable_at=cable_at)
                     approach(H, 0, T_h, q_h, cable_at, record)
                     if last:

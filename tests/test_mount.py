@@ -14,7 +14,7 @@ from dlo.sim import clips
 from dlo.sim.cable import world_centrelines
 from dlo.world import CableSpec, FULL_RUN_CABLE_DIAMETER
 from dlo.holding import holders
-from stages.mount import MountConfig, mount
+from stages.mount import MountConfig, mount, point_out_along
 from stages.new_held import NewHeldConfig, new_held
 from tests.conftest import SCENES, run_dlo
 
@@ -55,6 +55,65 @@ def test_three_clip_mount(held_by_panda):
     assert truth.collisions == []
     for p in log.pushes:  # every grasp beside a clip ended with the cable near the TCP
         assert p.grasp and p.grasp[-1].gap is not None and p.grasp[-1].gap < 0.0093
+
+
+def test_the_cable_seen_out_along_the_row():
+    """The helper's target from the seen shape: interpolated on the observed stretch beyond the
+    jaws, followed straight a little past it, refused farther; the shape may run either way."""
+    along = np.array([1.0, 0.0, 0.0])
+    held_at = np.zeros(3)
+    x = np.linspace(-0.10, 0.20, 61)
+    shape = np.column_stack([x, 0.1 * x, -0.2 * np.clip(x, 0, None)])  # veers sideways and droops beyond the jaws
+    seen = np.ones(len(x), bool)
+    for points, observed in ((shape, seen), (shape[::-1], seen[::-1])):
+        p, how = point_out_along(points, observed, held_at, along, 0.15, extrapolate=0.05)
+        assert np.allclose(p, [0.15, 0.015, -0.03], atol=1e-9) and "seen 20.0 cm out" in how
+    p, how = point_out_along(shape, seen, held_at, along, 0.23, extrapolate=0.05)
+    assert np.allclose(p, [0.23, 0.023, -0.046], atol=1e-6) and "followed straight to 23.0 cm" in how
+    p, how = point_out_along(shape, seen, held_at, along, 0.30, extrapolate=0.05)
+    assert p is None and "the grasp is 30.0 cm out" in how
+    hidden = seen & (x < 0.0)  # only the other side of the jaws seen
+    assert point_out_along(shape, hidden, held_at, along, 0.15, extrapolate=0.05)[0] is None
+    far = seen & (x > 0.10)  # the arm hides the cable's first 10 cm: straight from the jaws to what is seen
+    p, _ = point_out_along(shape, far, held_at, along, 0.05, extrapolate=0.05)
+    first = shape[np.flatnonzero(far)[0]]
+    assert np.allclose(p, first * 0.05 / first[0], atol=1e-9)
+
+
+def test_a_view_levelled_on_the_board():
+    """A camera calibrated 1.5 cm too high and tilted 0.5 deg sees the board 1.4-1.7 cm high and
+    tilted; levelled on the board (its known height), the board's points lie at its height again."""
+    from dlo.calibration import level_on_plane
+    from dlo.geometry import Intrinsics, apply, look_at
+    from dlo.schema import Frame
+
+    K = Intrinsics(320, 240, 300.0, 300.0, 159.5, 119.5)
+    T_true = np.asarray(look_at([0.0, -0.6, 0.6], [0.0, 0.0, 0.02]), float)
+    H, W = 240, 320
+    v, u = np.mgrid[0:H, 0:W].astype(float)
+    rays = np.stack([(u - K.cx) / K.fx, (v - K.cy) / K.fy, np.ones((H, W))], -1) @ T_true[:3, :3].T
+    depth = (0.02 - T_true[2, 3]) / rays[..., 2]  # the plane z = 0.02 along each ray's optical axis
+    c, s_ = np.cos(np.radians(0.5)), np.sin(np.radians(0.5))
+    tilt = np.eye(4)
+    tilt[:3, :3] = [[1, 0, 0], [0, c, -s_], [0, s_, c]]
+    tilt[:3, 3] = [0.004, -0.003, 0.015]
+    T_reported = tilt @ T_true
+    frame = Frame(camera="c", model="m", intrinsics=K, T_world_camera=T_reported.tolist(), source="sim",
+                  rgb=np.zeros((H, W, 3), np.uint8), depth=depth.astype(np.float32))
+    outline = np.array([[-0.3, -0.15], [0.3, -0.15], [0.3, 0.15], [-0.3, 0.15]])
+
+    def heights(f):
+        cam = (np.stack([(u - K.cx) / K.fx, (v - K.cy) / K.fy, np.ones((H, W))], -1) * f.depth[..., None]).reshape(-1, 3)
+        pts = apply(np.asarray(f.T_world_camera, float), cam)
+        inside = (np.abs(pts[:, 0]) < 0.3) & (np.abs(pts[:, 1]) < 0.15)
+        return pts[inside, 2]
+
+    before = heights(frame)
+    assert np.ptp(before) > 0.002 and abs(np.median(before) - 0.02) > 0.01
+    levelled, (angle, lift) = level_on_plane(frame, outline, 0.02)
+    after = heights(levelled)
+    assert np.max(np.abs(after - 0.02)) < 5e-4 and 0.3 < np.degrees(angle) < 0.7
+    assert level_on_plane(frame, outline + 5.0, 0.02) == (frame, None), "no board in view: unchanged"
 
 
 def test_a_world_where_no_panda_holds_a_cable_is_refused():

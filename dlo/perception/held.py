@@ -93,18 +93,35 @@ def in_tcp_frame(points: np.ndarray, T_world_tcp: np.ndarray) -> np.ndarray:
 
 
 def candidate_region(points: np.ndarray, p_tcp: np.ndarray, gripper: GripperSpec, *, reach: float,
-                     table_clearance: float, near_gripper: float, margin: float) -> tuple[np.ndarray, np.ndarray]:
+                     table_clearance: float, near_gripper: float, margin: float,
+                     ceiling: float | None = None, also_near: np.ndarray | None = None,
+                     near_radius: float = 0.05) -> tuple[np.ndarray, np.ndarray]:
     """(pixels where the held cable may be, pixels of the gripper's volume); ``points`` are the
-    pixels' world points, ``p_tcp`` the same in the TCP frame."""
+    pixels' world points, ``p_tcp`` the same in the TCP frame; with ``ceiling`` (a world height)
+    nothing above it is the cable (the arm above a cable held level); ``also_near`` (world
+    points, M x 3): a region that comes within ``near_radius`` of one of them is the cable's too
+    (where it should lie beyond a stretch that the arm hides near the jaws)."""
     import cv2
 
     valid = np.isfinite(points[..., 2])
     p = np.where(valid[..., None], p_tcp, 1e3)
     dist = np.linalg.norm(p, axis=-1)
     zone = valid & gripper_zone(p, gripper, margin)
-    region = valid & (dist < reach) & (np.where(valid, points[..., 2], -np.inf) > table_clearance) & ~zone
+    height = np.where(valid, points[..., 2], -np.inf)
+    region = valid & (dist < reach) & (height > table_clearance) & ~zone
+    if ceiling is not None:
+        region &= height < ceiling
     n, labels = cv2.connectedComponents(region.astype(np.uint8), connectivity=8)
-    touching = np.unique(labels[region & (dist < near_gripper)])
+    near = dist < near_gripper
+    if also_near is not None and len(also_near):
+        from scipy.spatial import cKDTree
+
+        idx = np.flatnonzero(region.ravel())
+        d, _ = cKDTree(np.asarray(also_near, float)).query(points.reshape(-1, 3)[idx])
+        near = near.ravel()
+        near[idx[d < near_radius]] = True
+        near = near.reshape(region.shape)
+    touching = np.unique(labels[region & near])
     touching = touching[touching > 0]
     return np.isin(labels, touching) & region, zone
 
@@ -373,9 +390,12 @@ class Reconstruction:
 
 
 def reconstruct(frame: Frame, holder: TactileFrame, config: "ReconstructConfig",
-                frame_hash: str | None = None) -> Reconstruction:
+                frame_hash: str | None = None, ceiling: float | None = None,
+                also_near: np.ndarray | None = None, near_radius: float = 0.05) -> Reconstruction:
     """``holder``: the holding gripper's state at the frame's instant (the TCP pose from its joint
-    encoders, its geometry and opening), as its tactile frame records it."""
+    encoders, its geometry and opening), as its tactile frame records it. ``ceiling``: a world
+    height above which nothing is the held cable, ``also_near`` where else it should lie (see
+    ``candidate_region``)."""
     import time
 
     from dlo.perception import segmenter
@@ -397,7 +417,8 @@ def reconstruct(frame: Frame, holder: TactileFrame, config: "ReconstructConfig",
     p_tcp = held.in_tcp_frame(points, T_world_tcp)
     region, zone = held.candidate_region(points, p_tcp, gripper, reach=config.reach,
                                          table_clearance=config.table_clearance,
-                                         near_gripper=config.near_gripper, margin=config.gripper_margin)
+                                         near_gripper=config.near_gripper, margin=config.gripper_margin,
+                                         ceiling=ceiling, also_near=also_near, near_radius=near_radius)
     if region.sum() < config.min_piece:
         raise InputError("no cable visible at the gripper in the inclined view")
     prompt_xy = held.prompts(region, seg_cfg.n_prompts)
@@ -417,6 +438,8 @@ def reconstruct(frame: Frame, holder: TactileFrame, config: "ReconstructConfig",
     # a walk may leave the region (onto the board, the table's edge): the held cable is within reach
     with np.errstate(invalid="ignore"):  # NaN compares False: no depth, not within reach
         mask &= (np.linalg.norm(p_tcp, axis=-1) < config.reach) & (points[..., 2] > config.table_clearance)
+        if ceiling is not None:
+            mask &= points[..., 2] < ceiling
     mask = held.one_colour(frame.rgb, mask, seg_cfg.embedded.max_colour_delta)
     if mask.sum() < config.min_piece:
         raise InputError("no cable visible at the gripper in the inclined view (no mask reaches the jaws)")
