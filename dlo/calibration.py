@@ -37,15 +37,11 @@ def level_on_plane(frame, footprint: np.ndarray, plane_z: float, *, window: floa
     its lift in m)."""
     import dataclasses
 
-    from dlo.geometry import apply
     from dlo.perception.grasp import ConvexPolygon
+    from dlo.perception.held import pixel_points
 
     T = np.asarray(frame.T_world_camera, float)
-    H, W = frame.depth.shape
-    K = frame.intrinsics
-    xs, ys = np.meshgrid(np.arange(W), np.arange(H))
-    rays = np.stack([(xs - K.cx) / K.fx, (ys - K.cy) / K.fy, np.ones((H, W))], -1)
-    pts = apply(T, (rays * frame.depth[..., None]).reshape(-1, 3))
+    pts = pixel_points(frame.depth, frame.intrinsics, T).reshape(-1, 3)
     pts = pts[np.isfinite(pts[:, 2])]
     pts = pts[(np.abs(pts[:, 2] - plane_z) < window) & ConvexPolygon(footprint).inside_each(pts[:, :2])]
     if len(pts) < min_points:
