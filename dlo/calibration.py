@@ -37,8 +37,7 @@ def level_on_plane(frame, footprint: np.ndarray, plane_z: float, *, window: floa
     its lift in m)."""
     import dataclasses
 
-    from dlo.perception.grasp import ConvexPolygon
-    from dlo.perception.held import pixel_points
+    from dlo.geometry import ConvexPolygon, pixel_points
 
     T = np.asarray(frame.T_world_camera, float)
     pts = pixel_points(frame.depth, frame.intrinsics, T).reshape(-1, 3)

@@ -171,3 +171,33 @@ def rotvec_of_matrix(R: np.ndarray) -> np.ndarray:
 
     shape = R.shape[:-2]
     return Rotation.from_matrix(R.reshape(-1, 3, 3)).as_rotvec().reshape(*shape, 3)
+
+
+def pixel_points(depth: np.ndarray, intrinsics: Intrinsics, T_world_camera: np.ndarray) -> np.ndarray:
+    """World point of every pixel (H x W x 3; NaN without depth)."""
+    H, W = depth.shape
+    K = intrinsics
+    xs, ys = np.meshgrid(np.arange(W), np.arange(H))
+    rays = np.stack([(xs - K.cx) / K.fx, (ys - K.cy) / K.fy, np.ones((H, W))], -1)
+    return apply(np.asarray(T_world_camera, float), (rays * depth[..., None]).reshape(-1, 3)).reshape(H, W, 3)
+
+
+class ConvexPolygon:
+    """A convex polygon in the plane (either winding), its inward edge normals computed once."""
+
+    def __init__(self, corners):
+        P = np.asarray(corners, float)[:, :2]
+        area = 0.5 * np.sum(P[:, 0] * np.roll(P[:, 1], -1) - np.roll(P[:, 0], -1) * P[:, 1])
+        edges = np.roll(P, -1, axis=0) - P
+        inward = np.sign(area or 1.0) * np.column_stack([-edges[:, 1], edges[:, 0]])
+        self.starts = P
+        self.normals = inward / np.linalg.norm(inward, axis=1, keepdims=True)
+
+    def inside_each(self, points: np.ndarray, margin: float = 0.0) -> np.ndarray:
+        """Per point: at least ``margin`` inside."""
+        offsets = np.einsum("pk,ek->pe", np.asarray(points, float)[:, :2], self.normals) \
+            - np.sum(self.starts * self.normals, axis=1)
+        return np.all(offsets >= margin, axis=1)
+
+    def inside(self, points: np.ndarray, margin: float = 0.0) -> bool:
+        return bool(self.inside_each(points, margin).all())

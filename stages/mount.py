@@ -639,10 +639,11 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
         def sighted(role: _Role, held_at: np.ndarray, reach_out: float, guess) -> tuple[np.ndarray | None, str]:
             """Where the camera sees the cable that ``role`` holds, ``reach_out`` along the row from
             its jaws (at ``held_at``): the held shape reconstructed from one frame (the handover's
-            perception, dlo/perception/held.py), moved onto the ViTac's grasp centre (Algorithm 2's
-            correction: the camera's calibration error), read where it crosses that distance along
-            the row. ``guess(x)``: where the cable should be x out; the view looks for it there too,
-            beyond a stretch that the arm may hide. None, and why, where it is not seen so far out."""
+            perception, dlo/perception/held.py), moved onto the ViTac's grasp centre where the gel
+            sees the cable and the shape reaches the jaws (Algorithm 2's correction of the camera's
+            calibration error), read where it crosses that distance along the row. ``guess(x)``:
+            where the cable should be x out; the view looks for it there too, beyond a stretch that
+            the arm may hide. None, and why, where it is not seen so far out."""
             from dlo.calibration import level_on_plane
             from dlo.perception.held import reconstruct
             from stages.correct import correct
@@ -678,7 +679,8 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
             if p is not None:
                 # seen lower than the fingertips may go (the view is a few mm off): the grasp as low
                 # as they may, the cable then lands towards the palm and is re-grasped
-                lowest = board_top + role.arm.spec.gripper.tcp_above_tips + config.grasp_bias + config.sight.tip_clearance
+                lowest = (board_top + role.arm.spec.gripper.tcp_above_tips + config.grasp_bias
+                          + config.sight.tip_clearance)
                 if p[2] < lowest:
                     how += f", {1000 * (lowest - p[2]):.0f} mm lower than the fingertips may go"
                     p = p * [1, 1, 0] + [0.0, 0.0, lowest]
@@ -776,10 +778,13 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                     # should hang (its droop guessed, found along the fingers and by feel)
                     held_at = (C.arm.tcp() @ np.r_[offset_in_hand(C), 1.0])[:3]
                     reach_out = float((far - held_at) @ along)
-                    cable_at = held_at + reach_out * along - [0.0, 0.0, config.droop * reach_out ** 2]
+
+                    def droop_guess(x: float) -> np.ndarray:
+                        return held_at + x * along - [0.0, 0.0, config.droop * x ** 2]
+
+                    cable_at = droop_guess(reach_out)
                     if config.sight.enabled:
-                        seen_at, how = sighted(C, held_at, reach_out, guess=lambda x: held_at + x * along
-                                           - [0.0, 0.0, config.droop * x ** 2])
+                        seen_at, how = sighted(C, held_at, reach_out, guess=droop_guess)
                         if seen_at is not None:
                             off = 1000 * (seen_at - cable_at)
                             how += f"; {off @ across:+.0f} mm across the row, {off[2]:+.0f} mm up from the droop guess"

@@ -28,6 +28,7 @@ def grasp_frame(position: np.ndarray, yaw: float) -> np.ndarray:
 
 
 def select_grasp(seg: Segmentation, frame: Frame, config: SelectGraspConfig) -> Grasp:
+    from dlo.geometry import ConvexPolygon
     from dlo.perception.grasp import FingerCheck, from_lower_end, passes_under, pose_on, positions
     from dlo.perception.shape import shape_from_mask
 
@@ -63,9 +64,10 @@ def select_grasp(seg: Segmentation, frame: Frame, config: SelectGraspConfig) -> 
             raise ActionError("every mask lies on the bin's floor: no cable left to grasp")
     covered = {}
     if config.prefer_free:
+        outline = ConvexPolygon(frame.workspace) if frame.workspace else None
         for k, shape in shapes.items():
             why = passes_under(seg.masks[k], shape.pixels, frame.depth, frame.intrinsics, frame.T_world_camera,
-                               config.cable_diameter, reach=config.prune, workspace=frame.workspace)
+                               config.cable_diameter, reach=config.prune, workspace=outline)
             if why:
                 covered[k] = why
     order = sorted(shapes, key=lambda k: (k in covered, -shapes[k].length))  # the longest free cable first

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dlo.geometry import Intrinsics, arc_length, project, tangents
+from dlo.geometry import ConvexPolygon, Intrinsics, arc_length, project, tangents
 
 
 @dataclass
@@ -86,27 +86,6 @@ def finger_rectangles(position: np.ndarray, yaw: float, opening: float, finger_w
     return out
 
 
-class ConvexPolygon:
-    """A convex polygon in the plane (either winding), its inward edge normals computed once."""
-
-    def __init__(self, corners):
-        P = np.asarray(corners, float)[:, :2]
-        area = 0.5 * np.sum(P[:, 0] * np.roll(P[:, 1], -1) - np.roll(P[:, 0], -1) * P[:, 1])
-        edges = np.roll(P, -1, axis=0) - P
-        inward = np.sign(area or 1.0) * np.column_stack([-edges[:, 1], edges[:, 0]])
-        self.starts = P
-        self.normals = inward / np.linalg.norm(inward, axis=1, keepdims=True)
-
-    def inside_each(self, points: np.ndarray, margin: float = 0.0) -> np.ndarray:
-        """Per point: at least ``margin`` inside."""
-        offsets = np.einsum("pk,ek->pe", np.asarray(points, float)[:, :2], self.normals) \
-            - np.sum(self.starts * self.normals, axis=1)
-        return np.all(offsets >= margin, axis=1)
-
-    def inside(self, points: np.ndarray, margin: float = 0.0) -> bool:
-        return bool(self.inside_each(points, margin).all())
-
-
 def heights_at(depth: np.ndarray, intrinsics: Intrinsics, T_world_camera: np.ndarray, xs: np.ndarray,
                ys: np.ndarray) -> np.ndarray:
     """World z of the seen surface at integer pixels (NaN where the depth is missing)."""
@@ -117,7 +96,8 @@ def heights_at(depth: np.ndarray, intrinsics: Intrinsics, T_world_camera: np.nda
 
 
 def passes_under(mask: np.ndarray, path: np.ndarray, depth: np.ndarray, intrinsics: Intrinsics,
-                 T_world_camera, diameter: float, reach: float, workspace=None, tangent_px: int = 10) -> str:
+                 T_world_camera, diameter: float, reach: float, workspace: ConvexPolygon | None = None,
+                 tangent_px: int = 10) -> str:
     """Why a cable seems to have something on it ('' where nothing says so): see the module
     docstring. ``path`` is the mask's pruned skeleton path (x y); each of its ends is followed
     outwards for ``reach`` px plus two diameters, and two consecutive pixels outside the mask
@@ -145,12 +125,12 @@ def passes_under(mask: np.ndarray, path: np.ndarray, depth: np.ndarray, intrinsi
     my_x, my_y = my_x[seen], my_y[seen]
     my_top = heights_at(depth, K, T, my_x, my_y)
     m = min(tangent_px, len(path) - 1)
+    length = reach + 2 * diameter_px
     for end, inner in ((path[0], path[m]), (path[-1], path[-1 - m])):
         direction = end - inner
         norm = float(np.linalg.norm(direction))
         if norm == 0:
             continue
-        length = reach + 2 * diameter_px
         # the cable's own top there, connector included: a connector only partly inside the mask
         # is no higher than its masked part
         near = np.hypot(my_x - end[0], my_y - end[1]) <= length
@@ -161,9 +141,8 @@ def passes_under(mask: np.ndarray, path: np.ndarray, depth: np.ndarray, intrinsi
         ahead = np.round(end + steps[:, None] * direction / norm).astype(int)
         inside = (ahead[:, 0] >= 0) & (ahead[:, 0] < W) & (ahead[:, 1] >= 0) & (ahead[:, 1] < H)
         ahead = ahead[inside]
-        if workspace is not None and len(workspace):
-            on_floor = ConvexPolygon(workspace).inside_each(ahead)
-            ahead = ahead[np.cumprod(on_floor).astype(bool)]  # up to where the floor ends
+        if workspace is not None:
+            ahead = ahead[np.cumprod(workspace.inside_each(ahead)).astype(bool)]  # up to where the floor ends
         if len(ahead) < 2:
             continue
         outside = ~mask[ahead[:, 1], ahead[:, 0]]

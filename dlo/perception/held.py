@@ -43,7 +43,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from dlo.errors import InputError
-from dlo.geometry import Intrinsics, apply, arc_length, is_rigid, resample, smooth
+from dlo.geometry import Intrinsics, arc_length, is_rigid, pixel_points, resample, smooth
 from dlo.schema import Frame, HeldShape, TactileFrame
 from dlo.world import GripperSpec
 
@@ -60,15 +60,6 @@ class Estimate:
     raw: np.ndarray  # S^: M x 3
     labels: np.ndarray  # M: DBSCAN label, -1 noise
     clusters: int
-
-
-def pixel_points(depth: np.ndarray, intrinsics: Intrinsics, T_world_camera: np.ndarray) -> np.ndarray:
-    """World point of every pixel (H x W x 3; NaN without depth)."""
-    H, W = depth.shape
-    K = intrinsics
-    xs, ys = np.meshgrid(np.arange(W), np.arange(H))
-    rays = np.stack([(xs - K.cx) / K.fx, (ys - K.cy) / K.fy, np.ones((H, W))], -1)
-    return apply(np.asarray(T_world_camera, float), (rays * depth[..., None]).reshape(-1, 3)).reshape(H, W, 3)
 
 
 def gripper_zone(p_tcp: np.ndarray, gripper: GripperSpec, margin: float) -> np.ndarray:
@@ -413,7 +404,7 @@ def reconstruct(frame: Frame, holder: TactileFrame, config: "ReconstructConfig",
         config.segment.embedded, cable_diameter=config.cable_diameter))
     sam = segmenter.load_sam2(seg_cfg)
     T_wc = np.asarray(frame.T_world_camera, float)
-    points = held.pixel_points(frame.depth, frame.intrinsics, T_wc)
+    points = pixel_points(frame.depth, frame.intrinsics, T_wc)
     p_tcp = held.in_tcp_frame(points, T_world_tcp)
     region, zone = held.candidate_region(points, p_tcp, gripper, reach=config.reach,
                                          table_clearance=config.table_clearance,
