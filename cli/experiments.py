@@ -342,7 +342,7 @@ def _bin_line(r: dict) -> str:
     return (f"{r['bin']:3d}  {r['dlos']:6d}  {r['successful_picks']:10d}  {r['errors']:6d}  "
             f"{r['entanglements_detected']:13d}  {100 * r['success_rate']:7.1f}   "
             f"({', '.join(f'{n} {k}' for k, n in sorted(r['results'].items()))}; {r['left_in_bin']} left; "
-            f"{r['wall_s']:.0f} s)")
+            + (f"{r['lost']} lost out of the bin; " if r["lost"] else "") + f"{r['wall_s']:.0f} s)")
 
 
 def _one_bin(b: int, bins: int, s: int, cables: int, out: Path | None, pick_config, progress,
@@ -368,7 +368,7 @@ def _one_bin(b: int, bins: int, s: int, cables: int, out: Path | None, pick_conf
     missed: list[np.ndarray] = []
     counts: dict[str, int] = {}
     attempt = 0
-    while len(world.removed) < cables and attempt < 2 * cables:
+    while _in_bin(world) and attempt < 2 * cables:
         attempt += 1
         prov = Provenance(stage="experiment bin-picking", seed=s)
         world_doc = artifacts.save(world, out / f"bin{s}" / f"pick{attempt:02d}.world", prov) if out else None
@@ -430,11 +430,23 @@ def _one_bin(b: int, bins: int, s: int, cables: int, out: Path | None, pick_conf
         bar(len(world.removed), cables, f"bin {b + 1}/{bins}: pick {attempt} {result}"
             + (f" ({len(truth.placed)} cables)" if len(truth.placed) > 1 else ""))
     rate = successes / attempts if attempts else 0.0
+    left = len(_in_bin(world))
     row = {"bin": b + 1, "seed": s, "dlos": cables, "successful_picks": successes,
            "errors": attempts - successes, "entanglements_detected": detected, "success_rate": rate,
-           "attempts": attempts, "left_in_bin": cables - len(world.removed), "results": counts,
+           "attempts": attempts, "left_in_bin": left,
+           # out of the bin after a pick had ended (slid over the wall, thrown out), never placed
+           "lost": cables - len(world.removed) - left, "results": counts,
            "wall_s": round(time.perf_counter() - t_bin, 1)}
     return row, picks
+
+
+def _in_bin(world) -> list[int]:
+    """The cables still in the bin: not placed on the table, not out of the bin."""
+    from dlo.sim.cable import world_centrelines
+    from dlo.sim.truth import out_of_bin
+
+    out = set(out_of_bin(world.bin, world_centrelines(world))) | set(world.removed)
+    return [i for i in range(len(world.cables)) if i not in out]
 
 
 def _bin_picking_summary(rows: list[dict], picks: list[dict], out: Path | None) -> Iterator[str]:

@@ -68,6 +68,8 @@ def pick(world: World, grasp: Grasp, config: PickConfig, world_hash: str, grasp_
     outcome = ""
     attempts = 0
     with (SimCell(world) if cell is None else cell) as cell:
+        # a cable that lay outside the bin before (one the filling spilled) is not this pick's
+        already_out = set(cell.cables_out_of_bin()) if cell.simulated else set()
         arm = cell.arm(robot, np.random.default_rng(config.seed), config.joint_speed, config.linear_speed,
                        kinematics=kin)
         if not cell.simulated:
@@ -148,7 +150,8 @@ def pick(world: World, grasp: Grasp, config: PickConfig, world_hash: str, grasp_
                 arm.hold(0.5)
                 note("place")
                 if cell.simulated:
-                    placed = cell.cables_out_of_bin()  # on the table: they leave the simulation
+                    # on the table: they leave the simulation
+                    placed = [i for i in cell.cables_out_of_bin() if i not in already_out]
                 arm.move_to(q0)
                 note("home")
                 outcome = "placed" if outcome == "isolated" else "entangled"

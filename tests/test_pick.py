@@ -101,6 +101,26 @@ def test_closing_on_nothing_aborts_and_leaves_the_bin_as_it_was(tmp_path, scenes
     assert not _cables_out_of_bin(after)
 
 
+def test_a_cable_already_outside_the_bin_is_not_counted_as_placed(small_grasp, scenes):
+    # Table I's bin 4 (seed 1) had a cable spilled over the wall while the bin filled; every pick
+    # after counted it as a second cable placed ("several cables")
+    import dataclasses
+
+    from dlo.params import PickConfig
+    from stages.pick import pick
+
+    world = artifacts.load(World, scenes / "small" / "world")
+    grasp = dataclasses.replace(artifacts.load(Grasp, small_grasp / "grasp"), world_hash=None)
+    lines = world_centrelines(world)
+    spilled = int(np.argmax([np.min(np.linalg.norm(n - grasp.chosen.position, axis=1)) for n in lines]))
+    seg_pos = np.array(world.seg_pos)
+    seg_pos[world.seg_cable == spilled, 0] += world.bin.inner_size[0] + 0.1  # beside the bin, on the bench
+    world = dataclasses.replace(world, seg_pos=seg_pos)
+    assert _cables_out_of_bin(world) == [spilled]
+    _, log, truth = pick(world, grasp, dataclasses.replace(PickConfig(), end="place"), "test")
+    assert spilled not in truth.placed, (log.outcome, truth)
+
+
 def test_bad_grasps_are_refused_and_write_nothing(tmp_path, small_grasp, scenes):
     import dataclasses
 
@@ -145,7 +165,7 @@ def test_bin_picking_experiment_empties_a_small_bin_reproducibly_and_each_pick_r
     row = tables[0]["bins"][0]
     assert row["successful_picks"] + row["errors"] == row["attempts"]
     picks = tables[0]["picks"]
-    assert sum(len(p["placed"]) for p in picks) + row["left_in_bin"] == 6
+    assert sum(len(p["placed"]) for p in picks) + row["left_in_bin"] + row["lost"] == 6
     assert row["successful_picks"] >= 3  # measured: 4 of 5 (one pick lifted two entangled cables)
     for p in picks:
         # every pick that really lifted a second cable was told by the wrist sensor; a false alarm

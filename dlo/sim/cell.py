@@ -417,10 +417,10 @@ class SimCell:
         return [c.index for c, nodes in zip(self.cables, self.cable_nodes()) if test(nodes[:, 2] > above)]
 
     def cables_out_of_bin(self) -> list[int]:
-        """Cables (built ones) with less than half of their centreline inside the bin (below
-        its rim, within its walls): on the table, or hanging from a gripper."""
-        return [c.index for c, nodes in zip(self.cables, self.cable_nodes())
-                if self.world.bin.inside(nodes).mean() < 0.5]
+        """Cables (built ones) out of the bin (``dlo.sim.truth.out_of_bin``)."""
+        from dlo.sim.truth import out_of_bin
+
+        return [self.cables[k].index for k in out_of_bin(self.world.bin, self.cable_nodes())]
 
     # -- the interface shared with the real cell ----------------------------------------------------
 

@@ -10,6 +10,12 @@ from dlo.schema import World
 SAMPLE_SPACING = 0.005
 
 
+def out_of_bin(bin_spec, centrelines: list[np.ndarray]) -> list[int]:
+    """Which of the centrelines (indices) have less than half their length inside the bin (below
+    its rim, within its walls): on the table, on the bench beside it, or hanging from a gripper."""
+    return [i for i, nodes in enumerate(centrelines) if bin_spec.inside(nodes).mean() < 0.5]
+
+
 def sample_centrelines(nodes: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
     pts, owner = [np.zeros((0, 3))], [np.zeros(0, np.int32)]
     for index, n in enumerate(nodes):
