@@ -97,7 +97,9 @@ class PickConfig:
     pendulum_amplitude: float = field(0.12, "pendular motion: horizontal swing of the TCP, m", "Fig. 4")
     pendulum_period: float = field(0.9, "... its period, s")
     pendulum_cycles: int = field(2, "... its number of cycles")
-    place_offset: tuple[float, float] = field((0.50, 0.0), "the table position: XY from the bin's centre, m")
+    place_offset: tuple[float, float] = field(
+        (0.70, 0.0), "the table position: XY from the bin's centre, m (at 0.50 m a cable let go there fell "
+        "half back over the bin's wall)")
     place_height: float = field(0.30, "TCP height when releasing on the table, m")
     reach_tolerance: float = field(0.01, "a move that ends farther than this from its pose was blocked, m")
     joint_speed: float = field(2.0, "fastest joint speed of the trajectories, rad/s (the UR10e's base and "
