@@ -67,6 +67,13 @@ class SelectGraspConfig:
         0.004, "a finger footprint is blocked where something is higher than the target's top by this, m "
         "(above the depth noise)")
     blocked_fraction: float = field(0.05, "... on this share of the footprint's pixels or more")
+    gap_margin: float = field(
+        0.003, "between the open fingers, beyond the target's radius plus this (m), another cable is looked for: "
+        "the closing jaws sweep in whatever lies there")
+    gap_height: float = field(0.0, "... a surface higher than the target's axis by this, m ...")
+    gap_fraction: float = field(
+        0.15, "... on this share of the gap's pixels or more refuses the position (on 141 picks of Table I: "
+        "10 of 16 picks that lifted two cables, 7 of 105 that lifted one)")
     wall_clearance: float = field(0.010, "the fingers keep this far from the bin's walls, m")
     wrist_margin: float = field(0.020, "the gripper body keeps this much more: the wrist above it is wider "
                                 "(a grasp 45 mm from a wall stopped the descent 14 cm short)")

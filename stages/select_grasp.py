@@ -53,7 +53,9 @@ def select_grasp(seg: Segmentation, frame: Frame, config: SelectGraspConfig) -> 
                           opening=config.jaw_opening, finger_width=g.finger_width,
                           finger_thickness=g.finger_thickness, height_clearance=config.height_clearance,
                           blocked_fraction=config.blocked_fraction, wall_clearance=config.wall_clearance,
-                          body_size=g.body_size[:2], wrist_margin=config.wrist_margin)
+                          body_size=g.body_size[:2], wrist_margin=config.wrist_margin,
+                          gap_inner=config.cable_diameter / 2 + config.gap_margin, gap_height=config.gap_height,
+                          gap_fraction=config.gap_fraction)
     if frame.workspace_floor:
         # a "cable" lying at the floor's own height is the floor (a nearly empty bin's top layer
         # reaches down to it, and a walk along the floor can pass for a cable)

@@ -129,6 +129,28 @@ def test_a_higher_cable_beside_the_target_blocks_a_finger():
     assert g.chosen.mask == 0, "a lower neighbour leaves room"
 
 
+def test_a_cable_side_by_side_with_the_target_inside_the_jaws_refuses_the_position():
+    # two cables touching along their length (axes 13 mm apart, the second inside the 40 mm jaws):
+    # the closing fingers would sweep both in; a second one 30 mm off is outside the gap
+    px_per_m = F / (CAM_HEIGHT - 0.10)
+    close, far = (int(round(d * px_per_m)) for d in (0.013, 0.030))
+    frame, masks = frame_with([((40, 100, 280, 100), 0.10), ((40, 100 + close, 280, 100 + close), 0.10)])
+    with pytest.raises(ActionError, match="another cable between the fingers"):
+        select_grasp(segmentation_of(masks[:1]), frame, SelectGraspConfig())
+    # where the neighbour is shorter than the target, the grasp moves along to where it is not
+    frame, masks = frame_with([((40, 100, 280, 100), 0.10), ((40, 100 + close, 175, 100 + close), 0.10)])
+    g = select_grasp(segmentation_of(masks[:1]), frame, SelectGraspConfig())
+    assert g.chosen.r != 0.5 and g.rejected["another cable between the fingers"] > 0
+    x_end = pixel_to_world(frame, 175, 100, 0.10)[0]
+    assert g.chosen.position[0] > x_end, "beyond the neighbour's end"
+    # out of the jaws; or a layer lower (its top below the target's axis: in Table I's bins such
+    # neighbours stayed behind)
+    for offset, height in ((far, 0.10), (close, 0.10 - D)):
+        frame, masks = frame_with([((40, 100, 280, 100), 0.10), ((40, 100 + offset, 280, 100 + offset), height)])
+        g = select_grasp(segmentation_of(masks[:1]), frame, SelectGraspConfig())
+        assert g.chosen.r == 0.5 and "another cable between the fingers" not in g.rejected
+
+
 def test_a_grasp_by_the_wall_gives_way_to_an_alternative():
     # the bin's wall 16 mm from the first cable's axis: the open finger's outside is 32 mm out
     empty, _ = frame_with([])

@@ -5,7 +5,10 @@ tangent (Sec. III-A). A grasp there can still be impossible: another cable lying
 the footprint of an open finger, or a finger that would hit the bin's wall. The check here is
 the gripper-aware step beyond the paper: the two finger footprints (finger width along the cable,
 finger thickness across it, one on each side at half the jaw opening) must be free of anything
-higher than the target cable's top, and lie inside the bin's walls with a clearance.
+higher than the target cable's top, and lie inside the bin's walls with a clearance. And the gap
+between the open fingers must hold nothing but the target: a cable lying beside it there, as high
+as its axis, is swept in by the closing jaws and lifted with it (in Table I's bins, 10 of the 16
+picks that lifted two cables had their second one in the jaws, side by side with the first).
 
 Which cable is most accessible: the paper takes the longest visible skeleton. A long cable can
 still pass under another one (a crossing, or an end buried in the pile), and lifting it drags
@@ -158,13 +161,16 @@ class FingerCheck:
 
     def __init__(self, depth: np.ndarray, intrinsics: Intrinsics, T_world_camera, floor: list[list[float]],
                  *, opening: float, finger_width: float, finger_thickness: float, height_clearance: float,
-                 blocked_fraction: float, wall_clearance: float, body_size=(0.085, 0.065), wrist_margin: float = 0.02):
+                 blocked_fraction: float, wall_clearance: float, body_size=(0.085, 0.065), wrist_margin: float = 0.02,
+                 gap_inner: float | None = None, gap_height: float = 0.0, gap_fraction: float = 1.0):
         self.depth = depth
         self.K = intrinsics
         self.T = np.asarray(T_world_camera, float)
         self.floor = ConvexPolygon(floor) if floor else None
         self.opening, self.width, self.thickness = opening, finger_width, finger_thickness
         self.height_clearance, self.blocked_fraction = height_clearance, blocked_fraction
+        # the gap: from gap_inner off the target's axis out to the fingers' inner faces (None: not looked at)
+        self.gap_inner, self.gap_height, self.gap_fraction = gap_inner, gap_height, gap_fraction
         self.wall_clearance = wall_clearance
         self.body_size, self.wrist_margin = body_size, wrist_margin
 
@@ -172,9 +178,8 @@ class FingerCheck:
         return finger_rectangles(position, yaw, self.opening, self.width, self.thickness)
 
     def check(self, position: np.ndarray, yaw: float, top_z: float) -> str:
-        """'' when the fingers fit, else why not."""
-        import cv2
-
+        """'' when the fingers fit at ``position`` (on the target's axis), else why not; ``top_z``:
+        the target's top there."""
         rects = self.rectangles(position, yaw)
         if self.floor is not None:
             if not all(self.floor.inside(r, self.wall_clearance) for r in rects):
@@ -184,24 +189,39 @@ class FingerCheck:
             hull = np.vstack(finger_rectangles(position, yaw, 0.0, self.body_size[1], self.body_size[0] / 2))
             if not self.floor.inside(hull, self.wall_clearance + self.wrist_margin):
                 return "bin wall (gripper body)"
-        H, W = self.depth.shape
         for rect in rects:
-            corners = np.column_stack([rect, np.full(4, top_z)])
-            uv, z = project(self.K.matrix(), self.T, corners)
-            if np.any(z <= 0):
+            heights = self._heights_under(rect, top_z)
+            if heights is None:
                 return "finger outside the image"
-            x0, y0 = np.floor(uv.min(0)).astype(int)
-            x1, y1 = np.ceil(uv.max(0)).astype(int) + 1
-            if x0 < 0 or y0 < 0 or x1 > W or y1 > H:
-                return "finger outside the image"
-            box = np.zeros((y1 - y0, x1 - x0), np.uint8)
-            cv2.fillConvexPoly(box, np.round(uv - (x0, y0)).astype(np.int32), 1)
-            ys, xs = np.nonzero(box)
-            d = self.depth[ys + y0, xs + x0].astype(float)
-            ok = np.isfinite(d)
-            if not ok.any():
-                continue  # no depth, no evidence against the finger
-            heights = heights_at(self.depth, self.K, self.T, xs[ok] + x0, ys[ok] + y0)
-            if np.mean(heights > top_z + self.height_clearance) >= self.blocked_fraction:
+            if len(heights) and np.mean(heights > top_z + self.height_clearance) >= self.blocked_fraction:
                 return "higher object under a finger"
+        if self.gap_inner is not None and self.opening / 2 > self.gap_inner:
+            band = self.opening / 2 - self.gap_inner
+            sides = finger_rectangles(position, yaw, 2 * self.gap_inner, self.width, band)
+            heights = [self._heights_under(side, float(position[2])) for side in sides]
+            if any(h is None for h in heights):
+                return "finger outside the image"
+            heights = np.concatenate(heights)
+            if len(heights) and np.mean(heights > position[2] + self.gap_height) >= self.gap_fraction:
+                return "another cable between the fingers"
         return ""
+
+    def _heights_under(self, rect: np.ndarray, z: float) -> np.ndarray | None:
+        """World heights of the seen surface inside a footprint (4 x 2 corners) lying at height z,
+        where the depth has them; None where the footprint leaves the image."""
+        import cv2
+
+        H, W = self.depth.shape
+        uv, zc = project(self.K.matrix(), self.T, np.column_stack([rect, np.full(4, z)]))
+        if np.any(zc <= 0):
+            return None
+        x0, y0 = np.floor(uv.min(0)).astype(int)
+        x1, y1 = np.ceil(uv.max(0)).astype(int) + 1
+        if x0 < 0 or y0 < 0 or x1 > W or y1 > H:
+            return None
+        box = np.zeros((y1 - y0, x1 - x0), np.uint8)
+        cv2.fillConvexPoly(box, np.round(uv - (x0, y0)).astype(np.int32), 1)
+        ys, xs = np.nonzero(box)
+        d = self.depth[ys + y0, xs + x0].astype(float)
+        ok = np.isfinite(d)  # no depth, no evidence either way
+        return heights_at(self.depth, self.K, self.T, xs[ok] + x0, ys[ok] + y0)
