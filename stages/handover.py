@@ -8,11 +8,13 @@ world (the holder has the cable) + handover plan -> new world + handover log (+ 
 2. **grasp** and **re-grasp** (dlo/control/vitac_grasp.py): it closes under its force limit; its ViTac
    finger and its joint encoders give the cable's distance from the TCP, the **gap**; with
    correction it re-grasps while the gap exceeds ``regrasp_above`` (0.93 cm: the gel's field of
-   view, Sec. IV-B) and tries are left (3);
-4. **release**: once the Panda holds the cable, the holder opens its jaws and backs off along its
+   view, Sec. IV-B) and tries are left (3); a first grasp that closes on nothing (the cable lies
+   beyond the fingertips where the shape was off) feels for it further along the approach and
+   across (``search``);
+3. **release**: once the Panda holds the cable, the holder opens its jaws and backs off along its
    approach; the Panda holds on alone for ``hold_s`` and the cable must stay in its hand.
 
-Without correction (``correction = false``) the first grasp stands: the handover experiment runs
+Without correction (``correction = false``) the first grasp stands, miss or not: the handover experiment runs
 each trial both ways (together with planning on the raw or the corrected shape).
 
 The simulator's truth (``HandoverTruth``): the true gap at every try and at the end, whether the
@@ -46,6 +48,11 @@ class HandoverConfig:
     approach_speed: float = field(0.25, "fastest joint speed on the last, straight approach, rad/s")
     regrasp_opening: float = field(0.012, "for a re-grasp the jaws open this much wider than the cable, m")
     settle_s: float = field(0.3, "after closing, the jaws settle this long before the ViTac is read, s")
+    search: tuple[tuple[float, float], ...] = field(
+        ((0.0, 0.015), (0.0, 0.030), (0.015, 0.015), (-0.015, 0.015)),
+        "after a miss the Panda feels for the cable at these offsets from its first pose (across the jaws, further "
+        "along the approach), m: a shape off by more than the jaws take in leaves the cable beyond the fingertips "
+        "(dlo/control/vitac_grasp.py searching_grasp)")
     release: bool = field(True, "the holder lets go once the mounting robot holds the cable")
     release_opening: float = field(0.015, "the holder opens this much wider than the cable to let go, m")
     retreat: float = field(0.12, "after letting go, the holder backs off this far along its approach, m")
@@ -62,7 +69,7 @@ class HandoverConfig:
 def handover(world: World, plan: HandoverPlan, config: HandoverConfig, holder: str = "ur10e",
              world_hash: str | None = None, plan_hash: str | None = None, cell=None,
              ) -> tuple[World, HandoverLog, HandoverTruth | None]:
-    from dlo.control.vitac_grasp import vitac_grasp
+    from dlo.control.vitac_grasp import searching_grasp
     from dlo.geometry import transform
     from dlo.holding import holders
     from dlo.planning.kinematics import Arm
@@ -118,8 +125,16 @@ def handover(world: World, plan: HandoverPlan, config: HandoverConfig, holder: s
         def phase(name: str) -> None:
             watch.phase = name
 
-        result = vitac_grasp(cell, panda, cable.diameter, config.grasp_config(), seed=config.seed, true_gap=true_gap,
-                             note=note, phase=phase)
+        def straight(T: np.ndarray) -> str:
+            path = panda.line_waypoints(T, spacing=0.002)
+            if path is None:
+                return "out of the Panda's reach"
+            panda.line_to(T, path)
+            return ""
+
+        search = config.search if config.correction else ()
+        result = searching_grasp(cell, panda, cable.diameter, config.grasp_config(), search, straight,
+                                 seed=config.seed, true_gap=true_gap, note=note, phase=phase)
         outcome, tries, true_gaps = result.outcome, result.tries, result.true_gaps
         released = False
         if outcome == "held" and config.release:

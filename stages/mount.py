@@ -103,7 +103,8 @@ class MountConfig:
                               "is found and re-grasped")
     search: tuple[tuple[float, float], ...] = field(
         ((0.0, 0.012), (0.015, 0.012), (-0.015, 0.012), (0.0, 0.024), (0.0, -0.012)),
-        "after a miss the hand feels for the cable at these (across the row, lower) offsets from its first guess, m")
+        "after a miss the hand feels for the cable at these offsets from its first guess (across the jaws, i.e. the "
+        "row; further along the approach, i.e. lower), m (dlo/control/vitac_grasp.py searching_grasp)")
     push_retries: int = field(2, "a push that leaves the cable's axis short of the push height is repeated after a "
                               "fresh grasp this many times")
     push_below: float = field(0.009, "the push brings the cable's axis this far under the lips' underside, m")
@@ -191,7 +192,7 @@ class _Failed(Exception):
 
 def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash: str | None = None,
           cell=None) -> tuple[World, MountLog, MountTruth | None]:
-    from dlo.control.vitac_grasp import in_hand, vitac_grasp
+    from dlo.control.vitac_grasp import in_hand, searching_grasp
     from dlo.holding import holders
     from dlo.planning.kinematics import Arm
     from dlo.planning.scene import PlanningScene
@@ -434,39 +435,26 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
 
             holding.add(role.name)
             watch.grasping = set(holding)
-            T_first = role.arm.tcp()
-            tries, gaps = [], []
+
+            def move(T: np.ndarray) -> str:
+                try:
+                    move_one(role, T, f"the {role.name} feeling for the cable at {clip.name}")
+                except _Failed as e:  # that spot is not to be reached (the board, the other arm)
+                    return str(e)
+                return ""
+
             # a miss (nothing between the jaws): the cable left the clip behind at an angle or
             # hangs lower; feel for it around the first guess, across the row and lower
-            for k, (side, down) in enumerate(((0.0, 0.0),) + tuple(config.search)):
-                if k:
-                    role.arm.grip(min(role.arm.spec.gripper.stroke, cable.diameter + config.grasp.regrasp_opening))
-                    T = role.arm.tcp()
-                    T[2, 3] = T_first[2, 3] + 0.03
-                    move_one(role, T, f"the {role.name} feeling for the cable at {clip.name}")
-                    T = T_first.copy()
-                    T[:3, 3] += side * across - [0.0, 0.0, down]
-                    T_above = T.copy()
-                    T_above[2, 3] += 0.03
-                    try:
-                        move_one(role, T_above, f"the {role.name} feeling for the cable at {clip.name}")
-                        move_one(role, T, f"the {role.name} feeling for the cable at {clip.name}")
-                    except _Failed as e:  # that spot is not to be reached (the board, the other arm)
-                        note("search", f"{1000 * side:+.0f} mm across, {1000 * down:.0f} mm lower: {e}", role)
-                        continue
-                    note("search", f"{1000 * side:+.0f} mm across, {1000 * down:.0f} mm lower", role)
-                result = vitac_grasp(cell, role.arm, cable.diameter, config.grasp, seed=config.seed + 10 * i + k,
-                                     true_gap=true_gap, note=lambda st, tx="": note(st, tx, role), phase=phase)
-                tries += result.tries
-                gaps += result.true_gaps
-                if result.outcome != "missed":
-                    break
+            result = searching_grasp(cell, role.arm, cable.diameter, config.grasp, config.search, move,
+                                     seed=config.seed + 10 * i, true_gap=true_gap,
+                                     note=lambda st, tx="": note(st, tx, role), phase=phase)
+            tries, gaps = result.tries, result.true_gaps
             record.grasp, record.grasp_outcome = tries, result.outcome
             truth.grasp_gaps[clip.name] = gaps
             if result.outcome != "held":
                 holding.discard(role.name)
                 raise _Failed(f"the {role.name}'s grasp at {clip.name}: {result.outcome} (after "
-                              f"{len(result.tries)} tries)")
+                              f"{len(tries)} closings)")
 
         def approach(role: _Role, i: int, T_push: np.ndarray, q_push: np.ndarray, cable_at: np.ndarray,
                      record: ClipPush) -> None:

@@ -117,6 +117,44 @@ def vitac_grasp(cell, arm, cable_diameter: float, config: VitacGraspConfig, *, s
     return GraspResult(outcome, tries, gaps)
 
 
+def searching_grasp(cell, arm, cable_diameter: float, config: VitacGraspConfig,
+                    search: tuple[tuple[float, float], ...], move: Callable[[np.ndarray], str], *, seed: int,
+                    true_gap: Callable[[], float] | None, note: Callable[[str, str], None],
+                    phase: Callable[[str], None] = lambda name: None, back_off: float = 0.03) -> GraspResult:
+    """``vitac_grasp`` where the arm stands; after a miss (nothing between the jaws: the cable is not
+    where the shape put it) the hand feels for it at each of ``search``'s offsets from that first
+    pose in turn, until one closes on something. An offset is (across the jaws, further along the
+    approach), m, in the TCP frame: the hand opens, backs off ``back_off`` against its approach,
+    comes to the offset pose from as far behind it and closes there. ``move(T)`` takes the TCP to T
+    by the caller's means and returns '' or why it could not (that offset is skipped; a back-off
+    refused ends the search). The result holds every closing's tries and true gaps."""
+    from dlo.geometry import transform
+
+    T_first = arm.tcp()
+    tries: list[GraspTry] = []
+    gaps: list[float] = []
+    for k, (across, deeper) in enumerate(((0.0, 0.0),) + tuple(search)):
+        if k:
+            arm.grip(min(arm.spec.gripper.stroke, cable_diameter + config.regrasp_opening))
+            where = f"{1000 * across:+.0f} mm across, {1000 * deeper:+.0f} mm along the approach"
+            why = move(arm.tcp() @ transform(None, [0.0, 0.0, -back_off]))
+            if why:
+                note("search", f"backing off for {where}: {why}")
+                break
+            T = T_first @ transform(None, [across, 0.0, deeper])
+            why = move(T @ transform(None, [0.0, 0.0, -back_off])) or move(T)
+            note("search", where + (f": {why}" if why else ""))
+            if why:
+                continue
+        result = vitac_grasp(cell, arm, cable_diameter, config, seed=seed + k, true_gap=true_gap, note=note,
+                             phase=phase)
+        tries += result.tries
+        gaps += result.true_gaps
+        if result.outcome != "missed":
+            break
+    return GraspResult(result.outcome, tries, gaps)
+
+
 def in_hand(cell, arm, config: VitacGraspConfig, *, seed: int) -> tuple[np.ndarray, float, np.ndarray] | None:
     """Where the ViTac sees the held cable now: (its axis point in the TCP frame, the gap, its
     direction in the TCP frame), or None when the gel shows no imprint."""
