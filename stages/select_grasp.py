@@ -58,9 +58,10 @@ def select_grasp(seg: Segmentation, frame: Frame, config: SelectGraspConfig) -> 
                           gap_fraction=config.gap_fraction)
     if frame.workspace_floor:
         # a "cable" lying at the floor's own height is the floor (a nearly empty bin's top layer
-        # reaches down to it, and a walk along the floor can pass for a cable)
+        # reaches down to it, and a walk along the floor can pass for a cable): its axis, a radius
+        # under the seen surface, lies a radius under the floor, a real cable's a radius above it
         floor = float(np.mean([c[2] for c in frame.workspace_floor]))
-        for k in [k for k, sh in shapes.items() if np.median(sh.points[:, 2]) < floor + 0.5 * config.cable_diameter]:
+        for k in [k for k, sh in shapes.items() if np.median(sh.points[:, 2]) < floor]:
             del shapes[k]
         if not shapes:
             raise ActionError("every mask lies on the bin's floor: no cable left to grasp")

@@ -160,6 +160,21 @@ def test_a_grasp_by_the_wall_gives_way_to_an_alternative():
     assert g.chosen.mask == 1 and g.rejected["bin wall"] > 0
 
 
+def test_the_last_cable_lying_on_the_floor_is_grasped_and_the_bare_floor_is_not():
+    # Table I's bin 2 (seed 2) ended with one cable on the floor and "every mask lies on the bin's
+    # floor": its axis, a radius above the floor, sat right at the cut-off
+    empty, _ = frame_with([])
+    corners = [pixel_to_world(empty, x, y, 0.0) for x, y in ((10, 10), (310, 10), (310, 230), (10, 230))]
+    frame, masks = frame_with([((60, 120, 260, 120), D / 2)], workspace_floor=corners)
+    frame.depth[masks[0]] += np.float32(0.0005)  # the depth a little far: noise, the median filter
+    g = select_grasp(segmentation_of(masks), frame, SelectGraspConfig())
+    assert g.chosen.mask == 0 and abs(g.chosen.position[2] - D / 2) < 0.002
+    floor_walk = np.zeros_like(masks)
+    floor_walk[0, 135:230, 100:108] = True  # a "mask" painted on the bare floor
+    with pytest.raises(ActionError, match="lies on the bin's floor"):
+        select_grasp(segmentation_of(floor_walk[:1]), frame, SelectGraspConfig())
+
+
 def test_a_cable_that_goes_under_another_gives_way_to_a_free_one():
     # A (160 px, on the floor) ends under B (120 px, lying across A's end): the paper's rule takes
     # the longer A, whose lifting would drag B along; the free B is preferred
