@@ -90,7 +90,11 @@ class PickConfig:
     max_grasp_attempts: int = field(2, "a bin is done when no grasp pose is found after this many", "Sec. IV-A")
     end: str = field("place", "after isolating the cable: place it on the table (experiment) or hold it (pipeline)")
     approach_clearance: float = field(0.12, "the approach pose: TCP this far above the bin's rim, m")
-    grasp_depth: float = field(0.002, "the TCP goes this far below p_g (the cable's axis) to close, m")
+    grasp_depth: float = field(
+        -0.005, "the TCP goes this far below p_g (the cable's axis) to close, m; negative: above it. The 2F-85's "
+        "fingertips lie 12 mm under its TCP: at -5 mm they close 1.5 mm under the 11 mm cable, not around a cable "
+        "it lies on (at +2 mm, 8.5 mm under it, 6 of 16 double lifts in a Table I run were a cable lying under the "
+        "target at the grasp)")
     fingertip_clearance: float = field(0.003, "the fingertips stay this far above the bin's floor, m")
     lift: float = field(0.15, "straight lift after closing, m")
     measure_height: float = field(0.85, "the static measurement pose: TCP this high above the bin's centre, m "
