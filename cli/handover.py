@@ -291,7 +291,7 @@ def handover_cmd(
     from dlo.schema import HandoverPlan, World
     from stages.handover import HandoverConfig, handover
 
-    cfg = config_for(HandoverConfig, config, set_, seed=seed, correction=False if no_correction else None)
+    cfg = config_for(HandoverConfig, config, set_ + (["grasp.correction=false"] if no_correction else []), seed=seed)
     t0 = time.perf_counter()
     w = artifacts.load(World, world)
     p = artifacts.load(HandoverPlan, plan)
@@ -311,8 +311,8 @@ def handover_cmd(
     if overlay is not None and log.tries and real is None:
         from dlo.sim.tactile import sense
 
-        frame, _ = sense(new_world, p.robot, cfg.sensing)
-        _tactile_png(overlay, frame, cfg.tactile)
+        frame, _ = sense(new_world, p.robot, cfg.grasp.sensing)
+        _tactile_png(overlay, frame, cfg.grasp.tactile)
     gaps = ", ".join("-" if t.gap is None else f"{1000 * t.gap:.1f}" for t in log.tries)
     line = (f"handover: {log.outcome}, {len(log.tries)} grasp(s), ViTac gaps [{gaps}] mm"
             + (f"; the {holder} let go" if log.released else ""))

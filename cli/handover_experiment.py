@@ -43,6 +43,7 @@ def run(cfg: HandoverExperimentConfig, out: Path | None) -> list[str]:
     from stages.capture import CaptureConfig, capture
     from stages.capture_tactile import TactileCaptureConfig, capture_tactile
     from stages.correct import correct
+    from dlo.control.vitac_grasp import VitacGraspConfig
     from stages.handover import HandoverConfig, handover
     from stages.new_held import NewHeldConfig, new_held
     from stages.plan_handover import PlanHandoverConfig, plan_handover
@@ -74,7 +75,8 @@ def run(cfg: HandoverExperimentConfig, out: Path | None) -> list[str]:
                 rows.append(row)
                 try:
                     plan = plan_handover(world, shape, PlanHandoverConfig(l_g=l_g, seed=seed))
-                    _, log, truth = handover(world, plan, HandoverConfig(correction=mode == "with", seed=seed))
+                    handing = HandoverConfig(grasp=VitacGraspConfig(correction=mode == "with"), seed=seed)
+                    _, log, truth = handover(world, plan, handing)
                 except DloError as e:
                     row["failure"] = str(e)
                     continue

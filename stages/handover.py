@@ -14,7 +14,7 @@ world (the holder has the cable) + handover plan -> new world + handover log (+ 
 3. **release**: once the Panda holds the cable, the holder opens its jaws and backs off along its
    approach; the Panda holds on alone for ``hold_s`` and the cable must stay in its hand.
 
-Without correction (``correction = false``) the first grasp stands, miss or not: the handover experiment runs
+Without correction (``grasp.correction = false``) the first grasp stands, miss or not: the handover experiment runs
 each trial both ways (together with planning on the raw or the corrected shape).
 
 The simulator's truth (``HandoverTruth``): the true gap at every try and at the end, whether the
@@ -33,21 +33,16 @@ import numpy as np
 from dlo.config import field
 from dlo.errors import InputError
 from dlo.geometry import distance_to_polyline
-from dlo.perception.tactile import TactileConfig
 from dlo.schema import HandoverLog, HandoverPlan, HandoverTruth, Transition, World
-from dlo.sim.tactile import TactileCaptureConfig
-from dlo.control.vitac_grasp import HANDOVER_GAP, VitacGraspConfig
+from dlo.control.vitac_grasp import VitacGraspConfig
 
 
 @dataclasses.dataclass
 class HandoverConfig:
-    correction: bool = field(True, "re-grasp from the ViTac gap (off: the first grasp stands)", "Sec. III-B")
-    regrasp_above: float = field(HANDOVER_GAP, "re-grasp while the ViTac gap exceeds this, m", "Sec. IV-B")
-    max_regrasps: int = field(3, "re-grasps after the first grasp", "Sec. IV-B")
+    grasp: VitacGraspConfig = field(VitacGraspConfig(), "the ViTac grasp and its re-grasps: correction, regrasp_above "
+                                    "(0.93 cm), max_regrasps (3) ... (dlo/control/vitac_grasp.py)", "Sec. III-B, IV-B")
     joint_speed: float = field(1.0, "fastest joint speed along the planned trajectory, rad/s")
     approach_speed: float = field(0.25, "fastest joint speed on the last, straight approach, rad/s")
-    regrasp_opening: float = field(0.012, "for a re-grasp the jaws open this much wider than the cable, m")
-    settle_s: float = field(0.3, "after closing, the jaws settle this long before the ViTac is read, s")
     search: tuple[tuple[float, float], ...] = field(
         ((0.0, 0.015), (0.0, 0.030), (0.015, 0.015), (-0.015, 0.015)),
         "after a miss the Panda feels for the cable at these offsets from its first pose (across the jaws, further "
@@ -57,13 +52,7 @@ class HandoverConfig:
     release_opening: float = field(0.015, "the holder opens this much wider than the cable to let go, m")
     retreat: float = field(0.12, "after letting go, the holder backs off this far along its approach, m")
     hold_s: float = field(1.0, "the mounting robot holds the cable alone this long before the end, s")
-    tactile: TactileConfig = field(TactileConfig(), "contact detection in the ViTac image")
-    sensing: TactileCaptureConfig = field(TactileCaptureConfig(), "the ViTac sensor and joint encoder model")
     seed: int = field(0, "seed of the sensor noise")
-
-    def grasp_config(self) -> VitacGraspConfig:
-        """The grasp's own settings (dlo/control/vitac_grasp.py), which this config carries flat."""
-        return VitacGraspConfig(**{f.name: getattr(self, f.name) for f in dataclasses.fields(VitacGraspConfig)})
 
 
 def handover(world: World, plan: HandoverPlan, config: HandoverConfig, holder: str = "ur10e",
@@ -132,8 +121,8 @@ def handover(world: World, plan: HandoverPlan, config: HandoverConfig, holder: s
             panda.line_to(T, path)
             return ""
 
-        search = config.search if config.correction else ()
-        result = searching_grasp(cell, panda, cable.diameter, config.grasp_config(), search, straight,
+        search = config.search if config.grasp.correction else ()
+        result = searching_grasp(cell, panda, cable.diameter, config.grasp, search, straight,
                                  seed=config.seed, true_gap=true_gap, note=note, phase=phase)
         outcome, tries, true_gaps = result.outcome, result.tries, result.true_gaps
         released = False
@@ -169,7 +158,7 @@ def handover(world: World, plan: HandoverPlan, config: HandoverConfig, holder: s
     return (
         new_world,
         HandoverLog(robot=plan.robot, holder=holder, world_hash=world_hash, plan_hash=plan_hash,
-                    correction=config.correction, outcome=outcome, tries=tries, transitions=log, gap=last,
+                    correction=config.grasp.correction, outcome=outcome, tries=tries, transitions=log, gap=last,
                     released=released, sim_steps=steps),
         truth,
     )

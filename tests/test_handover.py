@@ -16,7 +16,8 @@ from dlo.sim.robot import SimArm
 from stages.capture import CaptureConfig, capture
 from stages.capture_tactile import TactileCaptureConfig, capture_tactile
 from stages.correct import correct
-from stages.handover import HANDOVER_GAP, HandoverConfig, handover
+from dlo.control.vitac_grasp import HANDOVER_GAP, VitacGraspConfig
+from stages.handover import HandoverConfig, handover
 from stages.new_held import NewHeldConfig, new_held
 from stages.plan_handover import PlanHandoverConfig, plan_handover
 from stages.reconstruct import reconstruct
@@ -52,7 +53,7 @@ def _plan_with_cable_at(world, shape, depth):
     towards the palm): the first grasp of the plan on the shape as it is says where the cable lies
     (the ViTac's tcp_p_g), and the shape is shifted along the approach by the difference."""
     plan = plan_handover(world, shape, PlanHandoverConfig(l_g=0.10))
-    _, log, _ = handover(world, plan, HandoverConfig(correction=False, release=False))
+    _, log, _ = handover(world, plan, HandoverConfig(grasp=VitacGraspConfig(correction=False), release=False))
     assert log.tries[0].contact, "the unshifted plan's grasp should see the cable"
     approach = np.asarray(plan.T_world_grasp)[:3, 2]
     shift = (log.tries[0].centre_in_tcp[2] - depth) * approach
@@ -69,7 +70,7 @@ def test_regrasp_moves_the_tcp_by_the_measured_displacement(held):
     cable along the jaws they need not, see README.)"""
     world, _, shape = held
     plan = _plan_with_cable_at(world, shape, -0.008)
-    cfg = HandoverConfig(regrasp_above=0.003, release=False)
+    cfg = HandoverConfig(grasp=VitacGraspConfig(regrasp_above=0.003), release=False)
     _, log, truth = handover(world, plan, cfg)
     assert len(log.tries) >= 2 and truth.gaps[0] > 0.005
     for before, after in zip(log.tries[:-1], log.tries[1:]):
@@ -78,9 +79,10 @@ def test_regrasp_moves_the_tcp_by_the_measured_displacement(held):
         assert np.linalg.norm(np.asarray(after.T_world_tcp)[:3, 3] - expected[:3]) < 0.0015
     last = log.tries[-1]
     assert last.move is None
-    assert len(log.tries) == 1 + cfg.max_regrasps or (last.gap is not None and last.gap <= cfg.regrasp_above)
+    g = cfg.grasp
+    assert len(log.tries) == 1 + g.max_regrasps or (last.gap is not None and last.gap <= g.regrasp_above)
     # without correction the same plan keeps its first grasp
-    _, log0, truth0 = handover(world, plan, HandoverConfig(correction=False, release=False))
+    _, log0, truth0 = handover(world, plan, HandoverConfig(grasp=VitacGraspConfig(correction=False), release=False))
     assert len(log0.tries) == 1 and truth0.gaps[0] == pytest.approx(truth.gaps[0], abs=0.002)
 
 
@@ -89,7 +91,7 @@ def test_a_cable_off_the_gel_is_found_towards_the_palm(held):
     TCP): the jaws hold it but see no imprint; the hand backs off by half the gel and looks again."""
     world, _, shape = held
     plan = _plan_with_cable_at(world, shape, -0.015)
-    _, log, truth = handover(world, plan, HandoverConfig(regrasp_above=0.003, release=False))
+    _, log, truth = handover(world, plan, HandoverConfig(grasp=VitacGraspConfig(regrasp_above=0.003), release=False))
     assert not log.tries[0].contact and truth.gaps[0] > HANDOVER_GAP
     assert log.tries[0].move == pytest.approx([0.0, 0.0, -world.robot("panda_a").gripper.vitac.sensing_area[1] / 2])
     assert log.outcome == "held" and log.tries[-1].contact and truth.gaps[-1] < HANDOVER_GAP
