@@ -406,12 +406,24 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
             watch.letting_go = {role.name}
             role.arm.grip(min(role.arm.spec.gripper.stroke, cable.diameter + config.release_opening))
             role.arm.hold(config.release_settle)
-            T = role.arm.tcp()
-            T[2, 3] += config.retreat
-            try:
-                move_one(role, T, what)
-            except _Failed:  # straight up meets the other arm (its wrist over the row): a way round it
-                plan_to(role, T, what)
+            T0 = role.arm.tcp()
+            away = along if (T0[:3, 3] - other(role).arm.tcp()[:3, 3]) @ along > 0 else -along
+            # straight up; where that meets the other arm (its wrist over the row), a way round it, or
+            # up and away from it along the row (run 0 of an assembly experiment: the carrier's
+            # wrist would have stood in the helper's)
+            for up, aside in ((1.0, 0.0), (1.0, 0.5), (0.5, 1.0)):
+                T = T0.copy()
+                T[:3, 3] += config.retreat * (up * np.array([0.0, 0.0, 1.0]) + aside * away)
+                try:
+                    try:
+                        move_one(role, T, what)
+                    except _Failed:
+                        plan_to(role, T, what)
+                    break
+                except _Failed as e:
+                    refused = e
+            else:
+                raise refused
             if make_room:  # further up, and back along the row, away from the other hand
                 T[2, 3] += make_room / 2
                 T[:3, 3] -= make_room / 2 * along
