@@ -134,12 +134,14 @@ def one_run(cfg: AssemblyExperimentConfig, i: int, out: Path | None) -> dict:
         inclined = capture(carried, "inclined", c(CaptureConfig, "capture")).frame
         tactile, _ = capture_tactile(carried, "ur10e", c(TactileCaptureConfig, "capture-tactile"))
         raw = reconstruct(inclined, tactile, c(ReconstructConfig, "reconstruct")).shape
+        # where the UR's gel sees no imprint (the cable slid along its fingers on the way) the
+        # pipeline's correct keeps the visual shape: the handover's ViTac re-grasps do the correcting
         try:
             shape = correct(raw, tactile, c(CorrectConfig, "correct"))
-            row["corrected"] = True
+            row["corrected"] = shape.corrected
+            if not shape.corrected:
+                row["correct_failure"] = "no imprint on the UR's gel"
         except DloError as e:
-            # the UR's gel sees no imprint (the cable slid along its fingers on the way): the
-            # handover is planned on the visual shape and its ViTac re-grasps do the correcting
             shape, row["corrected"], row["correct_failure"] = raw, False, str(e)
         stage = "plan-handover"
         plan = plan_handover(carried, shape, c(PlanHandoverConfig, "plan-handover"))

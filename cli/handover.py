@@ -173,10 +173,17 @@ def correct_cmd(
     if overlay is not None:
         from dlo.viz import save_png, shape_views
 
-        save_png(overlay, shape_views([(s.points, (0, 220, 0), "S~ visual (raw)"),
-                                       (result.points, (255, 50, 50), "S corrected")],
-                                      [(result.grasp_centre, (60, 120, 255)), (result.matched, (255, 230, 0))]))
+        if result.corrected:
+            save_png(overlay, shape_views([(s.points, (0, 220, 0), "S~ visual (raw)"),
+                                           (result.points, (255, 50, 50), "S corrected")],
+                                          [(result.grasp_centre, (60, 120, 255)), (result.matched, (255, 230, 0))]))
+        else:
+            save_png(overlay, shape_views([(s.points, (0, 220, 0), "S~ visual, uncorrected (no imprint)")], []))
         _tactile_png(overlay.with_name(overlay.stem + "-tactile" + overlay.suffix), tf, cfg.tactile)
+    if not result.corrected:
+        say(f"correct: no imprint on the gel: the visual shape stands, uncorrected -> {path}"
+            + (f", overlay {overlay}" if overlay else ""))
+        return
     say(f"correct: moved by {1000 * float(np.linalg.norm(result.correction)):.1f} mm (p~_c on the "
         f"{result.matched_on} part) -> {path}" + (f", overlay {overlay}" if overlay else ""))
 

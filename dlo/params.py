@@ -178,6 +178,9 @@ class CorrectConfig:
     match_radius: float = field(
         0.05, "only a bridged gap within this of p_c is where the jaws are; with none that near, p~_c is the "
         "nearest point of S~ (the grasp was in view), m")
+    without_contact: str = field(
+        "fail", "when the gel shows no imprint (the cable slid along the fingers): fail (exit 2), or keep the visual "
+        "shape, uncorrected (the full run: the handover's ViTac re-grasps then do the correcting)")
     tactile: TactileConfig = field(TactileConfig(), "the contact in the ViTac image (dlo/perception/tactile.py)")
 
 

@@ -17,7 +17,8 @@ correction was 2.7-3.7 mm this way, 4-13 mm with the nearest point and 3-12 mm w
 centre (``match`` selects them; without a jaws' offset auto takes the gap's centre where the gap
 is short enough to be the jaws' alone, else its nearest point). With no bridged stretch within
 ``match_radius`` the grasp was in view and the observed point that way serves; a grasp beyond
-the shape's end (only one side of the jaws seen) is no correspondence at all: exit 1.
+the shape's end (only one side of the jaws seen) is no correspondence at all: exit 1. A gel that
+shows no imprint is bad input (exit 2), or with ``without_contact = "keep"`` leaves S~ as it is.
 
 A translation cannot undo the calibration's rotation (0.3 deg at 0.3 m from the jaws: 1.6 mm)."""
 
@@ -45,7 +46,15 @@ def correct(shape: HeldShape, tactile: TactileFrame, config: CorrectConfig,
     for name, T in (("TCP pose", T_tcp), ("gel pose", np.asarray(tactile.T_tcp_gel, float))):
         if not is_rigid(T, 1e-4):
             raise InputError(f"the tactile frame's {name} is not a rigid transform")
-    contact = find_contact(tactile.image, tactile.reference, tuple(tactile.gripper.vitac.sensing_area), config.tactile)
+    if config.without_contact not in ("fail", "keep"):
+        raise InputError(f"without_contact {config.without_contact!r}: expected fail or keep")
+    try:
+        contact = find_contact(tactile.image, tactile.reference, tuple(tactile.gripper.vitac.sensing_area),
+                               config.tactile)
+    except InputError:
+        if config.without_contact == "keep":
+            return dataclasses.replace(shape, tactile_hash=tactile_hash)
+        raise
     p_c = (T_tcp @ np.r_[grasp_centre_in_tcp(contact, np.asarray(tactile.T_tcp_gel, float)), 1.0])[:3]
     k, matched_on = match(shape.points, shape.observed, p_c, config, shape.jaws_offset, T_tcp[:3, 1])
     correction = p_c - shape.points[k]

@@ -11,6 +11,7 @@ from dlo.errors import InputError
 from dlo.params import CorrectConfig, ReconstructConfig
 from dlo.perception import held
 from dlo.perception.evaluate import centreline_error
+from dlo.schema import HeldShape
 from stages.capture import CaptureConfig, capture
 from stages.capture_tactile import TactileCaptureConfig, capture_tactile
 from stages.correct import correct
@@ -166,6 +167,12 @@ def test_cli_chain_and_bad_input(tmp_path):
     r = run_dlo("correct", "--shape", tmp_path / "raw", "--tactile", tmp_path / "blank", "--out", tmp_path / "bad")
     assert r.returncode == 2 and "no contact" in r.stderr and len(r.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "bad.json").exists()
+    # ... unless told to keep the visual shape then (the full run's config): S~ unchanged, uncorrected
+    r = ok("correct", "--shape", tmp_path / "raw", "--tactile", tmp_path / "blank", "--set", 'without_contact="keep"',
+           "--out", tmp_path / "kept", "--overlay", tmp_path / "kept.png")
+    kept, visual = artifacts.load(HeldShape, tmp_path / "kept"), artifacts.load(HeldShape, tmp_path / "raw")
+    assert "uncorrected" in r.stderr and not kept.corrected and np.array_equal(kept.points, visual.points)
+    assert (tmp_path / "kept.png").stat().st_size > 1000
     # correcting twice is refused
     r = run_dlo("correct", "--shape", tmp_path / "cor", "--tactile", tmp_path / "tac", "--out", tmp_path / "bad")
     assert r.returncode == 2 and "corrected already" in r.stderr
