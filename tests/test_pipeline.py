@@ -55,8 +55,8 @@ def test_the_whole_chain_runs_and_reports_every_stage(pipeline):
         assert word in summary, word
     assert "top-layer cable hit True" in summary
     # the UR's gel sees the carried cable, and correct moves the shape onto it; or it sees no
-    # imprint (this fixture since select-grasp's jaw-gap check moved the grasp 3 cm along the
-    # cable), and the visual shape stands for the handover's ViTac re-grasps to correct
+    # imprint (this fixture did with the jaw-gap check at 15 %, which moved the grasp 3 cm along
+    # the cable), and the visual shape stands for the handover's ViTac re-grasps to correct
     assert "corrected shape of cable" in summary or (
         "correct: no imprint on the gel: the visual shape stands" in summary and "visual shape of cable" in summary)
     for png in re.search(r"-- overlays: (.*)", summary).group(1).split():
