@@ -35,7 +35,9 @@ def test_pinocchio_and_pybullet_agree_on_the_tcp(scenes):
 
 
 def _cables_out_of_bin(world: World) -> list[int]:
-    return [i for i, nodes in enumerate(world_centrelines(world)) if world.bin.inside(nodes).mean() < 0.5]
+    from dlo.sim.truth import out_of_bin
+
+    return out_of_bin(world.bin, world_centrelines(world))
 
 
 @pytest.fixture(scope="module")
