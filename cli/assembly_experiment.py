@@ -60,7 +60,7 @@ def one_run(cfg: AssemblyExperimentConfig, i: int, out: Path | None) -> dict:
     from stages.pick import pick
     from stages.plan_handover import PlanHandoverConfig, plan_handover
     from stages.reconstruct import reconstruct
-    from stages.segment import segment
+    from stages.segment import segment_frame
     from stages.select_grasp import select_grasp
 
     conf = Path(cfg.configs)
@@ -105,7 +105,7 @@ def one_run(cfg: AssemblyExperimentConfig, i: int, out: Path | None) -> dict:
             top = capture(world, "top", c(CaptureConfig, "capture", f"seed={attempt}"))
             stage = "segment"
             f = top.frame
-            seg = segment(f.rgb, f.depth, f.intrinsics, c(SegmentConfig, "segment"), f.workspace)
+            seg = segment_frame(f, c(SegmentConfig, "segment"))
             stage = "select-grasp"
             grasp = select_grasp(seg, f, c(SelectGraspConfig, "select-grasp"))
             stage = "pick"

@@ -18,7 +18,7 @@ def segment_on_bins(bins: int, cables: int, seed: int, out: Path | None, segment
     from dlo.perception.evaluate import score_against_labels, summary
     from stages.capture import CaptureConfig, capture
     from stages.new_bin import NewBinConfig, new_bin
-    from stages.segment import segment
+    from stages.segment import segment_frame
 
     rows, scenes = [], []
     yield "scene  seed  masks  pure(>=0.9)  mean_iou  top_hit  best_top_iou  segment_s"
@@ -29,7 +29,7 @@ def segment_on_bins(bins: int, cables: int, seed: int, out: Path | None, segment
         cap = capture(world, "top", CaptureConfig(seed=s))
         f = cap.frame
         t0 = time.perf_counter()
-        seg = segment(f.rgb, f.depth, f.intrinsics, segment_config, f.workspace)
+        seg = segment_frame(f, segment_config)
         dt = time.perf_counter() - t0
         r = score_against_labels(seg.masks, cap.truth.cable_ids, cap.truth.top_layer)
         sm = summary(r)
@@ -153,7 +153,7 @@ def select_grasp_on_bins(bins: int, cables: int, seed: int, frames: Path | None,
     from dlo.schema import Frame, FrameTruth
     from stages.capture import CaptureConfig, capture
     from stages.new_bin import NewBinConfig, new_bin
-    from stages.segment import segment
+    from stages.segment import segment_frame
     from stages.select_grasp import select_grasp
 
     rows = []
@@ -167,7 +167,7 @@ def select_grasp_on_bins(bins: int, cables: int, seed: int, frames: Path | None,
             progress(f"bin {b + 1}/{bins} (seed {s}): settling {cables} cables")
             cap = capture(new_bin(NewBinConfig(cables=cables, seed=s)), "top", CaptureConfig(seed=s))
             f, truth = cap.frame, cap.truth
-        seg = segment(f.rgb, f.depth, f.intrinsics, SegmentConfig(), f.workspace)
+        seg = segment_frame(f, SegmentConfig())
         t0 = time.perf_counter()
         try:
             g = select_grasp(seg, f, grasp_config)
@@ -202,13 +202,13 @@ def bench_select_grasp(scenes_dir: Path, repeats: int) -> Iterator[str]:
     from dlo import artifacts
     from dlo.params import SegmentConfig, SelectGraspConfig
     from dlo.schema import Frame
-    from stages.segment import segment
+    from stages.segment import segment_frame
     from stages.select_grasp import select_grasp
 
     yield "scene    cables  masks  select-grasp s/frame (best of %d)" % repeats
     for name, cables in (("small", 6), ("medium", 12), ("paper", 31)):
         f = artifacts.load(Frame, scenes_dir / name / "top")
-        seg = segment(f.rgb, f.depth, f.intrinsics, SegmentConfig(), f.workspace)
+        seg = segment_frame(f, SegmentConfig())
         best = np.inf
         for _ in range(repeats):
             t0 = time.perf_counter()
@@ -227,7 +227,7 @@ def select_grasp_on_depth_images(folder: Path, out: Path, import_options: dict, 
     from dlo.perception.grasp import finger_rectangles
     from dlo.viz import background, grasp_overlay, save_png, segmentation_overlay
     from stages.frame_import import frame_from_images
-    from stages.segment import segment
+    from stages.segment import segment_frame
     from stages.select_grasp import select_grasp
 
     images = sorted((p for p in folder.iterdir() if p.suffix.lower() in (".png", ".npy")),
@@ -248,7 +248,7 @@ def select_grasp_on_depth_images(folder: Path, out: Path, import_options: dict, 
             continue
         t0 = time.perf_counter()
         try:
-            seg = segment(f.rgb, f.depth, f.intrinsics, segment_config, f.workspace)
+            seg = segment_frame(f, segment_config)
             t1 = time.perf_counter()
             g = select_grasp(seg, f, grasp_config)
             t2 = time.perf_counter()
@@ -352,12 +352,12 @@ def _one_bin(b: int, bins: int, s: int, cables: int, out: Path | None, pick_conf
 
     from dlo import artifacts
     from dlo.artifacts import Provenance
-    from dlo.errors import ActionError
+    from dlo.errors import ActionError, DloError
     from dlo.params import SegmentConfig, SelectGraspConfig
     from stages.capture import CaptureConfig, capture
     from stages.new_bin import NewBinConfig, new_bin
     from stages.pick import pick
-    from stages.segment import segment
+    from stages.segment import segment_frame
     from stages.select_grasp import select_grasp
 
     picks = []
@@ -377,10 +377,10 @@ def _one_bin(b: int, bins: int, s: int, cables: int, out: Path | None, pick_conf
         f = cap.frame
         grasp = None
         try:
-            seg = segment(f.rgb, f.depth, f.intrinsics, SegmentConfig(), f.workspace)
+            seg = segment_frame(f, SegmentConfig())
             if len(seg.masks):
                 grasp = select_grasp(seg, f, SelectGraspConfig())
-        except ActionError:
+        except DloError:  # no prompt, no mask or no grasp pose in this look: the protocol looks again
             grasp = None
         if grasp is None:
             no_grasp += 1

@@ -32,6 +32,9 @@ class SegmentConfig:
         "fragments, and pieces too short to grasp (500 px at 640x480 ~ 14 cm of an 11 mm cable)"
     )
     crop_margin: int = field(40, "px around the workspace polygon that segmentation still looks at")
+    floor_band: float = field(
+        0.004, "where the frame knows the bin's floor: a surface less than this above it is floor, never top "
+        "layer, m (a cable lying on the floor rises a diameter above it; depth noise about 1 mm)")
     reuse_radius: float = field(
         1.0, "embedded: a prompt within this many px of an earlier walk's centre line reuses that walk (0: never)"
     )

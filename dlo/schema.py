@@ -90,6 +90,10 @@ class Frame(Artifact):
     rgb: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 0, 3), np.uint8))
     depth: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 0), np.float32))
 
+    def floor_z(self) -> float | None:
+        """The height of the workspace's floor (world z, m), None where the frame does not know it."""
+        return float(np.mean([c[2] for c in self.workspace_floor])) if self.workspace_floor else None
+
 
 @dataclass
 class FrameTruth(Artifact):

@@ -9,7 +9,7 @@ import numpy as np
 from dlo.errors import InputError
 from dlo.geometry import Intrinsics
 from dlo.params import SegmentConfig
-from dlo.schema import Segmentation
+from dlo.schema import Frame, Segmentation
 
 
 def workspace_mask(polygon: list[list[float]], height: int, width: int) -> np.ndarray | None:
@@ -22,9 +22,35 @@ def workspace_mask(polygon: list[list[float]], height: int, width: int) -> np.nd
     return roi.astype(bool)
 
 
+def floor_cutoff(frame: Frame, band: float) -> np.ndarray | None:
+    """Per pixel, the depth (m) from which on a surface lies less than ``band`` above the bin's
+    floor, where the frame knows the floor (a frame from the cell); None where it does not.
+    The floor is the plane of ``workspace_floor``: on a pixel's ray (x, y, 1) a point at depth d
+    has the height z0 + d s above the floor, s the ray's world-z slope."""
+    floor_z = frame.floor_z()
+    if floor_z is None or frame.depth.size == 0:
+        return None
+    K = frame.intrinsics
+    H, W = frame.depth.shape
+    T = np.asarray(frame.T_world_camera, float)
+    xs, ys = np.meshgrid(np.arange(W), np.arange(H))
+    slope = T[2, 0] * (xs - K.cx) / K.fx + T[2, 1] * (ys - K.cy) / K.fy + T[2, 2]
+    with np.errstate(divide="ignore"):
+        # a ray that does not descend never meets the floor: no cut-off on it
+        return np.where(slope < 0, (floor_z + band - T[2, 3]) / slope, np.inf).astype(np.float32)
+
+
+def segment_frame(frame: Frame, config: SegmentConfig) -> Segmentation:
+    """``segment`` on a frame artifact: its workspace and, where it knows it, its floor."""
+    return segment(frame.rgb, frame.depth, frame.intrinsics, config, frame.workspace,
+                   floor=floor_cutoff(frame, config.floor_band))
+
+
 def segment(rgb: np.ndarray, depth: np.ndarray | None, intrinsics: Intrinsics, config: SegmentConfig,
-            workspace: list[list[float]] | None = None, foreground: np.ndarray | None = None) -> Segmentation:
-    """Masks of the cables of one image. ``foreground`` (RGB-only) replaces the automatic one."""
+            workspace: list[list[float]] | None = None, foreground: np.ndarray | None = None,
+            floor: np.ndarray | None = None) -> Segmentation:
+    """Masks of the cables of one image. ``foreground`` (RGB-only) replaces the automatic one;
+    ``floor`` (``floor_cutoff``) keeps the top layer off the bin's floor."""
     from dlo.perception import prompts, segmenter
 
     segmenter.check_image(rgb, depth)
@@ -39,12 +65,13 @@ def segment(rgb: np.ndarray, depth: np.ndarray | None, intrinsics: Intrinsics, c
     intrinsics = dataclasses.replace(intrinsics, width=x1 - x0, height=y1 - y0,
                                      cx=intrinsics.cx - x0, cy=intrinsics.cy - y0)
     depth = depth[y0:y1, x0:x1] if depth is not None else None
+    floor = floor[y0:y1, x0:x1] if floor is not None else None
     if foreground is not None:
         foreground = np.asarray(foreground)[y0:y1, x0:x1]
     H, W = rgb.shape[:2]
     roi = workspace_mask([[x - x0, y - y0] for x, y in workspace or []], H, W)
     if depth is not None:
-        top, threshold = prompts.top_layer_from_depth(depth, a_px, roi)
+        top, threshold = prompts.top_layer_from_depth(depth, a_px, roi, floor)
         fg = np.isfinite(depth)
     else:
         fg = prompts.foreground_auto(rgb) if foreground is None else np.asarray(foreground, bool)

@@ -60,7 +60,7 @@ def select_grasp(seg: Segmentation, frame: Frame, config: SelectGraspConfig) -> 
         # a "cable" lying at the floor's own height is the floor (a nearly empty bin's top layer
         # reaches down to it, and a walk along the floor can pass for a cable): its axis, a radius
         # under the seen surface, lies a radius under the floor, a real cable's a radius above it
-        floor = float(np.mean([c[2] for c in frame.workspace_floor]))
+        floor = frame.floor_z()
         for k in [k for k, sh in shapes.items() if np.median(sh.points[:, 2]) < floor]:
             del shapes[k]
         if not shapes:

@@ -5,10 +5,11 @@ import numpy as np
 import pytest
 
 from dlo import artifacts
+from dlo.errors import InputError
 from dlo.params import SegmentConfig
 from dlo.perception.evaluate import score_against_labels, summary
 from dlo.schema import Frame, FrameTruth, Segmentation
-from stages.segment import segment
+from stages.segment import floor_cutoff, segment_frame
 from tests.conftest import run_dlo
 
 
@@ -16,7 +17,7 @@ from tests.conftest import run_dlo
 def test_masks_match_the_truth_on_the_fixture_bins(scenes, name):
     frame = artifacts.load(Frame, scenes / name / "top")
     truth = artifacts.load(FrameTruth, scenes / name / "top.truth")
-    result = segment(frame.rgb, frame.depth, frame.intrinsics, SegmentConfig(), frame.workspace)
+    result = segment_frame(frame, SegmentConfig())
     assert result.masks.shape[1:] == frame.rgb.shape[:2] and len(result.prompts) == 20
     rows = score_against_labels(result.masks, truth.cable_ids, truth.top_layer)
     s = summary(rows)
@@ -27,13 +28,36 @@ def test_masks_match_the_truth_on_the_fixture_bins(scenes, name):
     assert s["pure_fraction"] >= 0.9, rows
 
 
+
+def test_a_nearly_empty_bins_top_layer_stays_off_the_floor():
+    # A bug: with one cable left (1600 px, A_threshold 3750) the threshold search went on into the
+    # floor around it: 8 % of the top layer lay on the cable, and the prompts on the floor.
+    import dataclasses
+
+    from stages.capture import CaptureConfig, capture
+    from stages.new_bin import NewBinConfig, new_bin
+
+    cap = capture(new_bin(NewBinConfig(cables=1, seed=41)), "top", CaptureConfig(seed=1))
+    on_cable = cap.truth.cable_ids >= 0
+    result = segment_frame(cap.frame, SegmentConfig())
+    top = result.top_layer
+    assert (top & on_cable).sum() / top.sum() >= 0.95
+    x, y = np.round(result.prompts).astype(int).T
+    assert on_cable[y, x].all()
+    assert len(result.masks) == 1
+
+    # nothing but the floor: refused, not prompted
+    bare = dataclasses.replace(cap.frame, depth=floor_cutoff(cap.frame, 0.0))
+    with pytest.raises(InputError, match="nothing stands above the bin's floor"):
+        segment_frame(bare, SegmentConfig())
+
 def test_masks_are_as_wide_as_the_cables(scenes):
     # A bug: the half-width came from each pixel's own depth, which beside a cable is the floor's,
     # and the masks covered 80 % of the cables' width. Along the stretch a mask covers, it must
     # take the cable's full width and little of its neighbours'.
     frame = artifacts.load(Frame, scenes / "paper" / "top")
     truth = artifacts.load(FrameTruth, scenes / "paper" / "top.truth")
-    result = segment(frame.rgb, frame.depth, frame.intrinsics, SegmentConfig(), frame.workspace)
+    result = segment_frame(frame, SegmentConfig())
     width, purity = [], []
     for m in result.masks:
         ids = truth.cable_ids[m]

@@ -13,7 +13,7 @@ from dlo.perception.evaluate import score_grasp
 from dlo.perception.skeleton import longest_path, path_length
 from dlo.schema import Frame, FrameTruth, Grasp, Segmentation
 from stages.frame_import import looking_down
-from stages.segment import segment
+from stages.segment import segment_frame
 from stages.select_grasp import select_grasp
 from tests.conftest import run_dlo
 
@@ -66,7 +66,7 @@ def pixel_to_world(frame, x, y, z_world):
 def test_grasp_lies_on_an_uncovered_cable_of_the_fixture_bins(scenes, name):
     frame = artifacts.load(Frame, scenes / name / "top")
     truth = artifacts.load(FrameTruth, scenes / name / "top.truth")
-    seg = segment(frame.rgb, frame.depth, frame.intrinsics, SegmentConfig(), frame.workspace)
+    seg = segment_frame(frame, SegmentConfig())
     g = select_grasp(seg, frame, SelectGraspConfig())
     r = score_grasp(g, truth)
     assert r["on_cable"] and r["top_layer"], r

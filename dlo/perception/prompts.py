@@ -47,16 +47,27 @@ def _largest_area(binary: np.ndarray) -> int:
 
 
 def top_layer_from_depth(depth: np.ndarray, a_threshold: int, roi: np.ndarray | None = None,
-                         tolerance: float = 0.0005) -> tuple[np.ndarray, float]:
+                         floor: np.ndarray | None = None, tolerance: float = 0.0005) -> tuple[np.ndarray, float]:
+    """The top layer and its depth threshold. ``floor`` (per pixel, the depth from which on a
+    surface is the bin's floor) stops the search at the floor: in a nearly empty bin the last
+    cables cover less than ``A_threshold`` and, without it, the top layer took the floor around
+    them, its skeleton and prompts mostly on the floor. There the top layer is all that stands
+    above the floor."""
     d = clean_depth(depth)
     valid = d < FAR / 2
     if roi is not None:
         valid &= roi
     if not valid.any():
         raise InputError("depth has no valid pixel inside the region of interest")
+    if floor is not None:
+        valid &= d < floor
+        if not valid.any():
+            raise InputError("nothing stands above the bin's floor: the bin is empty")
     values = d[valid]
     lo, hi = float(np.percentile(values, 0.05)), float(values.max())
     if _largest_area(valid & (d <= hi)) < a_threshold:
+        if floor is not None:
+            return valid, hi
         raise InputError(f"no contiguous region of {a_threshold} px in the depth image (A_threshold too large?)")
     while hi - lo > tolerance:
         mid = (lo + hi) / 2
