@@ -207,11 +207,11 @@ def test_a_descent_the_wall_stops_ends_blocked_not_in_a_grasp_on_air(tmp_path, s
 
 
 def test_a_pick_that_must_hold_and_does_not_exits_1_and_writes_nothing(tmp_path):
-    """Full-run bin, seed 11: the cable stays entangled through three pendular motions (loads above
-    T_Fz 1.15 N), the UR lets go and goes home. Held for the carry, a pick that holds nothing fails
-    (exit 1) and writes nothing; the experiment's way (placing) logs it. (The scenario this test was
-    written for, seed 5's cable shaken out of the jaws while the F/T still read its swing, no longer
-    comes about since the clips became snap-fit bodies: the bins settle 0.2 mm differently.)"""
+    """Full-run bin, seed 11: the lifted cable drags another (1.21 N at the first measurement, T_Fz
+    1.15 N); allowed no pendular motion, the pick ends entangled and the UR lets go and goes home.
+    Held for the carry, a pick that holds nothing fails (exit 1) and writes nothing; the
+    experiment's way (placing) logs it. (With three pendular motions the third shook it free once
+    the spring torques' rounding changed, 1e-15 N m: the chaos of a pile, not a rule to test.)"""
     r = run_dlo("sim", "new-bin", "--config", "fixtures/configs/fullrun/new-bin.toml", "--seed", "11", "--out", tmp_path)
     assert r.returncode == 0, r.stderr
     for cmd in (["capture", "--world", tmp_path / "world.json", "--camera", "top", "--out", tmp_path / "top"],
@@ -222,13 +222,14 @@ def test_a_pick_that_must_hold_and_does_not_exits_1_and_writes_nothing(tmp_path)
         r = run_dlo(*cmd)
         assert r.returncode == 0, r.stderr
     r = run_dlo("pick", "--world", tmp_path / "world.json", "--grasp", tmp_path / "grasp", "--config",
-                "fixtures/configs/fullrun/pick.toml", "--out", tmp_path / "picked", "--log", tmp_path / "pick")
+                "fixtures/configs/fullrun/pick.toml", "--set", "max_disentangle=0", "--out", tmp_path / "picked",
+                "--log", tmp_path / "pick")
     assert r.returncode == 1 and "the pick ended entangled" in r.stderr, r.stderr
     assert not (tmp_path / "picked.json").exists() and not (tmp_path / "pick.json").exists()
     r = run_dlo("pick", "--world", tmp_path / "world.json", "--grasp", tmp_path / "grasp", "--config",
-                "fixtures/configs/fullrun/pick.toml", "--set", 'end="place"', "--out", tmp_path / "placed",
-                "--log", tmp_path / "pick2")
+                "fixtures/configs/fullrun/pick.toml", "--set", 'end="place"', "--set", "max_disentangle=0",
+                "--out", tmp_path / "placed", "--log", tmp_path / "pick2")
     assert r.returncode == 0, r.stderr
     log = artifacts.load(PickLog, tmp_path / "pick2")
-    assert log.outcome == "entangled" and log.disentangle_attempts == 3
+    assert log.outcome == "entangled" and log.disentangle_attempts == 0
     assert all(t.load > log.threshold for t in log.transitions if t.state == "measure")
