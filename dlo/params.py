@@ -117,8 +117,11 @@ class PickConfig:
         "half back over the bin's wall)")
     place_height: float = field(0.30, "TCP height when releasing on the table, m")
     reach_tolerance: float = field(0.01, "a move that ends farther than this from its pose was blocked, m")
-    joint_speed: float = field(2.0, "fastest joint speed of the trajectories, rad/s (the UR10e's base and "
-                               "shoulder: 2.09)")
+    joint_speed: float = field(
+        2.0, "joint moves: the fastest joint's mean speed, rad/s (its cosine profile peaks at pi/2 of it: 3.1 rad/s, "
+        "the UR10e's elbow and wrist limit; its base and shoulder allow 2.09, so the empty arm's base turns home "
+        "and back run up to 1.5x faster than a real UR10e's, the loaded lift to the measurement pose, led by the "
+        "elbow, does not)")
     linear_speed: float = field(0.25, "TCP speed of straight lines (descend, lift), m/s")
     seed: int = field(0, "seed of the F/T sensor noise")
 

@@ -119,7 +119,8 @@ class MountConfig:
     walk_offsets: tuple[float, ...] = field((0.025, 0.04, 0.055), "beyond a later clip the next hand grasps at the "
                                             "first of these that leaves it a pose free of the other hand, m")
     linear_speed: float = field(0.06, "TCP speed of the straight moves, m/s")
-    joint_speed: float = field(0.8, "fastest joint speed of the joint-space moves, rad/s")
+    joint_speed: float = field(0.8, "the fastest joint's mean speed of the joint-space moves, rad/s (peak: pi/2 "
+                               "of it)")
     release_opening: float = field(0.015, "a hand letting go opens this much wider than the cable, m")
     release_settle: float = field(1.0, "a hand letting go waits this long with its fingers open round the cable "
                                   "before backing off, s")

@@ -36,7 +36,7 @@ class PlanHandoverConfig:
     ik_restarts: int = field(8, "random restarts of the pre-grasp's IK (the Panda's redundancy needs them)")
     keep_clear: float = field(0.03, "the cable within this of the grasp point is not an obstacle, m")
     cable_margin: float = field(0.005, "the cable's capsules are this much thicker than the cable, m")
-    joint_speed: float = field(1.0, "fastest joint speed of the trajectory, rad/s")
+    joint_speed: float = field(1.0, "the fastest joint's mean speed along each leg, rad/s (peak: pi/2 of it)")
     seed: int = field(0, "seed of the IK restarts and the planner")
 
 

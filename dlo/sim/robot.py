@@ -90,7 +90,8 @@ class SimArm:
                                          **self.kw)
 
     def follow(self, waypoints: list[np.ndarray], speed: float | None = None) -> None:
-        """Track joint waypoints in turn, each leg with a cosine time profile."""
+        """Track joint waypoints in turn, each leg with a cosine time profile: it starts and ends at
+        rest, its fastest joint at ``speed`` on average and pi/2 of it at the leg's middle."""
         dt = self.cell.world.sim.timestep
         speed = speed or self.joint_speed
         q = self.q()
