@@ -55,6 +55,22 @@ def test_a_cable_is_followed_under_the_one_that_crosses_it():
     assert (~walk.visible).any(), "the hidden stretch under the crossing cable was walked"
 
 
+
+def test_a_wrong_direction_at_the_prompt_still_walks_both_ways(monkeypatch):
+    # A bug: the direction at the prompt, from the pixels around it, was 60 deg off beside a
+    # crossing in a bin (other cables' pixels at its height); one side's walk turned off the cable
+    # at once and the mask covered 45 % of it. The longer side's heading now re-walks the other.
+    rgb, depth, labels = render([((160, 120), 0.0, R), ((160, 120), np.radians(60), R + D)])
+    # Here: 45 deg off, 20 px before the crossing (before the fix: IoU 0.46, one side walked).
+    off = np.array([np.cos(np.radians(45)), np.sin(np.radians(45))])
+    monkeypatch.setattr(E._Walker, "initial_direction", lambda self, p, z: off)
+    mask, walk = segment_at(rgb, depth, (140, 120))
+    truth = labels == 0
+    assert (mask & truth).sum() / mask.sum() >= 0.95
+    assert (mask & truth).sum() / (mask | truth).sum() >= 0.9
+    xs = walk.points[:, 0]
+    assert xs.min() < 20 and xs.max() > 300, "both ends of the cable reached"
+
 def test_the_crossing_cable_is_not_taken_over_by_the_one_below():
     rgb, depth, labels = render([((160, 120), 0.0, R), ((160, 120), np.radians(60), R + D)])
     mask, _ = segment_at(rgb, depth, (160 + 70 * np.cos(np.radians(60)), 120 + 70 * np.sin(np.radians(60))))

@@ -63,6 +63,9 @@ class EmbeddedConfig:
         0.5, "at the prompt, the cable's pixels are those within this many diameters of its depth (its "
         "direction and centre are found from them)")
     momentum: float = field(0.75, "weight of the previous direction in each new one (0..1)")
+    heading_steps: int = field(8, "the heading a walk found: the direction of its first this many steps")
+    heading_redo_deg: float = field(20.0, "where the longer side's heading differs from the prompt's direction by more "
+                                    "than this, the shorter side is walked again along its reverse, deg")
     edge_margin: float = field(0.4, "the mask stops this far inside the cable's edge, px: its centre line is good "
                                "to ~0.3 px, and a neighbour's pixel costs more purity than a missed edge pixel IoU")
     smooth_steps: int = field(2, "the centre line is averaged over +-this many steps (0: as walked)")
@@ -472,6 +475,22 @@ def walk(img: Image, prompt, cfg: EmbeddedConfig) -> Walk | None:
     stop_fwd = w.stop
     bwd = w.walk_one_way(c, -u, z, colour, max_steps)
     stop_bwd = w.stop
+    # The direction at the prompt comes from the pixels around it, which near a crossing or a
+    # neighbour belong to other cables too: off by 60 deg, one side's walk turned into another
+    # cable at once. The longer side's walk has found the cable's heading: the other side is
+    # walked again along its reverse when that differs.
+    (long_pts, long_u), short_is_fwd = ((bwd[0], -u), True) if len(bwd[0]) > len(fwd[0]) else ((fwd[0], u), False)
+    if len(long_pts) > cfg.heading_steps:
+        near = np.asarray(long_pts[1:cfg.heading_steps + 1], float)
+        h = np.linalg.svd(near - near.mean(0), full_matrices=False)[2][0]
+        h = h if float(h @ (near[-1] - near[0])) >= 0 else -h
+        if float(h @ long_u) < np.cos(np.radians(cfg.heading_redo_deg)):
+            again = w.walk_one_way(c, -h, z, colour, max_steps)
+            if len(again[0]) > len(fwd[0] if short_is_fwd else bwd[0]):
+                if short_is_fwd:
+                    fwd, stop_fwd = again, w.stop
+                else:
+                    bwd, stop_bwd = again, w.stop
     pts = bwd[0][::-1] + [np.array(c)] + fwd[0]
     vis = bwd[1][::-1] + [True] + fwd[1]
     zs = bwd[2][::-1] + [z] + fwd[2]
