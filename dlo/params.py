@@ -31,6 +31,9 @@ class SegmentConfig:
         2000, "raw masks smaller than this (px, counted like A_threshold) are dropped before Algorithm 1: "
         "fragments, and pieces too short to grasp (500 px at 640x480 ~ 14 cm of an 11 mm cable)"
     )
+    min_score: float = field(
+        0.5, "raw masks scored below this are dropped before Algorithm 1 (embedded with depth: the share of the "
+        "whole cable seen; sam2: its predicted IoU)")
     crop_margin: int = field(40, "px around the workspace polygon that segmentation still looks at")
     floor_band: float = field(
         0.004, "where the frame knows the bin's floor: a surface less than this above it is floor, never top "

@@ -113,9 +113,9 @@ def _uncrop(seg: Segmentation, offset: tuple[int, int], full_hw: tuple[int, int]
 def _merge(masks, scores, layer, threshold, a_px, small: int, config: SegmentConfig, W: int, H: int) -> Segmentation:
     from dlo.perception.merge import sort_merge_discard
 
-    # Fragments (a walk that could not get going) carry no instance and do not enter Algorithm 1;
-    # merged_from still names the prompts.
-    big = [k for k, m in enumerate(masks) if m.sum() >= small]
+    # Fragments (a walk that could not get going) and masks scored below min_score carry no
+    # instance and do not enter Algorithm 1; merged_from still names the prompts.
+    big = [k for k, m in enumerate(masks) if m.sum() >= small and scores[k] >= config.min_score]
     merged = sort_merge_discard(
         np.array([masks[k] for k in big]).reshape(len(big), H, W), np.array([scores[k] for k in big]),
         config.t_merge, config.t_discard,

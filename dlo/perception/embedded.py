@@ -30,8 +30,13 @@ Colour cannot do it; geometry can. The segmenter walks along the cable from the 
   The cables are 6-7 px wide in the top camera, so a mask a pixel too wide on one side is 15 %
   impure: the placement is worth the care.
 
-Score: the visible fraction of the walked length times how well the surface heights agreed
-(1 = every step on a clean ridge), so Algorithm 1 keeps the clean top-layer cables first.
+Score: with depth, the share of the whole cable (``cable_length``, a property of the product, like
+its diameter) that the walk saw, times how well the surface heights agreed (1 = every step on a
+clean ridge): a confidence like SAM's predicted IoU. A walk that saw a cable between two that lie
+across it covers a piece of its visible region (on 10 bins the score's area-based counterpart
+correlated 0.96 with the mask's IoU, the visible fraction of the walk 0.62). Algorithm 1 keeps
+the clean, whole top-layer cables first, and the segment stage drops masks below its
+``min_score``. Without depth: the visible fraction of the walked length times the agreement.
 """
 
 from __future__ import annotations
@@ -48,6 +53,8 @@ from dlo.world import BIN_CABLE_DIAMETER
 @dataclass
 class EmbeddedConfig:
     cable_diameter: float = field(BIN_CABLE_DIAMETER, "diameter of the cables in the bin, m (sets the mask width)")
+    cable_length: float = field(0.50, "length of the cables in the bin, m (with depth, a walk's score is the share of "
+                                "it seen; 0: the share of the walk seen)")
     step: float = field(3.0, "walking step, px")
     max_shift: float = field(1.5, "largest sideways correction per step, px (bounds the turn per step)")
     dz_step: float = field(0.003, "largest deviation of the cable's top surface from its predicted height per step, m")
@@ -496,7 +503,13 @@ def walk(img: Image, prompt, cfg: EmbeddedConfig) -> Walk | None:
     zs = bwd[2][::-1] + [z] + fwd[2]
     res = bwd[3] + fwd[3]
     vis_arr = np.array(vis)
-    score = float(vis_arr.mean() * (1 - 0.5 * (np.mean(res) if res else 1.0)))
+    agreement = 1 - 0.5 * (np.mean(res) if res else 1.0)
+    if img.depth is not None and cfg.cable_length > 0 and np.isfinite(z) and z > 0:
+        # the share of the whole cable that was seen: its length in the image at the walk's range
+        whole_px = cfg.cable_length * w.focal / z
+        score = float(min(1.0, vis_arr.sum() * cfg.step / whole_px) * agreement)
+    else:
+        score = float(vis_arr.mean() * agreement)
     return Walk(_smooth_runs(np.array(pts), vis_arr, cfg.smooth_steps), vis_arr, np.array(zs, float), score,
                 (stop_bwd, stop_fwd))
 
