@@ -284,3 +284,18 @@ def test_spring_torques_are_the_matrix_formulas():
     np.add.at(expected, bj, tau)
     np.add.at(expected, bi, -tau)
     assert np.allclose(springs.torques(quats, spins), expected, atol=1e-12)
+
+
+def test_a_cable_pressed_into_the_floor_is_inside_one_through_it_is_not():
+    # A bug: the bottom cable of seed 205's pile, pressed 2.1 mm into the floor by the 30 above it
+    # (soft contacts), made the bin 'settled with a cable outside the bin' at a 2 mm tolerance.
+    from dlo.sim.binfill import outside_bin
+
+    b = BinSpec()
+    r = 0.0055
+    cx, cy = b.centre
+    line = np.column_stack([np.linspace(cx - 0.1, cx + 0.1, 5), np.full(5, cy), np.full(5, b.floor_z + r)])
+    assert outside_bin([line - [0, 0, 0.0021]], b, [r]) is None
+    assert "sank" in outside_bin([line - [0, 0, 0.008]], b, [r])
+    assert "wall" in outside_bin([line + [0, b.inner_size[1] / 2, 0]], b, [r])
+    assert "rim" in outside_bin([line + [0, 0, b.rim_z]], b, [r])
