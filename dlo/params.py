@@ -111,6 +111,8 @@ class PickConfig:
     closed_fraction: float = field(0.3, "jaws closed to less than this fraction of the cable diameter: nothing grasped")
     cable_diameter: float = field(BIN_CABLE_DIAMETER, "diameter of the cables, m (for the closed-jaw test)")
     dropped_fraction: float = field(0.5, "a load below this fraction of m_DLO g at the measurement pose: dropped")
+    empty_fraction: float = field(0.1, "... or the jaws closer than this fraction of the cable diameter there: dropped "
+                                  "(a cable pinched at the fingertips holds with the jaws at 25-28 % of it)")
     max_disentangle: int = field(3, "pendular motions tried before giving up on an entanglement")
     pendulum_amplitude: float = field(0.12, "pendular motion: horizontal swing of the TCP, m", "Fig. 4")
     pendulum_period: float = field(0.9, "... its period, s")

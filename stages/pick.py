@@ -129,10 +129,7 @@ def pick(world: World, grasp: Grasp, config: PickConfig, world_hash: str, grasp_
                 if cell.simulated:
                     airborne.append(cell.cables_raised(rim, entirely=True))
                     raised.append(cell.cables_raised(rim + RAISED, entirely=False))
-                # the jaws closed on nothing: dropped, whatever the swing left on the F/T (a cable shaken
-                # out by a pendular motion read 0.55 N, above the load threshold, with the jaws 0.9 mm apart)
-                empty = arm.opening() < config.closed_fraction * config.cable_diameter
-                if empty or load < config.dropped_fraction * config.cable_mass * G:
+                if not holds_a_cable(load, arm.opening(), config):
                     outcome = "dropped"
                     break
                 if load <= threshold:
@@ -167,6 +164,17 @@ def pick(world: World, grasp: Grasp, config: PickConfig, world_hash: str, grasp_
     return new_world, PickLog(world_hash=world_hash, grasp_hash=grasp_hash, outcome=outcome, threshold=threshold,
                               transitions=log, disentangle_attempts=attempts, sim_steps=steps), \
         (PickTruth(airborne=airborne, raised=raised, placed=placed) if cell.simulated else None)
+
+
+def holds_a_cable(load: float, opening: float, config: PickConfig) -> bool:
+    """At the measurement pose: the wrist carries at least ``dropped_fraction`` of a cable's weight
+    and the jaws are not shut (``empty_fraction`` of the diameter). Not the closed-jaw test of the
+    grasp (30 % of the diameter): a cable pinched at the fingertips held its whole weight with the
+    jaws 2.8-3.1 mm apart (3 of 13 'drops' of a Table I run, each put back into the bin); a swing
+    left on the sensor after a pendular motion shook the cable out read 0.55 N with the jaws 0.9 mm
+    apart."""
+    return (load >= config.dropped_fraction * config.cable_mass * G
+            and opening >= config.empty_fraction * config.cable_diameter)
 
 
 def _pendulum(arm, kin, T_measure: np.ndarray, q_measure: np.ndarray, config: PickConfig) -> None:

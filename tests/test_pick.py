@@ -233,3 +233,17 @@ def test_a_pick_that_must_hold_and_does_not_exits_1_and_writes_nothing(tmp_path)
     log = artifacts.load(PickLog, tmp_path / "pick2")
     assert log.outcome == "entangled" and log.disentangle_attempts == 0
     assert all(t.load > log.threshold for t in log.transitions if t.state == "measure")
+
+
+def test_a_cable_pinched_at_the_fingertips_is_held_one_shaken_out_is_not():
+    # A bug: at the measurement pose the jaws 2.8-3.1 mm apart (under 30 % of the 11 mm cable)
+    # counted as empty whatever the wrist said: 3 picks of a Table I run that held their cable
+    # (1.09-1.39 N, m_DLO g 1.28 N; the truth: raised) were 'dropped' and put back into the bin.
+    from dlo.params import PickConfig
+    from stages.pick import holds_a_cable
+
+    cfg = PickConfig()
+    assert holds_a_cable(1.39, 0.0028, cfg) and holds_a_cable(1.09, 0.0031, cfg)
+    assert holds_a_cable(1.34, 0.0051, cfg)  # the usual grasp
+    assert not holds_a_cable(0.55, 0.0009, cfg)  # a swing left on the sensor, the jaws shut
+    assert not holds_a_cable(0.01, 0.0, cfg) and not holds_a_cable(0.02, 0.0052, cfg)
