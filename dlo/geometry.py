@@ -165,14 +165,6 @@ def matrix_to_quat(R: np.ndarray) -> np.ndarray:
     return Rotation.from_matrix(R).as_quat()
 
 
-def rotvec_of_matrix(R: np.ndarray) -> np.ndarray:
-    """(..., 3, 3) -> (..., 3) rotation vectors (axis * angle), vectorised."""
-    from scipy.spatial.transform import Rotation
-
-    shape = R.shape[:-2]
-    return Rotation.from_matrix(R.reshape(-1, 3, 3)).as_rotvec().reshape(*shape, 3)
-
-
 def pixel_points(depth: np.ndarray, intrinsics: Intrinsics, T_world_camera: np.ndarray) -> np.ndarray:
     """World point of every pixel (H x W x 3; NaN without depth)."""
     H, W = depth.shape

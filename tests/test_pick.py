@@ -211,8 +211,7 @@ def test_a_pick_that_must_hold_and_does_not_exits_1_and_writes_nothing(tmp_path)
     1.15 N); allowed no pendular motion, the pick ends entangled and the UR lets go and goes home.
     Held for the carry, a pick that holds nothing fails (exit 1) and writes nothing; the
     experiment's way (placing) logs it. (With three pendular motions the third shook it free once
-    the spring torques' rounding changed by 1e-15 N m, since reverted: the chaos of a pile, not a
-    rule to test.)"""
+    the spring torques' rounding changed, 1e-15 N m: the chaos of a pile, not a rule to test.)"""
     r = run_dlo("sim", "new-bin", "--config", "fixtures/configs/fullrun/new-bin.toml", "--seed", "11", "--out", tmp_path)
     assert r.returncode == 0, r.stderr
     for cmd in (["capture", "--world", tmp_path / "world.json", "--camera", "top", "--out", tmp_path / "top"],

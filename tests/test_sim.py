@@ -255,6 +255,37 @@ def test_a_cable_beside_another_does_not_cover_it():
     assert cover[0, 2] and cover[1, 2], "the crossing cable covers both"
     assert not cover[2].any()
 
+
+def test_spring_torques_are_the_matrix_formulas():
+    # the quaternion evaluation against tau = -R_i K log(R_i^T R_j) - c (w_j - w_i) through rotation
+    # matrices (the cable module's docstring); a quaternion and its negative are one rotation
+    from scipy.spatial.transform import Rotation
+
+    from dlo.sim.cable import SpringNetwork
+
+    rng = np.random.default_rng(3)
+    n = 40
+    springs = SpringNetwork(1 / 240)
+    springs.body_i = [i for i in range(n - 1) if i % 10 != 9]
+    springs.body_j = [i + 1 for i in springs.body_i]
+    springs.k = rng.uniform(0.5, 2.0, (len(springs.body_i), 3)).tolist()
+    springs.c = rng.uniform(0.0, 0.1, len(springs.body_i)).tolist()
+    quats = (Rotation.random(n, random_state=3) * Rotation.from_rotvec(rng.normal(0, 0.4, (n, 3)))).as_quat()
+    quats[::3] *= -1
+    quats[5] = quats[4]  # no bend at all
+    spins = rng.normal(size=(n, 3))
+
+    bi, bj = np.array(springs.body_i), np.array(springs.body_j)
+    R = quat_to_matrix(quats)
+    theta = Rotation.from_matrix(np.einsum("nji,njk->nik", R[bi], R[bj])).as_rotvec()
+    tau = -np.einsum("nij,nj->ni", R[bi], np.array(springs.k) * theta) \
+        - np.array(springs.c)[:, None] * (spins[bj] - spins[bi])
+    expected = np.zeros((n, 3))
+    np.add.at(expected, bj, tau)
+    np.add.at(expected, bi, -tau)
+    assert np.allclose(springs.torques(quats, spins), expected, atol=1e-12)
+
+
 def test_a_cable_pressed_into_the_floor_is_inside_one_through_it_is_not():
     # A bug: the bottom cable of seed 205's pile, pressed 2.1 mm into the floor by the 30 above it
     # (soft contacts), made the bin 'settled with a cable outside the bin' at a 2 mm tolerance.

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dlo.geometry import quat_to_matrix, rotvec_of_matrix
+from dlo.geometry import quat_to_matrix
 from dlo.world import CableSpec, SimParams
 
 CONNECTOR_COLOUR = (0.12, 0.12, 0.13)
@@ -202,7 +202,9 @@ class SpringNetwork:
         self._arrays = None
 
     def torques(self, quats: np.ndarray, angvel: np.ndarray) -> np.ndarray:
-        """World-frame torque on every body (n_bodies x 3) for the current orientations and spins."""
+        """World-frame torque on every body (n_bodies x 3) for the current orientations (x y z w)
+        and spins. In quaternions throughout: through rotation matrices and scipy it took 2 ms a
+        step of a 31-cable bin, a sixth of the step."""
         if self._arrays is None:
             self._arrays = (
                 np.asarray(self.body_i), np.asarray(self.body_j), np.asarray(self.k), np.asarray(self.c)[:, None]
@@ -211,11 +213,19 @@ class SpringNetwork:
         out = np.zeros((len(quats), 3))
         if len(bi) == 0:
             return out
-        R = quat_to_matrix(quats)
-        Ri = R[bi]
-        rel = np.einsum("nji,njk->nik", Ri, R[bj])  # R_i^T R_j
-        theta = rotvec_of_matrix(rel)
-        tau = -np.einsum("nij,nj->ni", Ri, k * theta) - c * (angvel[bj] - angvel[bi])
+        qi, qj = quats[bi], quats[bj]
+        vi, wi, vj, wj = qi[:, :3], qi[:, 3:], qj[:, :3], qj[:, 3:]
+        # q_i^-1 q_j, the rotation R_i^T R_j, on the short way round (w >= 0)
+        v = wi * vj - wj * vi - np.cross(vi, vj)
+        w = wi * wj + np.sum(vi * vj, axis=1, keepdims=True)
+        flip = np.where(w < 0, -1.0, 1.0)
+        v, w = v * flip, w * flip
+        norm = np.linalg.norm(v, axis=1, keepdims=True)
+        safe = np.maximum(norm, 1e-12)
+        theta = v * np.where(norm > 1e-12, 2 * np.arctan2(norm, w) / safe, 2 / np.maximum(w, 1e-12))
+        u = k * theta  # in body i's frame: rotate it into the world's by q_i
+        t = 2 * np.cross(vi, u)
+        tau = -(u + wi * t + np.cross(vi, t)) - c * (angvel[bj] - angvel[bi])
         np.add.at(out, bj, tau)
         np.add.at(out, bi, -tau)
         return out

@@ -335,8 +335,8 @@ class SimCell:
             if self.body_ids:
                 quat = np.array([p.getBasePositionAndOrientation(b, **kw)[1] for b in self.body_ids])
                 ang = np.array([p.getBaseVelocity(b, **kw)[1] for b in self.body_ids])
-                for b, t in zip(self.body_ids, self.springs.torques(quat, ang)):
-                    p.applyExternalTorque(b, -1, t.tolist(), torque_frame, **kw)
+                for b, t in zip(self.body_ids, self.springs.torques(quat, ang).tolist()):
+                    p.applyExternalTorque(b, -1, t, torque_frame, **kw)
             p.stepSimulation(**kw)
             for hook in self.after_step:
                 hook()
