@@ -67,20 +67,27 @@ def test_regrasp_moves_the_tcp_by_the_measured_displacement(held):
     each re-grasp moves the TCP by the displacement the ViTac measured (the arrow of Fig. 2b), and
     the loop stops when the gap is within the threshold or the tries are used up. (Whether the
     re-grasps close the gap is the handover experiment's figure: where closing pushes a slanted
-    cable along the jaws they need not, see README.)"""
+    cable along the jaws they need not, see README; one that pushes the cable out of the jaws hands
+    over to the search after a miss.)"""
     world, _, shape = held
     plan = _plan_with_cable_at(world, shape, -0.008)
     cfg = HandoverConfig(grasp=VitacGraspConfig(regrasp_above=0.003), release=False)
     _, log, truth = handover(world, plan, cfg)
-    assert len(log.tries) >= 2 and truth.gaps[0] > 0.005
-    for before, after in zip(log.tries[:-1], log.tries[1:]):
+    # off by more than the re-grasp threshold (aimed 8 mm off; the held shape's error makes it 5-8)
+    assert len(log.tries) >= 2 and truth.gaps[0] > cfg.grasp.regrasp_above
+    regrasps = [(a, b) for a, b in zip(log.tries[:-1], log.tries[1:]) if a.contact]
+    assert regrasps
+    for before, after in regrasps:
         assert before.move is not None and np.linalg.norm(before.move) > 0.002
         expected = np.asarray(before.T_world_tcp) @ np.r_[before.move, 1.0]
         assert np.linalg.norm(np.asarray(after.T_world_tcp)[:3, 3] - expected[:3]) < 0.0015
+    # a re-grasp that pushed the cable out of the jaws hands over to the search (no ViTac, no move)
+    assert all(t.move is None for t in log.tries if not t.contact)
     last = log.tries[-1]
     assert last.move is None
     g = cfg.grasp
-    assert len(log.tries) == 1 + g.max_regrasps or (last.gap is not None and last.gap <= g.regrasp_above)
+    assert len(log.tries) <= 1 + g.max_regrasps + len(cfg.search)
+    assert log.outcome == "held" or len(log.tries) >= 1 + g.max_regrasps or not last.contact
     # without correction the same plan keeps its first grasp
     _, log0, truth0 = handover(world, plan, HandoverConfig(grasp=VitacGraspConfig(correction=False), release=False))
     assert len(log0.tries) == 1 and truth0.gaps[0] == pytest.approx(truth.gaps[0], abs=0.002)
