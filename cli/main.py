@@ -202,7 +202,7 @@ def segment_cmd(
     from dlo.geometry import Intrinsics
     from dlo.params import SegmentConfig
     from dlo.schema import Frame
-    from stages.segment import floor_cutoff, segment
+    from stages.segment import segment, segment_frame
 
     explicit = [f'backend="{backend}"'] if backend else []
     explicit += [f'sam2.checkpoint="{checkpoint}"'] if checkpoint else []
@@ -210,13 +210,12 @@ def segment_cmd(
     cfg = config_for(SegmentConfig, config, list(set_) + explicit)
     t0 = time.perf_counter()
     inputs = {}
-    fg = floor = None
+    fg = f = None
     if (frame is None) == (rgb is None):
         raise InputError("give either --frame or --rgb")
     if frame is not None:
         f = artifacts.load(Frame, frame)
-        image, dep, intrinsics, workspace = f.rgb, f.depth, f.intrinsics, f.workspace
-        floor = floor_cutoff(f, cfg.floor_band)
+        image, dep = f.rgb, f.depth
         inputs["frame"] = frame
     else:
         import cv2
@@ -233,7 +232,7 @@ def segment_cmd(
                 raise InputError(f"--foreground {foreground!r}: expected auto or mask:PATH")
             fg = _read_image(Path(foreground[5:]))
             fg = (fg if fg.ndim == 2 else fg[..., 0]) > 0
-    result = segment(image, dep, intrinsics, cfg, workspace, fg, floor)
+    result = segment_frame(f, cfg) if f is not None else segment(image, dep, intrinsics, cfg, workspace, fg)
     if frame is not None:
         result = dataclasses.replace(result, frame_hash=artifacts.content_hash(frame))
     path = artifacts.save(result, out, provenance("segment", cfg, inputs=inputs, t0=t0))

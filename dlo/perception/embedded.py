@@ -483,7 +483,7 @@ def walk(img: Image, prompt, cfg: EmbeddedConfig) -> Walk | None:
     bwd = w.walk_one_way(c, -u, z, colour, max_steps)
     stop_bwd = w.stop
     # The direction at the prompt comes from the pixels around it, which near a crossing or a
-    # neighbour belong to other cables too: off by 60 deg, one side's walk turned into another
+    # neighbour belong to other cables too: 51 deg off in a bin, one side's walk turned into another
     # cable at once. The longer side's walk has found the cable's heading: the other side is
     # walked again along its reverse when that differs.
     (long_pts, long_u), short_is_fwd = ((bwd[0], -u), True) if len(bwd[0]) > len(fwd[0]) else ((fwd[0], u), False)

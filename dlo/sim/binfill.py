@@ -68,7 +68,7 @@ def _tilt(nodes2d: np.ndarray, z: float, max_tilt: float, rng: np.random.Generat
 
 def outside_bin(nodes: list[np.ndarray], bin_spec: BinSpec, radius_of: list[float], tol: float = 0.002) -> str | None:
     """Why a cable is not inside the bin (the first one found), or None when all are: through a
-    wall or above the rim (beyond ``tol``), or sunk into the floor by more than its radius. Under
+    wall (beyond ``tol``), above the rim, or sunk into the floor by more than its radius. Under
     a 31-cable pile the bottom cables press into the floor by about 2 mm (the contacts are soft):
     seed 205 settled with one 2.1 mm in, and was refused as 'outside' at a 2 mm tolerance."""
     L, W, _ = bin_spec.inner_size
