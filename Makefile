@@ -12,10 +12,11 @@ SHELL := /bin/bash
 .DELETE_ON_ERROR:
 .PHONY: setup setup-sam2 test run bench fixtures clean pipeline pipeline-sim pipeline-real
 
-$(VENV)/.installed: pyproject.toml
+# constraints.txt: the versions the tests passed on, so that a clean clone resolves the same set
+$(VENV)/.installed: pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
 	$(VENV)/bin/pip install --quiet --upgrade pip
-	$(VENV)/bin/pip install --quiet -e '.[dev]'
+	$(VENV)/bin/pip install --quiet -c constraints.txt -e '.[dev]'
 	touch $@
 
 setup: $(VENV)/.installed
@@ -24,7 +25,7 @@ setup: $(VENV)/.installed
 # against it without build isolation (its build would otherwise fetch another torch) and
 # without its CUDA extension.
 $(VENV)/.sam2: $(VENV)/.installed
-	$(VENV)/bin/pip install --quiet -e '.[sam2]'
+	$(VENV)/bin/pip install --quiet -c constraints.txt -e '.[sam2]'
 	SAM2_BUILD_CUDA=0 $(VENV)/bin/pip install --quiet --no-deps --no-build-isolation 'sam2==1.1.0'
 	touch $@
 
