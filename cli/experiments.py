@@ -107,40 +107,39 @@ def bench_segment(scenes_dir: Path, repeats: int, with_sam2: bool) -> Iterator[s
     from dlo.params import SegmentConfig
     from dlo.perception.sam2_backend import Sam2Config
     from dlo.schema import Frame
-    from stages.segment import segment
+    from stages.segment import segment_frame
 
-    def timed(frame_rgb, depth, intrinsics, cfg, workspace):
+    def timed(frame, cfg):
         best = np.inf
         for _ in range(repeats):
             t0 = time.perf_counter()
-            segment(frame_rgb, depth, intrinsics, cfg, workspace)
+            segment_frame(frame, cfg)
             best = min(best, time.perf_counter() - t0)
         return best
 
     frames = {name: artifacts.load(Frame, scenes_dir / name / "top") for name in ("small", "medium", "paper")}
     paper = frames["paper"]
-    native_rgb = cv2.resize(paper.rgb, (1280, 960), interpolation=cv2.INTER_LINEAR)
-    native_depth = cv2.resize(paper.depth, (1280, 960), interpolation=cv2.INTER_NEAREST)
-    native_ws = (np.asarray(paper.workspace) * 2).tolist()
     K = paper.intrinsics
-    native_k = dataclasses.replace(K, width=2 * K.width, height=2 * K.height, fx=2 * K.fx, fy=2 * K.fy,
-                                   cx=2 * K.cx + 0.5, cy=2 * K.cy + 0.5)
+    # the same frame at the top camera's native size: what `dlo segment --frame` runs, floor cut-off included
+    native = dataclasses.replace(
+        paper, rgb=cv2.resize(paper.rgb, (1280, 960), interpolation=cv2.INTER_LINEAR),
+        depth=cv2.resize(paper.depth, (1280, 960), interpolation=cv2.INTER_NEAREST),
+        workspace=(np.asarray(paper.workspace) * 2).tolist(),
+        intrinsics=dataclasses.replace(K, width=2 * K.width, height=2 * K.height, fx=2 * K.fx, fy=2 * K.fy,
+                                       cx=2 * K.cx + 0.5, cy=2 * K.cy + 0.5))
     backends = [("embedded", SegmentConfig())]
     if with_sam2:
         backends.append(("sam2 (cpu, hiera-tiny)", SegmentConfig(
             backend="sam2", sam2=Sam2Config(random_weights=True, device="cpu"))))
     yield "backend                 case                          s/frame (best of %d)" % repeats
     for name, cfg in backends:
-        rows = [("640x480, N=20, 31 cables", paper.rgb, paper.depth, K, paper.workspace, cfg),
-                ("1280x960, N=20, 31 cables", native_rgb, native_depth, native_k, native_ws, cfg)]
+        rows = [("640x480, N=20, 31 cables", paper, cfg), ("1280x960, N=20, 31 cables", native, cfg)]
         for n in (10, 40):
-            rows.append((f"640x480, N={n}, 31 cables", paper.rgb, paper.depth, K, paper.workspace,
-                         dataclasses.replace(cfg, n_prompts=n)))
+            rows.append((f"640x480, N={n}, 31 cables", paper, dataclasses.replace(cfg, n_prompts=n)))
         for scene, cables in (("small", 6), ("medium", 12)):
-            f = frames[scene]
-            rows.append((f"640x480, N=20, {cables} cables", f.rgb, f.depth, f.intrinsics, f.workspace, cfg))
-        for label, rgb, depth, intrinsics, ws, c in rows:
-            yield f"{name:22s}  {label:28s}  {timed(rgb, depth, intrinsics, c, ws):8.3f}"
+            rows.append((f"640x480, N=20, {cables} cables", frames[scene], cfg))
+        for label, frame, c in rows:
+            yield f"{name:22s}  {label:28s}  {timed(frame, c):8.3f}"
 
 
 def select_grasp_on_bins(bins: int, cables: int, seed: int, frames: Path | None, out: Path | None,
