@@ -136,4 +136,4 @@ def test_rgb_only_on_real_photos_of_cables():
 
     lines = list(segment_on_dataset(Path(ARIADNE / "cable_dataset_simple"), SegmentConfig(), 5, print))
     mean = float(lines[-1].split("mean matched IoU per cable ")[1].split(",")[0])
-    assert mean >= 0.45, lines  # regression floor at today's ~0.52 over the first scenes; issue 3 asks 0.7
+    assert mean >= 0.55, lines  # regression floor at today's 0.63 over these 5 scenes (0.56 over all); issue 3 asks 0.7

@@ -7,8 +7,8 @@ as the threshold grows, so the search is a bisection (about 14 connected-compone
 
 Without depth (a photo, a dataset): the top layer is a foreground mask, given (``mask:PATH``) or
 found automatically (``auto``): on a plain (possibly shaded) background, the colour distance
-(CIELAB) of every pixel to its local background colour, thresholded by Otsu's method, without
-the blobs too thick to be cables (``foreground_auto``).
+(CIELAB) of every pixel to its local background colour, darkening discounted (shadows), thresholded
+by Otsu's method, without the blobs too thick to be cables (``foreground_auto``).
 """
 
 from __future__ import annotations
@@ -78,13 +78,16 @@ def top_layer_from_depth(depth: np.ndarray, a_threshold: int, roi: np.ndarray | 
     return valid & (d <= hi), hi
 
 
-def foreground_auto(rgb: np.ndarray, max_width: int = 21, min_contrast: float = 12.0) -> np.ndarray:
+def foreground_auto(rgb: np.ndarray, max_width: int = 21, min_contrast: float = 12.0,
+                    darker_weight: float = 0.3) -> np.ndarray:
     """Cable pixels of an RGB image on a plain background (see the module docstring).
 
     The background is plain but may be shaded or made of a few panels, so its colour is taken
     locally: a median over a window much wider than a cable (cables are thin and cover little of
     any such window). Pixels far from their local background (CIELAB distance above Otsu's
-    threshold, and at least ``min_contrast``) are foreground. Cables are thin: anything that
+    threshold, and at least ``min_contrast``) are foreground. A shadow darkens the background
+    without changing its hue, so lightness below the background's counts ``darker_weight`` of
+    itself: a cable's shadow falls under the threshold, a black cable (100+ units darker) does not. Cables are thin: anything that
     survives a morphological opening with a disk of ``max_width`` pixels (a table edge, a wooden
     border, a box) is no cable and is removed.
     """
@@ -94,7 +97,9 @@ def foreground_auto(rgb: np.ndarray, max_width: int = 21, min_contrast: float = 
     lab8 = cv2.cvtColor(rgb, cv2.COLOR_RGB2LAB)
     small = cv2.resize(lab8, (max(1, W // 4), max(1, H // 4)), interpolation=cv2.INTER_AREA)
     background = cv2.resize(cv2.medianBlur(small, 11), (W, H), interpolation=cv2.INTER_LINEAR)
-    dist = np.linalg.norm(lab8.astype(np.float32) - background.astype(np.float32), axis=2)
+    diff = lab8.astype(np.float32) - background.astype(np.float32)
+    diff[..., 0] = np.where(diff[..., 0] < 0, darker_weight * diff[..., 0], diff[..., 0])
+    dist = np.linalg.norm(diff, axis=2)
     dist = cv2.GaussianBlur(dist, (3, 3), 0)
     scaled = np.clip(dist * (255.0 / max(float(dist.max()), 1e-6)), 0, 255).astype(np.uint8)
     thr, _ = cv2.threshold(scaled, 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
