@@ -1,7 +1,8 @@
 """pick: the bin-picking state machine on the simulated UR10e (paper, Sec. III-A and Fig. 4).
 
 approach (above p_g, rotated by o_gz) -> descend -> close. Jaws fully closed: nothing was
-grasped -> retreat home. Otherwise lift, move to the static measurement pose, let the swing die
+grasped -> retreat home. Jaws stopped wide (``wide_fraction``): a second cable was squeezed in
+beside the target -> open, close again a little higher (once). Otherwise lift, move to the static measurement pose, let the swing die
 down and measure the load F_z on the wrist sensor beyond its tare (taken at the approach pose):
 above T_Fz = m_DLO g eta_Fz the cable drags something (entanglement) -> pendular motion,
 measure again (up to ``max_disentangle`` times); below half of m_DLO g nothing is held
@@ -111,6 +112,17 @@ def pick(world: World, grasp: Grasp, config: PickConfig, world_hash: str, grasp_
             opening = arm.grip(0.0)
             closed = opening < config.closed_fraction * config.cable_diameter
             note("close", text=f"jaws at {1000 * opening:.1f} mm" + (": fully closed, nothing grasped" if closed else ""))
+            if not closed and config.wide_fraction and opening >= config.wide_fraction * config.cable_diameter:
+                # a second cable beside the target keeps the jaws wide, and the pair slips out on the lift
+                arm.grip(grasp.jaw_opening)
+                higher = top_down_tcp(np.r_[p_g[:2], down[2, 3] + config.regrasp_rise], yaw)
+                rise = arm.line_waypoints(higher)
+                if rise:
+                    arm.line_to(higher, rise)
+                opening = arm.grip(0.0)
+                closed = opening < config.closed_fraction * config.cable_diameter
+                note("close", text=f"closed wide: re-grasped {1000 * config.regrasp_rise:.0f} mm higher, jaws at "
+                     f"{1000 * opening:.1f} mm" + (": fully closed, nothing grasped" if closed else ""))
         if outcome == "blocked":
             pass
         elif closed:

@@ -9,7 +9,7 @@ from dlo.planning.kinematics import Arm, top_down_tcp
 from dlo.schema import Grasp, GraspPose, PickLog, PickTruth, World
 from dlo.sim.cable import world_centrelines
 from stages.select_grasp import grasp_frame
-from tests.conftest import run_dlo
+from tests.conftest import SCENES, run_dlo
 
 G = 9.81
 
@@ -247,3 +247,21 @@ def test_a_cable_pinched_at_the_fingertips_is_held_one_shaken_out_is_not():
     assert holds_a_cable(1.34, 0.0051, cfg)  # the usual grasp
     assert not holds_a_cable(0.55, 0.0009, cfg)  # a swing left on the sensor, the jaws shut
     assert not holds_a_cable(0.01, 0.0, cfg) and not holds_a_cable(0.02, 0.0052, cfg)
+
+
+def test_jaws_stopping_wide_re_grasp_higher_and_lift_the_target_alone():
+    # Table I, bin 1 (seed 1), pick 8: the jaws closed at 7.4 mm on the target and a neighbour
+    # squeezed in beside it (the usual closing: 4.9-5.3 mm), and both slipped out on the lift:
+    # 'dropped'. The world and grasp before that pick are the fixture (fixtures/picks/wide-closing).
+    from dlo.params import PickConfig
+    from stages.pick import pick
+
+    folder = SCENES.parent / "picks" / "wide-closing"
+    world, grasp = artifacts.load(World, folder / "world"), artifacts.load(Grasp, folder / "grasp")
+    axis = [np.min(np.linalg.norm(line - grasp.chosen.position, axis=1)) for line in world_centrelines(world)]
+    target = int(np.argmin(axis))
+    _, log, truth = pick(world, grasp, PickConfig(seed=1008), artifacts.content_hash(folder / "world"))
+    closes = [t for t in log.transitions if t.state == "close"]
+    assert len(closes) == 2 and closes[0].opening >= 0.55 * 0.011 > closes[1].opening, log.transitions
+    assert closes[1].tcp[2] == pytest.approx(closes[0].tcp[2] + 0.003, abs=0.001)
+    assert log.outcome == "placed" and truth.placed == [target], (log.outcome, truth)
