@@ -62,10 +62,13 @@ def test_a_pick_follows_the_state_machine_on_what_its_sensors_say(small_grasp, s
     log = artifacts.load(PickLog, d / "a" / "log")
     truth = artifacts.load(PickTruth, d / "a" / "truth")
     states = [t.state for t in log.transitions]
-    assert states[:6] == ["start", "approach", "descend", "close", "lift", "measure"] and states[-1] == "home"
+    closes = [t for t in log.transitions if t.state == "close"]
+    # jaws stopping wide (a second cable beside the target) close once more, higher; here they do
+    assert len(closes) == 1 + (closes[0].opening >= 0.55 * 0.011), closes
+    assert states[:3 + len(closes) + 2] == ["start", "approach", "descend"] + ["close"] * len(closes) + ["lift", "measure"]
+    assert states[-1] == "home"
     assert log.threshold == pytest.approx(0.13 * G * 1.175)
-    close = next(t for t in log.transitions if t.state == "close")
-    assert close.opening > 0.3 * 0.011, "the jaws stopped on a cable"
+    assert closes[-1].opening > 0.3 * 0.011, "the jaws stopped on a cable"
     loads = [t.load for t in log.transitions if t.load is not None]
     assert len(loads) == len(truth.airborne) == len(truth.raised)
     mg = 0.13 * G
