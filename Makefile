@@ -33,7 +33,7 @@ setup-sam2: $(VENV)/.sam2
 
 # The tests cover the SAM2 backend too (a randomly initialised model, no download).
 test: setup setup-sam2
-	$(VENV)/bin/python -m pytest -q
+	$(VENV)/bin/python -m pytest -q --durations=12
 
 # The main job on the simulated cell: the pipeline below on the embedded default, the full-run
 # scene (18 cables in the bin): every stage from the top camera to the handover, scored against
