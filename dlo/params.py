@@ -120,7 +120,8 @@ class PickConfig:
         "as the ViTac jaws', stop near the diameter: set 0)")
     regrasp_rise: float = field(
         0.003, "... with the TCP this much higher, m (the neighbour lies lower; replayed, the 3 drops and one double "
-        "lift of that run were single picks, one single pick of 4 became a double: at -3 mm 0 of 3, at 0 mm 1 of 3)")
+        "lift of that run were single picks, one single pick of 4 became a double: at -3 mm 0 of 3, at 0 mm 1 of 3; "
+        "Table I with it: 14 of 18 wide closings were successes)")
     max_disentangle: int = field(3, "pendular motions tried before giving up on an entanglement")
     pendulum_amplitude: float = field(0.12, "pendular motion: horizontal swing of the TCP, m", "Fig. 4")
     pendulum_period: float = field(0.9, "... its period, s")

@@ -2,11 +2,11 @@
 
 approach (above p_g, rotated by o_gz) -> descend -> close. Jaws fully closed: nothing was
 grasped -> retreat home. Jaws stopped wide (``wide_fraction``): a second cable was squeezed in
-beside the target -> open, close again a little higher (once). Otherwise lift, move to the static measurement pose, let the swing die
-down and measure the load F_z on the wrist sensor beyond its tare (taken at the approach pose):
-above T_Fz = m_DLO g eta_Fz the cable drags something (entanglement) -> pendular motion,
-measure again (up to ``max_disentangle`` times); below half of m_DLO g nothing is held
-(dropped). Isolated -> place it on the table (the experiment) or hold it (the pipeline).
+beside the target -> open, close again a little higher (once). Otherwise lift, move to the static
+measurement pose, let the swing die down and measure the load F_z on the wrist sensor beyond its
+tare (taken at the approach pose): above T_Fz = m_DLO g eta_Fz the cable drags something
+(entanglement) -> pendular motion, measure again (up to ``max_disentangle`` times); below half of
+m_DLO g nothing is held (dropped). Isolated -> place it on the table (the experiment) or hold it (the pipeline).
 Every transition is logged with the sensor values it was taken on.
 
 The same state machine drives the simulated cell (the default) or the real one (``cell``: a

@@ -65,7 +65,8 @@ def test_a_pick_follows_the_state_machine_on_what_its_sensors_say(small_grasp, s
     closes = [t for t in log.transitions if t.state == "close"]
     # jaws stopping wide (a second cable beside the target) close once more, higher; here they do
     assert len(closes) == 1 + (closes[0].opening >= 0.55 * 0.011), closes
-    assert states[:3 + len(closes) + 2] == ["start", "approach", "descend"] + ["close"] * len(closes) + ["lift", "measure"]
+    expected = ["start", "approach", "descend"] + ["close"] * len(closes) + ["lift", "measure"]
+    assert states[:len(expected)] == expected
     assert states[-1] == "home"
     assert log.threshold == pytest.approx(0.13 * G * 1.175)
     assert closes[-1].opening > 0.3 * 0.011, "the jaws stopped on a cable"

@@ -87,9 +87,9 @@ def foreground_auto(rgb: np.ndarray, max_width: int = 21, min_contrast: float = 
     any such window). Pixels far from their local background (CIELAB distance above Otsu's
     threshold, and at least ``min_contrast``) are foreground. A shadow darkens the background
     without changing its hue, so lightness below the background's counts ``darker_weight`` of
-    itself: a cable's shadow falls under the threshold, a black cable (100+ units darker) does not. Cables are thin: anything that
-    survives a morphological opening with a disk of ``max_width`` pixels (a table edge, a wooden
-    border, a box) is no cable and is removed.
+    itself: a cable's shadow falls under the threshold, a black cable (100+ units darker) does
+    not. Cables are thin: anything that survives a morphological opening with a disk of
+    ``max_width`` pixels (a table edge, a wooden border, a box) is no cable and is removed.
     """
     import cv2
 
