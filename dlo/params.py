@@ -113,11 +113,11 @@ class PickConfig:
     dropped_fraction: float = field(0.5, "a load below this fraction of m_DLO g at the measurement pose: dropped")
     empty_fraction: float = field(0.1, "... or the jaws closer than this fraction of the cable diameter there: dropped "
                                   "(a cable pinched at the fingertips holds with the jaws at 25-28 % of it)")
-    wide_fraction: float = field(
-        0.55, "jaws stopping at this fraction of the cable diameter or wider squeezed a second cable in beside the "
-        "target: open and close once more, higher (0: never). A Table I run's picks: of 10 wide closings 4 dropped "
-        "their cable, of 56 narrower ones 1 (the usual closing: 4.9-5.3 mm on the printed jaws' soft pads; stiff pads, "
-        "as the ViTac jaws', stop near the diameter: set 0)")
+    wide_margin: float = field(
+        0.09, "jaws stopping wider than the gripper's squeeze (GripperSpec.squeeze) plus this fraction of the cable "
+        "diameter squeezed a second cable in beside the target: open and close once more, higher (0: never). "
+        "Printed jaws: 0.55 of the diameter, 6 mm; a Table I run's picks: of 10 such closings 4 dropped their cable, "
+        "of 56 narrower ones 1")
     regrasp_rise: float = field(
         0.003, "... with the TCP this much higher, m (the neighbour lies lower; replayed, the 3 drops and one double "
         "lift of that run were single picks, one single pick of 4 became a double: at -3 mm 0 of 3, at 0 mm 1 of 3; "

@@ -143,6 +143,10 @@ class GripperSpec:
         0.0, "contact stiffness of the finger pads, N/m (0: pybullet's default soft contact, under which a "
         "squeezed 11 mm cable sinks ~2 mm into each pad)")
     pad_damping: float = field(0.0, "contact damping of the finger pads, N s/m (with pad_stiffness)")
+    squeeze: float = field(
+        0.46, "closed on one cable under the force limit, the jaws stop at this fraction of its diameter: 0.45-0.48 "
+        "on the default soft pads (an 11 mm cable at 4.9-5.3 mm), 1 for stiff ones; wider means a second cable "
+        "beside it (the pick's wide-closing re-grasp)")
     pad_spinning_friction: float = field(
         0.0055, "torsional friction of a pad's contact, m (pybullet's spinning friction; Bullet multiplies it by "
         "the cable's friction, 0.5). A flat pad touches a cable along a line as long as the pad is wide, which "
@@ -230,7 +234,7 @@ def vitac_jaws(gripper: GripperSpec) -> GripperSpec:
     stiffly: under pybullet's soft default a cable held by its middle sank 2 mm into each pad and
     pivoted 30-40 deg under the weight of its longer side."""
     return dataclasses.replace(gripper, vitac_finger=True, pad_stiffness=1e5, pad_damping=1e3,
-                               pad_spinning_friction=GEL_PAD_SPINNING_FRICTION)
+                               pad_spinning_friction=GEL_PAD_SPINNING_FRICTION, squeeze=1.0)
 
 
 # The Pandas' jaws (Sec. IV: each robot carries a GelSight Mini in one jaw): custom jaws on the
@@ -238,7 +242,7 @@ def vitac_jaws(gripper: GripperSpec) -> GripperSpec:
 PANDA_JAWS = GripperSpec(
     model="franka_hand_vitac", stroke=0.08, finger_width=0.024, finger_thickness=0.020, finger_length=0.057,
     body_size=(0.204, 0.063, 0.0584), force_limit=70.0, tcp_above_tips=0.012, pad_stiffness=1e5, pad_damping=1e3,
-    pad_spinning_friction=GEL_PAD_SPINNING_FRICTION, vitac_finger=True,
+    pad_spinning_friction=GEL_PAD_SPINNING_FRICTION, vitac_finger=True, squeeze=1.0,
 )
 
 # UR10e joint angles with the arm upright over its base ("candle"): clear of the bin, the cameras and the Pandas.

@@ -1,12 +1,13 @@
 """pick: the bin-picking state machine on the simulated UR10e (paper, Sec. III-A and Fig. 4).
 
 approach (above p_g, rotated by o_gz) -> descend -> close. Jaws fully closed: nothing was
-grasped -> retreat home. Jaws stopped wide (``wide_fraction``): a second cable was squeezed in
-beside the target -> open, close again a little higher (once). Otherwise lift, move to the static
-measurement pose, let the swing die down and measure the load F_z on the wrist sensor beyond its
-tare (taken at the approach pose): above T_Fz = m_DLO g eta_Fz the cable drags something
-(entanglement) -> pendular motion, measure again (up to ``max_disentangle`` times); below half of
-m_DLO g nothing is held (dropped). Isolated -> place it on the table (the experiment) or hold it (the pipeline).
+grasped -> retreat home. Jaws stopped wide (``wide_margin`` beyond the gripper's ``squeeze``): a
+second cable was squeezed in beside the target -> open, close again a little higher (once).
+Otherwise lift, move to the static measurement pose, let the swing die down and measure the load
+F_z on the wrist sensor beyond its tare (taken at the approach pose): above T_Fz = m_DLO g eta_Fz
+the cable drags something (entanglement) -> pendular motion, measure again (up to
+``max_disentangle`` times); below half of m_DLO g nothing is held (dropped). Isolated -> place
+it on the table (the experiment) or hold it (the pipeline).
 Every transition is logged with the sensor values it was taken on.
 
 The same state machine drives the simulated cell (the default) or the real one (``cell``: a
@@ -112,7 +113,8 @@ def pick(world: World, grasp: Grasp, config: PickConfig, world_hash: str, grasp_
             opening = arm.grip(0.0)
             closed = opening < config.closed_fraction * config.cable_diameter
             note("close", text=f"jaws at {1000 * opening:.1f} mm" + (": fully closed, nothing grasped" if closed else ""))
-            if not closed and config.wide_fraction and opening >= config.wide_fraction * config.cable_diameter:
+            wide = (spec.gripper.squeeze + config.wide_margin) * config.cable_diameter
+            if not closed and config.wide_margin > 0 and opening >= wide:
                 # a second cable beside the target keeps the jaws wide, and the pair slips out on the lift
                 arm.grip(grasp.jaw_opening)
                 higher = top_down_tcp(np.r_[p_g[:2], down[2, 3] + config.regrasp_rise], yaw)
