@@ -100,23 +100,30 @@ def one_run(cfg: AssemblyExperimentConfig, i: int, out: Path | None) -> dict:
         # bin picking as the paper's protocol goes on: a pick that ends entangled, dropped or empty
         # is followed by a new look into the bin and another pick
         row["picks"] = []
+        result = None
         for attempt in range(cfg.pick_attempts):
             stage = "capture"
             top = capture(world, "top", c(CaptureConfig, "capture", f"seed={attempt}"))
             stage = "segment"
             f = top.frame
-            seg = segment_frame(f, c(SegmentConfig, "segment"))
-            stage = "select-grasp"
-            grasp = select_grasp(seg, f, c(SelectGraspConfig, "select-grasp"))
+            try:
+                seg = segment_frame(f, c(SegmentConfig, "segment"))
+                stage = "select-grasp"
+                grasp = select_grasp(seg, f, c(SelectGraspConfig, "select-grasp"))
+            except DloError as e:
+                # as in Table I's protocol, a look without a grasp pose is followed by another look:
+                # after a pick that ended entangled or dropped, the pile may show nothing for a while
+                row["picks"].append(f"no grasp pose: {e}")
+                continue
             stage = "pick"
             picked, result, pick_truth = pick(world, grasp, c(PickConfig, "pick"), world_hash="")
             row["picks"].append(result.outcome)
             if result.outcome == "held":
                 break
             world = picked
-        row["pick_outcome"] = result.outcome
-        if result.outcome != "held":
-            raise DloError(f"the pick ended {result.outcome} ({cfg.pick_attempts} attempts)")
+        row["pick_outcome"] = result.outcome if result is not None else None
+        if result is None or result.outcome != "held":
+            raise DloError(f"no pick held a cable in {cfg.pick_attempts} looks ({'; '.join(row['picks'])})")
         # where along the cable the bin grasp was (truth): its arc fraction from the nearer end
         lines = world_centrelines(picked)
         p_g = np.asarray(grasp.T_world_grasp, float)[:3, 3]
@@ -192,6 +199,8 @@ def classify(row: dict) -> str:
         if "grasp at" in why:
             return "mount: a grasp beside a clip missed the cable"
         return "mount: " + why.split(":")[0]
+    if "no pick held a cable" in why:
+        return "bin picking: " + why.split(" (")[0]
     if stage == "perceive" and "no contact" in why:
         return "perceive: the UR's gel sees no imprint (the cable slid along its fingers)"
     return f"{stage}: {why.split(':')[0]}"
