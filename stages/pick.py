@@ -110,9 +110,14 @@ def pick(world: World, grasp: Grasp, config: PickConfig, world_hash: str, grasp_
             retreat()
             outcome = "blocked"
         else:
-            opening = arm.grip(0.0)
-            closed = opening < config.closed_fraction * config.cable_diameter
-            note("close", text=f"jaws at {1000 * opening:.1f} mm" + (": fully closed, nothing grasped" if closed else ""))
+            def close(why: str = "") -> tuple[float, bool]:
+                opening = arm.grip(0.0)
+                shut = opening < config.closed_fraction * config.cable_diameter
+                note("close", text=f"{why}jaws at {1000 * opening:.1f} mm" + (": fully closed, nothing grasped"
+                                                                             if shut else ""))
+                return opening, shut
+
+            opening, closed = close()
             wide = (spec.gripper.squeeze + config.wide_margin) * config.cable_diameter
             if not closed and config.wide_margin > 0 and opening >= wide:
                 # a second cable beside the target keeps the jaws wide, and the pair slips out on the lift
@@ -121,10 +126,7 @@ def pick(world: World, grasp: Grasp, config: PickConfig, world_hash: str, grasp_
                 rise = arm.line_waypoints(higher)
                 if rise:
                     arm.line_to(higher, rise)
-                opening = arm.grip(0.0)
-                closed = opening < config.closed_fraction * config.cable_diameter
-                note("close", text=f"closed wide: re-grasped {1000 * config.regrasp_rise:.0f} mm higher, jaws at "
-                     f"{1000 * opening:.1f} mm" + (": fully closed, nothing grasped" if closed else ""))
+                opening, closed = close(f"closed wide: re-grasped {1000 * config.regrasp_rise:.0f} mm higher, ")
         if outcome == "blocked":
             pass
         elif closed:
