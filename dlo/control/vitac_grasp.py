@@ -120,14 +120,17 @@ def vitac_grasp(cell, arm, cable_diameter: float, config: VitacGraspConfig, *, s
 def searching_grasp(cell, arm, cable_diameter: float, config: VitacGraspConfig,
                     search: tuple[tuple[float, float], ...], move: Callable[[np.ndarray], str], *, seed: int,
                     true_gap: Callable[[], float] | None, note: Callable[[str, str], None],
-                    phase: Callable[[str], None] = lambda name: None, back_off: float = 0.03) -> GraspResult:
+                    phase: Callable[[str], None] = lambda name: None, back_off: float = 0.03,
+                    opening: float | None = None) -> GraspResult:
     """``vitac_grasp`` where the arm stands; after a miss (nothing between the jaws: the cable is not
     where the shape put it) the hand feels for it at each of ``search``'s offsets from that first
     pose in turn, until one closes on something. An offset is (across the jaws, further along the
     approach), m, in the TCP frame: the hand opens, backs off ``back_off`` against its approach,
     comes to the offset pose from as far behind it and closes there. ``move(T)`` takes the TCP to T
     by the caller's means and returns '' or why it could not (that offset is skipped; a back-off
-    refused ends the search). The result holds every closing's tries and true gaps."""
+    refused ends the search). ``opening``: how far the jaws open for each offset (default: the
+    re-grasp's ``regrasp_opening`` wider than the cable). The result holds every closing's tries
+    and true gaps."""
     from dlo.geometry import transform
 
     T_first = arm.tcp()
@@ -135,7 +138,7 @@ def searching_grasp(cell, arm, cable_diameter: float, config: VitacGraspConfig,
     gaps: list[float] = []
     for k, (across, deeper) in enumerate(((0.0, 0.0),) + tuple(search)):
         if k:
-            arm.grip(min(arm.spec.gripper.stroke, cable_diameter + config.regrasp_opening))
+            arm.grip(min(arm.spec.gripper.stroke, opening or cable_diameter + config.regrasp_opening))
             where = f"{1000 * across:+.0f} mm across, {1000 * deeper:+.0f} mm along the approach"
             why = move(arm.tcp() @ transform(None, [0.0, 0.0, -back_off]))
             if why:
