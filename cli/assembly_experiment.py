@@ -47,6 +47,7 @@ class AssemblyExperimentConfig:
 def one_run(cfg: AssemblyExperimentConfig, i: int, out: Path | None) -> dict:
     from cli.mount import overview_png
     from dlo.config import load_config
+    from dlo.holding import holders
     from dlo.params import CorrectConfig, PickConfig, ReconstructConfig, SegmentConfig, SelectGraspConfig
     from dlo.planning.kinematics import top_down_tcp
     from dlo.sim.cable import world_centrelines
@@ -137,6 +138,8 @@ def one_run(cfg: AssemblyExperimentConfig, i: int, out: Path | None) -> dict:
         stage = "carry"
         carried = move(picked, "ur10e", top_down_tcp(list(cfg.handover_tcp), 0.0), c(MoveConfig, "move"))
         picture(3, "carried", carried)
+        if "ur10e" not in holders(carried):
+            raise DloError("the cable fell from the ur10e's jaws on the way to the handover")
         stage = "perceive"
         inclined = capture(carried, "inclined", c(CaptureConfig, "capture")).frame
         tactile, _ = capture_tactile(carried, "ur10e", c(TactileCaptureConfig, "capture-tactile"))
@@ -209,20 +212,16 @@ def classify(row: dict) -> str:
 def run(cfg: AssemblyExperimentConfig, out: Path | None, progress=None) -> list[str]:
     t0 = time.perf_counter()
     rows: list[dict] = []
-    if cfg.jobs > 1:
-        from concurrent.futures import ProcessPoolExecutor
+    from concurrent.futures import ProcessPoolExecutor
 
-        with ProcessPoolExecutor(cfg.jobs) as pool:
-            futures = [pool.submit(one_run, cfg, i, out) for i in range(cfg.runs)]
-            for f in futures:
-                rows.append(f.result())
-                if progress:
-                    progress(len(rows), cfg.runs, f"run {rows[-1]['run']}: {classify(rows[-1])}")
-    else:
-        for i in range(cfg.runs):
-            rows.append(one_run(cfg, i, out))
+    # every run in a fresh process: OMPL seeds its sampler once per process, so a run that followed
+    # others in a worker planned from another stream than the same seed's run alone
+    with ProcessPoolExecutor(max(1, cfg.jobs), max_tasks_per_child=1) as pool:
+        futures = [pool.submit(one_run, cfg, i, out) for i in range(cfg.runs)]
+        for f in futures:
+            rows.append(f.result())
             if progress:
-                progress(len(rows), cfg.runs, f"run {i}: {classify(rows[-1])}")
+                progress(len(rows), cfg.runs, f"run {rows[-1]['run']}: {classify(rows[-1])}")
     summary = summarise(rows)
     summary["wall_s"] = round(time.perf_counter() - t0, 1)
     lines = report(summary)
