@@ -5,12 +5,12 @@ mount log (+ truth).
 
 The paper's approach-and-fix routine. The **carrier** (the Panda that took the cable over) brings
 it to the first clip; the **helper** (the other Panda) joins there; both push the co-grasped
-segment into the clip; then the hands walk on by turns, the one behind the clip seated last
-grasping just beyond the next.
+segment into the clip; then the helper walks on from clip to clip, the carrier holding the cable
+behind the first until the second is seated.
 
-Every grasp is of cable at most ~10 cm out of the other hand's jaws. A grasp further out is a
-guess: 25 cm out of the carrier's jaws, where an earlier version had the helper take the free
-end over the whole row first, the 0.60 m cable hung 0-9 cm beside the row and 2.5 cm above or
+Every grasp is of cable at most ~13 cm beyond a holding hand or a seated clip. A grasp further out
+is a guess: 25 cm out of the carrier's jaws, where an earlier version had the helper take the free
+end over the whole row first, the 0.60 m cable hung 2-9 cm beside the row and 1.5-2.5 cm above or
 below its droop guess (the bend it leaves the pads with, from the bin and the handover), and 8 of
 17 such grasps missed it.
 
@@ -37,13 +37,14 @@ below its droop guess (the bend it leaves the pads with, from the bin and the ha
    still sees the cable in its hand (tactile). The force is logged, peak and end, but cannot
    confirm the snap by itself: a seated cable pressed onto the slot's floor reads as much as one
    jammed on the lips.
-5. **walk**: the hand behind the clip seated last lets go, backs off up and grasps the cable just
-   beyond the next clip (``walk_offsets``), 9-10 cm out of the other hand's jaws: it lies on that
-   clip's lips or, leaving the jaws at an angle, beside them; the jaws come down wide open
-   (``approach_opening``) and, closing, bring it onto the row; ViTac re-grasps find it along the
-   fingers, a miss is felt for around. That hand pushes the clip in, the other holding the cable
-   behind it and easing it towards the pusher (pressing a held cable into a clip takes a few
-   millimetres more of it).
+5. **walk**: the helper lets go, backs off up and grasps the cable just beyond the next clip
+   (``walk_offsets``): it lies on that clip's lips or, leaving the clip behind at an angle, beside
+   them; the jaws come down wide open (``approach_opening``) and, closing, bring it onto the row;
+   ViTac re-grasps find it along the fingers, a miss is felt for around. It pushes the clip in.
+   At the second clip the carrier still holds the cable behind the first and eases it towards the
+   pusher (pressing a held cable into a clip takes a few millimetres more of it); then it lets go
+   and backs off: two seated clips hold the cable along the row, and a hand pitched to level the
+   cable or leaning beside the other stands where the next grasp would go.
 6. **release**: after the last clip both hands open and back off; the cable must stay in the clips.
 
 The simulator's truth (``MountTruth``): for each clip whether the cable's true centreline lies in
@@ -106,15 +107,17 @@ class MountConfig:
                                "carrier's free cable")
     give_travel: float = field(0.01, "the hand holding the cable behind a clip eases it towards the pusher at most "
                                "this far, m")
-    grasp_bias: float = field(0.004, "a grasp of the cable where it should lie puts the TCP this far lower, m: a "
+    grasp_bias: float = field(0.010, "a grasp of the cable where it should lie puts the TCP this far lower, m: a "
                               "cable too near the fingertips squeezes out (the grasp is lost), one towards the palm "
-                              "is found and re-grasped")
+                              "is found and re-grasped (6-7.5 cm out of the carrier's jaws the cable hung 10-30 mm "
+                              "under its guess in 3 replayed joins; at 4 mm the fingertips swept over it)")
     approach_opening: float = field(0.06, "a hand comes down on the cable with its jaws this much wider than the "
                                     "cable, for its first closing and each place it feels at after a miss: closing, the "
-                                    "jaws bring a cable anywhere between them onto the TCP (25 cm out of the carrier's "
-                                    "jaws it hung 2-6 cm beside the row; 12 mm wider, 6 of 17 first grasps there missed)")
+                                    "jaws bring a cable anywhere between them onto the TCP (12 cm out of the carrier's "
+                                    "jaws it lay up to 2 cm beside the row; coming down 12 mm wider, a finger landed on "
+                                    "such a cable and pushed it away)")
     search: tuple[tuple[float, float], ...] = field(
-        ((0.0, 0.012), (0.04, 0.012), (-0.04, 0.012), (0.0, 0.024), (0.0, -0.012)),
+        ((0.0, 0.012), (0.0, 0.024), (0.04, 0.012), (-0.04, 0.012), (0.0, -0.012)),
         "after a miss the hand feels for the cable at these offsets from its first guess (across the jaws, i.e. the "
         "row; further along the approach, i.e. lower), m (dlo/control/vitac_grasp.py searching_grasp)")
     push_retries: int = field(2, "a push that leaves the cable's axis short of the push height is repeated after a "
@@ -139,7 +142,7 @@ class MountConfig:
     retreat: float = field(0.06, "after letting go, a hand backs off this far up, m")
     hold_s: float = field(1.0, "after the last hand let go, the cable is left this long before the clips are "
                           "judged, s")
-    leans_deg: tuple[float, ...] = field((20.0, 30.0, 40.0, 50.0, 60.0), "at the first clip the helper's hand, 5 cm from the carrier's, "
+    leans_deg: tuple[float, ...] = field((20.0, 30.0, 40.0, 50.0, 60.0), "at the first clip the helper's hand, 6-9 cm from the carrier's, "
                                          "leans away from it by one of these, deg (about its closing axis; the cable "
                                          "still runs between the pads): upright, their wrists meet (the carrier stays "
                                          "upright: the cable turns with the hand that holds it)")
@@ -188,7 +191,20 @@ def point_out_along(points: np.ndarray, observed: np.ndarray, held_at: np.ndarra
 class _Role:
     name: str
     arm: object  # SimArm
-    scene: object  # PlanningScene
+    scene: object  # PlanningScene, the fingers open (approaching, letting go)
+    holding_scene: object  # ... closed on the cable: they stand over a clip's posts where open ones do not
+
+    def set_robot(self, name: str, q) -> None:
+        self.scene.set_robot(name, q)
+        self.holding_scene.set_robot(name, q)
+
+    def contact(self, q, holds: bool) -> str | None:
+        """What the arm at q would touch (None: nothing), its fingers open and, where it ``holds``
+        the cable (or is closing on it), closed too."""
+        for scene in (self.scene, self.holding_scene) if holds else (self.scene,):
+            if scene.collides(q):
+                return scene.first_contact(q)
+        return None
 
 
 def _pitch(angle: float) -> np.ndarray:
@@ -312,7 +328,9 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                 arm.finger_target = cell.gripper_command.get(name, arm.spec.gripper.stroke) / 2
             else:
                 cell.check_stands(name, world.robot_q.get(name, world.robot(name).home))
-            roles[name] = _Role(name, arm, PlanningScene(world, name, robot_margin=config.robot_margin))
+            roles[name] = _Role(name, arm, PlanningScene(world, name, robot_margin=config.robot_margin),
+                                PlanningScene(world, name, robot_margin=config.robot_margin,
+                                              finger_opening=cable.diameter))
         C, H = roles[carrier], roles[helper]
         watch = cell.contact_watch([carrier, helper])
         holding = {carrier}
@@ -382,9 +400,10 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                 for n in targets:
                     o = other(roles[n])
                     q_other = paths[o.name][i] if o.name in paths else o.arm.q()
-                    roles[n].scene.set_robot(o.name, q_other)
-                    if roles[n].scene.collides(paths[n][i]):
-                        raise _Failed(f"{what}: the {n}'s path collides ({roles[n].scene.first_contact(paths[n][i])})")
+                    roles[n].set_robot(o.name, q_other)
+                    touched = roles[n].contact(paths[n][i], n in holding)
+                    if touched:
+                        raise _Failed(f"{what}: the {n}'s path collides ({touched})")
             steps = max(1, int(np.ceil(length / (speed or config.linear_speed) / dt / n_way)))
             cell.move_together([roles[n].arm for n in targets], [paths[n] for n in targets], steps)
 
@@ -401,14 +420,16 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                                   seed=config.seed)
             if res.q is None:
                 raise _Failed(f"{what}: out of the {role.name}'s reach")
-            role.scene.set_robot(other(role).name, other(role).arm.q())
-            if role.scene.collides(res.q):
-                raise _Failed(f"{what}: the {role.name} would collide there ({role.scene.first_contact(res.q)})")
-            if motion.segment_free(role.scene, q_now, res.q):
+            role.set_robot(other(role).name, other(role).arm.q())
+            touched = role.contact(res.q, role.name in holding)
+            if touched:
+                raise _Failed(f"{what}: the {role.name} would collide there ({touched})")
+            scene = role.holding_scene if role.name in holding else role.scene
+            if motion.segment_free(scene, q_now, res.q):
                 path = [q_now, res.q]
             else:
                 jc = config.join
-                found = motion.plan(role.scene, q_now, res.q, planner=jc.planner, time_limit=jc.time_limit,
+                found = motion.plan(scene, q_now, res.q, planner=jc.planner, time_limit=jc.time_limit,
                                     resolution=jc.resolution, seed=config.seed)
                 if found.path is None:
                     raise _Failed(f"{what}: {jc.planner} found no way in {jc.time_limit:.1f} s")
@@ -498,6 +519,10 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
             for what, q in (("pre-grasp", r_pre.q), ("grasp", r_g.q)):
                 if scene.collides(q):
                     raise _Failed(f"the {role.name}'s {what} at {clip.name} collides ({scene.first_contact(q)})")
+            role.set_robot(other(role).name, other(role).arm.q())
+            touched = role.contact(r_g.q, holds=True)
+            if touched:
+                raise _Failed(f"the {role.name}'s grasp at {clip.name}, closed on the cable, collides ({touched})")
             if not motion.segment_free(scene, r_pre.q, r_g.q):
                 raise _Failed(f"the {role.name}'s approach at {clip.name} collides")
             if motion.segment_free(scene, q_now, r_pre.q):
@@ -591,14 +616,14 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
             starts = [role.arm.q()] + [rng_ik.uniform(kin.lower, kin.upper) for _ in range(config.free_ik_starts)]
             for q0 in starts:
                 res = kin.ik(T, q0, restarts=0)
-                if res.q is not None and not role.scene.collides(res.q):
+                if res.q is not None and role.contact(res.q, holds=True) is None:
                     return res.q
             return None
 
         def cable_scene(role: _Role, cable_at: np.ndarray):
             """The cell for a hand about to grasp at cable_at: the held cable an obstacle, from the
-            other hand straight through cable_at (along the row behind the other hand; level beyond
-            cable_at), except near the grasp."""
+            other hand straight through cable_at and on beyond it (along the row behind the other
+            hand), except near the grasp."""
             jc = config.join
             holder = other(role)
             held_at = (holder.arm.tcp() @ np.r_[offset_in_hand(holder), 1.0])[:3]
@@ -612,8 +637,9 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                 sideways[2] = 0.0
                 toward = s / out >= 0
                 line[toward] += (s[toward] / out)[:, None] * sideways
-                line[:, 2] = np.interp(s, sorted([0.0, out]),
-                                       [held_at[2], cable_at[2]] if out > 0 else [cable_at[2], held_at[2]])
+                # ... and on down (or up) beyond it as it comes (level there, it stood 5 mm under the
+                # corner of a palm leaning 40 deg over a grasp 10 mm under it; the cable hangs lower)
+                line[:, 2] = held_at[2] + np.maximum(s / out, 0.0) * (cable_at[2] - held_at[2])
             return PlanningScene(cell.to_world(), role.name, cable=line, cable_radius=r, grasp_point=cable_at,
                                  keep_clear=jc.keep_clear, cable_margin=jc.cable_margin,
                                  robot_margin=config.robot_margin)
@@ -688,14 +714,14 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
             jaws tried, the least joint motion wins; with ``cable_at`` (where the hand is to grasp)
             the held cable is an obstacle too (a leaning palm can meet it). Returns (pose, its IK)."""
             o = other(role)
-            role.scene.set_robot(o.name, q_other)
-            o.scene.set_robot(role.name, role.arm.q())
+            role.set_robot(o.name, q_other)
+            o.set_robot(role.name, role.arm.q())
             with_cable = None if cable_at is None else cable_scene(role, cable_at)
             if with_cable is not None:
                 with_cable.set_robot(o.name, q_other)
 
-            def free(q) -> bool:
-                return not role.scene.collides(q) and (with_cable is None or not with_cable.collides(q))
+            def free(q) -> bool:  # the hand will hold the cable there
+                return role.contact(q, holds=True) is None and (with_cable is None or not with_cable.collides(q))
 
             for lean in (0.0,) + tuple(config.leans_deg):
                 best = None
@@ -749,7 +775,7 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                         T_c = top_down(p, sg) @ _pitch(-level)
                         for q0 in starts:
                             q_c = kin_c.ik(T_c, q0, restarts=0).q
-                            if q_c is not None and not C.scene.collides(q_c):
+                            if q_c is not None and C.contact(q_c, holds=True) is None:
                                 carrier_poses.append((T_c, q_c))
                     for offset in config.lean_beside:
                         far = beside(0, 1, offset)
@@ -773,13 +799,26 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                     C.arm.hold(0.5)
                     # 2. join just beyond the clip: the helper grasps the cable's free part where it
                     # should hang (its droop guessed, found along the fingers and by feel)
-                    held_at = (C.arm.tcp() @ np.r_[offset_in_hand(C), 1.0])[:3]
+                    # where the carrier's ViTac puts the cable now, and its slope leaving the pads: the
+                    # carry can turn it in the pads (run 1 of an assembly experiment: level before the
+                    # carry, 2.6 cm lower 6 cm out after it)
+                    seen = in_hand(cell, C.arm, config.grasp, seed=config.seed + 11)
+                    T_now = C.arm.tcp()
+                    held_at = (T_now @ np.r_[np.zeros(3) if seen is None else seen[0], 1.0])[:3]
+                    slope = 0.0
+                    if seen is not None:
+                        d = T_now[:3, :3] @ seen[2]
+                        if abs(d @ along) > 0.3:  # not across the row: the pads hold it along their width
+                            slope = float(np.clip(d[2] / (d @ along), -1.0, 1.0))
                     reach_out = float((far - held_at) @ along)
 
                     def droop_guess(x: float) -> np.ndarray:
-                        return held_at + x * along - [0.0, 0.0, config.droop * x ** 2]
+                        return held_at + x * along + [0.0, 0.0, slope * x - config.droop * x ** 2]
 
                     cable_at = droop_guess(reach_out)
+                    note("guess", f"the cable leaves the pads at {np.degrees(np.arctan(slope)):+.0f} deg "
+                         f"({'ViTac' if seen is not None else 'no imprint: level'}); {100 * reach_out:.1f} cm out "
+                         f"it should hang {1000 * (held_at[2] - cable_at[2]):+.0f} mm lower", C)
                     if config.sight.enabled:
                         seen_at, how = sighted(C, held_at, reach_out, guess=droop_guess)
                         if seen_at is not None:
