@@ -335,6 +335,7 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
         watch = cell.contact_watch([carrier, helper])
         holding = {carrier}
         watch.grasping = set(holding)
+        closed_on = {carrier}  # the hands whose jaws are closed on the cable (checked so), not open round it
         dt = world.sim.timestep
         clock = [0]  # physics steps since the mount began, whichever arm moved
         if cell.simulated:
@@ -401,7 +402,7 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                     o = other(roles[n])
                     q_other = paths[o.name][i] if o.name in paths else o.arm.q()
                     roles[n].set_robot(o.name, q_other)
-                    touched = roles[n].contact(paths[n][i], n in holding)
+                    touched = roles[n].contact(paths[n][i], n in closed_on)
                     if touched:
                         raise _Failed(f"{what}: the {n}'s path collides ({touched})")
             steps = max(1, int(np.ceil(length / (speed or config.linear_speed) / dt / n_way)))
@@ -421,10 +422,10 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
             if res.q is None:
                 raise _Failed(f"{what}: out of the {role.name}'s reach")
             role.set_robot(other(role).name, other(role).arm.q())
-            touched = role.contact(res.q, role.name in holding)
+            touched = role.contact(res.q, role.name in closed_on)
             if touched:
                 raise _Failed(f"{what}: the {role.name} would collide there ({touched})")
-            scene = role.holding_scene if role.name in holding else role.scene
+            scene = role.holding_scene if role.name in closed_on else role.scene
             if motion.segment_free(scene, q_now, res.q):
                 path = [q_now, res.q]
             else:
@@ -440,6 +441,7 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
             """Open a little, back off up."""
             watch.letting_go = {role.name}
             role.arm.grip(min(role.arm.spec.gripper.stroke, cable.diameter + config.release_opening))
+            closed_on.discard(role.name)
             role.arm.hold(config.release_settle)
             T0 = role.arm.tcp()
             away = along if (T0[:3, 3] - other(role).arm.tcp()[:3, 3]) @ along > 0 else -along
@@ -475,6 +477,7 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
 
             holding.add(role.name)
             watch.grasping = set(holding)
+            closed_on.discard(role.name)  # open round it while it feels for it
 
             def move(T: np.ndarray) -> str:
                 try:
@@ -497,6 +500,7 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                 holding.discard(role.name)
                 raise _Failed(f"the {role.name}'s grasp at {clip.name}: {result.outcome} (after "
                               f"{len(tries)} closings)")
+            closed_on.add(role.name)
 
         def approach(role: _Role, i: int, T_push: np.ndarray, q_push: np.ndarray, cable_at: np.ndarray,
                      record: ClipPush) -> None:
@@ -872,6 +876,7 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
             watch.letting_go = set(holding)
             for role in hands:
                 role.arm.grip(min(role.arm.spec.gripper.stroke, cable.diameter + config.release_opening))
+            closed_on.clear()
             targets = {}
             for role in hands:
                 T = role.arm.tcp().copy()
