@@ -166,6 +166,7 @@ def one_run(cfg: AssemblyExperimentConfig, i: int, out: Path | None) -> dict:
         stage = "mount"
         mounted_world, mlog, mtruth = mount(after, shape, c(MountConfig, "mount"))
         row["mount_outcome"] = mlog.outcome
+        row["mount_clips_tried"] = len(mlog.pushes)
         row["clips_mounted"] = mtruth.mounted
         row["clips_seated_by_robots"] = {p.clip: p.seated for p in mlog.pushes}
         row["mount_collisions"] = [f"{x['robot']}/{x['link']} - {x['other']} ({x['phase']})" for x in mtruth.collisions]
@@ -193,14 +194,14 @@ def classify(row: dict) -> str:
     if stage == "mount":
         if "too little free cable" in why:
             return "mount: too little free cable beyond the handover grasp (the bin grasp near the cable's end)"
-        if "grasp at clip1" in why:
-            return "mount: the helper's grasp on the free cable beyond the last clip missed it"
+        if "grasp at" in why and row.get("mount_clips_tried") == 1:
+            return "mount: the helper's join beside the first clip missed the cable"
         if "not seated" in why:
             return "mount: a clip not seated (the push left the cable's axis short)"
         if "simulator not" in why:
             return "mount: the robots' check passed, the cable not in a clip after letting go"
         if "grasp at" in why:
-            return "mount: a grasp beside a clip missed the cable"
+            return "mount: the helper's grasp beyond a later clip missed the cable"
         return "mount: " + why.split(":")[0]
     if "no pick held a cable" in why:
         return "bin picking: " + why.split(" (")[0]
