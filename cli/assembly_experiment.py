@@ -195,7 +195,7 @@ def classify(row: dict) -> str:
         if "too little free cable" in why:
             return "mount: too little free cable beyond the handover grasp (the bin grasp near the cable's end)"
         if "grasp at" in why and row.get("mount_clips_tried") == 1:
-            return "mount: the helper's join beside the first clip missed the cable"
+            return "mount: the helper's join on the carrier's free cable missed it"
         if "not seated" in why:
             return "mount: a clip not seated (the push left the cable's axis short)"
         if "simulator not" in why:

@@ -5,21 +5,13 @@ mount log (+ truth).
 
 The paper's approach-and-fix routine. The **carrier** (the Panda that took the cable over) brings
 it to the first clip; the **helper** (the other Panda) joins there; both push the co-grasped
-segment into the clip; then the helper walks on from clip to clip, the carrier holding the cable
-behind the first until the second is seated.
-
-Every grasp is of cable at most ~13 cm beyond a holding hand or a seated clip. A grasp further out
-is a guess: 25 cm out of the carrier's jaws, where an earlier version had the helper take the free
-end over the whole row first, the 0.60 m cable hung 2-9 cm beside the row and 1.5-2.5 cm above or
-below its droop guess (the bend it leaves the pads with, from the bin and the handover), and 8 of
-17 such grasps missed it.
+segment into the clip; then the helper walks on from clip to clip.
 
 1. **carry**: the carrier's TCP goes over the first clip's near side (``grasp_beside`` before it
    along the row), jaws vertical and closing across the row, the cable along the row with its
    longer free part (from the shape, when given) ahead, ``approach_height`` above the push height.
    A straight line, IK per waypoint, each waypoint checked against the cell (dlo/planning/scene.py).
-2. **join**: the helper's co-grasp just beyond the clip (``lean_beside``), top-down, leaning away
-   from the carrier's hand, 6 cm from it, where the inclined camera sees
+2. **join**: the helper's co-grasp beyond the last clip, top-down, where the inclined camera sees
    the carrier's free cable (``sight``): the view levelled on the board (dlo/calibration.py: the
    camera's calibration tilts and lifts it by centimetres), the held cable reconstructed as at the
    handover (dlo/perception/held.py; looked for beside the jaws and near where its droop should
@@ -37,15 +29,12 @@ below its droop guess (the bend it leaves the pads with, from the bin and the ha
    still sees the cable in its hand (tactile). The force is logged, peak and end, but cannot
    confirm the snap by itself: a seated cable pressed onto the slot's floor reads as much as one
    jammed on the lips.
-5. **walk**: the helper lets go, backs off up and grasps the cable just beyond the next clip
-   (``walk_offsets``): it lies on that clip's lips or, leaving the clip behind at an angle, beside
-   them; the jaws come down wide open (``approach_opening``) and, closing, bring it onto the row;
-   ViTac re-grasps find it along the fingers, a miss is felt for around. It pushes the clip in.
-   At the second clip the carrier still holds the cable behind the first and eases it towards the
-   pusher (pressing a held cable into a clip takes a few millimetres more of it); then it lets go
-   and backs off: two seated clips hold the cable along the row, and a hand pitched to level the
-   cable or leaning beside the other stands where the next grasp would go.
-6. **release**: after the last clip both hands open and back off; the cable must stay in the clips.
+5. **walk**: the carrier lets go and makes room; the helper lets go, backs off up and grasps the
+   cable just beyond the next clip (it lies there on the clip's lips, cantilevered from the seated
+   clip behind; ViTac re-grasps find it along the fingers), and pushes it in alone, the seated clip
+   behind holding the other side: with the clips 10 cm apart a second hand before the clip would
+   stand 5 cm from the first, and the Pandas' wrists meet at 10.
+6. **release**: after the last clip the hand opens and backs off; the cable must stay in the clips.
 
 The simulator's truth (``MountTruth``): for each clip whether the cable's true centreline lies in
 its pocket after the robots let go (dlo/sim/clips.py), the true gaps of every grasp, and every
@@ -94,9 +83,10 @@ class MountConfig:
                                    "along the row)")
     grasp_beside: float = field(0.025, "the hands hold the cable this far from a clip's centre along the row, m "
                                 "(the fingers are 24 mm wide, a clip 16 mm long)")
-    lean_beside: tuple[float, ...] = field((0.035, 0.05, 0.065), "the helper's leaning hand beyond the first clip "
-                                           "at the first of these that leaves it a pose free of the carrier's, m "
-                                           "(leaning, its fingertips come nearer the clip)")
+    anchor_beyond: float = field(0.03, "with more than one clip the helper first holds the cable this far beyond the "
+                                 "last, m")
+    lean_beside: float = field(0.035, "... the helper's leaning hand at the first clip this far, m (leaning, its "
+                               "fingertips come nearer the clip)")
     approach_height: float = field(0.06, "hands come down from this far above the push height, m")
     max_level_deg: float = field(40.0, "the carrier pitches its hand by at most this to level the cable, deg")
     droop: float = field(0.8, "the helper looks for the carrier's free cable droop * x^2 below the carrier's jaws "
@@ -105,19 +95,19 @@ class MountConfig:
                          "towards the palm and is re-grasped)")
     sight: SightConfig = field(SightConfig(), "the helper's first grasp where the inclined camera sees the "
                                "carrier's free cable")
-    give_travel: float = field(0.01, "the hand holding the cable behind a clip eases it towards the pusher at most "
-                               "this far, m")
-    grasp_bias: float = field(0.010, "a grasp of the cable where it should lie puts the TCP this far lower, m: a "
+    tension_force: float = field(1.0, "the helper draws the cable straight until it pulls back with this, N")
+    tension_travel: float = field(0.03, "... moving out along the row at most this far, m")
+    give_travel: float = field(0.01, "... the hand ahead easing the cable towards the pusher at most this far, m")
+    grasp_bias: float = field(0.004, "a grasp of the cable where it should lie puts the TCP this far lower, m: a "
                               "cable too near the fingertips squeezes out (the grasp is lost), one towards the palm "
-                              "is found and re-grasped (6-7.5 cm out of the carrier's jaws the cable hung 10-30 mm "
-                              "under its guess in 3 replayed joins; at 4 mm the fingertips swept over it)")
+                              "is found and re-grasped")
     approach_opening: float = field(0.06, "a hand comes down on the cable with its jaws this much wider than the "
                                     "cable, for its first closing and each place it feels at after a miss: closing, the "
-                                    "jaws bring a cable anywhere between them onto the TCP (12 cm out of the carrier's "
-                                    "jaws it lay up to 2 cm beside the row; coming down 12 mm wider, a finger landed on "
+                                    "jaws bring a cable anywhere between them onto the TCP (25 cm out of the carrier's "
+                                    "jaws it hung 2-9 cm beside the row; coming down 12 mm wider, a finger landed on "
                                     "such a cable and pushed it away)")
     search: tuple[tuple[float, float], ...] = field(
-        ((0.0, 0.012), (0.0, 0.024), (0.04, 0.012), (-0.04, 0.012), (0.0, -0.012)),
+        ((0.0, 0.012), (0.04, 0.012), (-0.04, 0.012), (0.0, 0.024), (0.0, -0.012)),
         "after a miss the hand feels for the cable at these offsets from its first guess (across the jaws, i.e. the "
         "row; further along the approach, i.e. lower), m (dlo/control/vitac_grasp.py searching_grasp)")
     push_retries: int = field(2, "a push that leaves the cable's axis short of the push height is repeated after a "
@@ -140,17 +130,17 @@ class MountConfig:
     release_settle: float = field(1.0, "a hand letting go waits this long with its fingers open round the cable "
                                   "before backing off, s")
     retreat: float = field(0.06, "after letting go, a hand backs off this far up, m")
+    make_room: float = field(0.12, "the carrier, done at the first clip, backs off half this further up and half "
+                             "back along the row, m")
     hold_s: float = field(1.0, "after the last hand let go, the cable is left this long before the clips are "
                           "judged, s")
-    leans_deg: tuple[float, ...] = field((20.0, 30.0, 40.0, 50.0, 60.0), "at the first clip the helper's hand, 6-9 cm from the carrier's, "
+    leans_deg: tuple[float, ...] = field((20.0, 30.0, 40.0, 50.0, 60.0), "at the first clip the helper's hand, 5 cm from the carrier's, "
                                          "leans away from it by one of these, deg (about its closing axis; the cable "
                                          "still runs between the pads): upright, their wrists meet (the carrier stays "
                                          "upright: the cable turns with the hand that holds it)")
-    join: PlanHandoverConfig = field(
-        PlanHandoverConfig(pregrasp=0.06, keep_clear=0.05, cable_margin=0.003, time_limit=3.0),
-        "a hand's way to its grasp beside a clip: pre-grasp back-off, planner, time limit (one plan per grasp, and "
-        "the hands 6-10 cm apart: RRTConnect missed the way in 0.5 s on 2 busy cores), resolution, cable margins "
-        "(dlo/planning/cograsp.py's settings)")
+    join: PlanHandoverConfig = field(PlanHandoverConfig(pregrasp=0.06, keep_clear=0.05, cable_margin=0.003), "the helper's way to its co-grasp at the "
+                                     "first clip: pre-grasp back-off, planner, time limit, resolution, cable margins "
+                                     "(dlo/planning/cograsp.py's settings)")
     grasp: VitacGraspConfig = field(VitacGraspConfig(max_regrasps=5), "every grasp beside a clip and its re-grasps "
                                     "(5: the first guess of where the cable lies can be 2-3 cm off)")
     seed: int = field(0, "seed of the sensor noise and the planner")
@@ -191,20 +181,7 @@ def point_out_along(points: np.ndarray, observed: np.ndarray, held_at: np.ndarra
 class _Role:
     name: str
     arm: object  # SimArm
-    scene: object  # PlanningScene, the fingers open (approaching, letting go)
-    holding_scene: object  # ... closed on the cable: they stand over a clip's posts where open ones do not
-
-    def set_robot(self, name: str, q) -> None:
-        self.scene.set_robot(name, q)
-        self.holding_scene.set_robot(name, q)
-
-    def contact(self, q, holds: bool) -> str | None:
-        """What the arm at q would touch (None: nothing), its fingers open and, where it ``holds``
-        the cable (or is closing on it), closed too."""
-        for scene in (self.scene, self.holding_scene) if holds else (self.scene,):
-            if scene.collides(q):
-                return scene.first_contact(q)
-        return None
+    scene: object  # PlanningScene
 
 
 def _pitch(angle: float) -> np.ndarray:
@@ -306,8 +283,7 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
         sign = 1.0 if (ahead - T_carrier[:3, 3]) @ T_carrier[:3, 1] >= 0 else -1.0
 
     # every fixture within reach before anything moves (exit 1, the world unchanged)
-    reach = [(carrier, beside(0, -1))] + [(helper, beside(i, 1, config.lean_beside[0] if i == 0 else None))
-                                          for i in range(len(fixtures))]
+    reach = [(carrier, beside(0, -1)), (helper, beside(0, 1, config.lean_beside))] + [(helper, beside(i, 1)) for i in range(1, len(fixtures))]
     for who, p in reach:
         q0 = world.robot_q.get(who, world.robot(who).home)
         z = push_axis_z(fixtures[0])
@@ -328,14 +304,11 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                 arm.finger_target = cell.gripper_command.get(name, arm.spec.gripper.stroke) / 2
             else:
                 cell.check_stands(name, world.robot_q.get(name, world.robot(name).home))
-            roles[name] = _Role(name, arm, PlanningScene(world, name, robot_margin=config.robot_margin),
-                                PlanningScene(world, name, robot_margin=config.robot_margin,
-                                              finger_opening=cable.diameter))
+            roles[name] = _Role(name, arm, PlanningScene(world, name, robot_margin=config.robot_margin))
         C, H = roles[carrier], roles[helper]
         watch = cell.contact_watch([carrier, helper])
         holding = {carrier}
         watch.grasping = set(holding)
-        closed_on = {carrier}  # the hands whose jaws are closed on the cable (checked so), not open round it
         dt = world.sim.timestep
         clock = [0]  # physics steps since the mount began, whichever arm moved
         if cell.simulated:
@@ -401,10 +374,9 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                 for n in targets:
                     o = other(roles[n])
                     q_other = paths[o.name][i] if o.name in paths else o.arm.q()
-                    roles[n].set_robot(o.name, q_other)
-                    touched = roles[n].contact(paths[n][i], n in closed_on)
-                    if touched:
-                        raise _Failed(f"{what}: the {n}'s path collides ({touched})")
+                    roles[n].scene.set_robot(o.name, q_other)
+                    if roles[n].scene.collides(paths[n][i]):
+                        raise _Failed(f"{what}: the {n}'s path collides ({roles[n].scene.first_contact(paths[n][i])})")
             steps = max(1, int(np.ceil(length / (speed or config.linear_speed) / dt / n_way)))
             cell.move_together([roles[n].arm for n in targets], [paths[n] for n in targets], steps)
 
@@ -421,27 +393,24 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                                   seed=config.seed)
             if res.q is None:
                 raise _Failed(f"{what}: out of the {role.name}'s reach")
-            role.set_robot(other(role).name, other(role).arm.q())
-            touched = role.contact(res.q, role.name in closed_on)
-            if touched:
-                raise _Failed(f"{what}: the {role.name} would collide there ({touched})")
-            scene = role.holding_scene if role.name in closed_on else role.scene
-            if motion.segment_free(scene, q_now, res.q):
+            role.scene.set_robot(other(role).name, other(role).arm.q())
+            if role.scene.collides(res.q):
+                raise _Failed(f"{what}: the {role.name} would collide there ({role.scene.first_contact(res.q)})")
+            if motion.segment_free(role.scene, q_now, res.q):
                 path = [q_now, res.q]
             else:
                 jc = config.join
-                found = motion.plan(scene, q_now, res.q, planner=jc.planner, time_limit=jc.time_limit,
+                found = motion.plan(role.scene, q_now, res.q, planner=jc.planner, time_limit=jc.time_limit,
                                     resolution=jc.resolution, seed=config.seed)
                 if found.path is None:
                     raise _Failed(f"{what}: {jc.planner} found no way in {jc.time_limit:.1f} s")
                 path = found.path
             role.arm.follow(list(path[1:]), speed=config.joint_speed)
 
-        def let_go(role: _Role, what: str) -> None:
-            """Open a little, back off up."""
+        def let_go(role: _Role, what: str, make_room: float = 0.0) -> None:
+            """Open a little, back off up (then ``make_room`` m back along the row, out of the way)."""
             watch.letting_go = {role.name}
             role.arm.grip(min(role.arm.spec.gripper.stroke, cable.diameter + config.release_opening))
-            closed_on.discard(role.name)
             role.arm.hold(config.release_settle)
             T0 = role.arm.tcp()
             away = along if (T0[:3, 3] - other(role).arm.tcp()[:3, 3]) @ along > 0 else -along
@@ -461,6 +430,13 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                     refused = e
             else:
                 raise refused
+            if make_room:  # further up, and back along the row, away from the other hand
+                T[2, 3] += make_room / 2
+                T[:3, 3] -= make_room / 2 * along
+                try:
+                    move_one(role, T, what)
+                except _Failed:
+                    pass  # it stays where it backed off to: the other hand's poses are checked against it
             holding.discard(role.name)
             watch.grasping, watch.letting_go = set(holding), set()
 
@@ -477,7 +453,6 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
 
             holding.add(role.name)
             watch.grasping = set(holding)
-            closed_on.discard(role.name)  # open round it while it feels for it
 
             def move(T: np.ndarray) -> str:
                 try:
@@ -500,7 +475,6 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                 holding.discard(role.name)
                 raise _Failed(f"the {role.name}'s grasp at {clip.name}: {result.outcome} (after "
                               f"{len(tries)} closings)")
-            closed_on.add(role.name)
 
         def approach(role: _Role, i: int, T_push: np.ndarray, q_push: np.ndarray, cable_at: np.ndarray,
                      record: ClipPush) -> None:
@@ -523,10 +497,6 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
             for what, q in (("pre-grasp", r_pre.q), ("grasp", r_g.q)):
                 if scene.collides(q):
                     raise _Failed(f"the {role.name}'s {what} at {clip.name} collides ({scene.first_contact(q)})")
-            role.set_robot(other(role).name, other(role).arm.q())
-            touched = role.contact(r_g.q, holds=True)
-            if touched:
-                raise _Failed(f"the {role.name}'s grasp at {clip.name}, closed on the cable, collides ({touched})")
             if not motion.segment_free(scene, r_pre.q, r_g.q):
                 raise _Failed(f"the {role.name}'s approach at {clip.name} collides")
             if motion.segment_free(scene, q_now, r_pre.q):
@@ -540,10 +510,7 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                 path, planner = res.path, res.planner
             watch.phase = f"to {clip.name}"
             role.arm.grip(role.arm.spec.gripper.stroke)
-            lean = float(np.degrees(np.arccos(np.clip(-T_g[2, 2], -1.0, 1.0))))
-            toward = "ahead" if T_g[:3, 2] @ along > 0 else "back"
-            note("approach", f"{len(path)} waypoints to the pre-grasp at {clip.name} ({planner}), "
-                 + (f"leaning {lean:.0f} deg, the fingertips {toward} along the row" if lean > 1 else "upright"), role)
+            note("approach", f"{len(path)} waypoints to the pre-grasp at {clip.name} ({planner})", role)
             role.arm.follow(list(path[1:]), speed=config.joint_speed)
             role.arm.grip(min(role.arm.spec.gripper.stroke, cable.diameter + config.approach_opening))
             # the last, straight stretch: the open fingers may brush the cable they go round
@@ -613,6 +580,23 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
             record.peak_force = round(peak, 3)
             record.end_force = round(force, 3)
 
+        def tension(travel: float) -> None:
+            """The helper moves out along the row in 2 mm steps until the cable pulls it back: a
+            cable compressed between two grasps bows out of the row (1 cm too little apart over
+            26 cm: a 3 cm bow)."""
+            tare = H.arm.external_force(np.zeros(3))
+            moved = 0.0
+            while moved < travel:
+                pull = -float(H.arm.external_force(tare, samples=12) @ along)
+                if pull >= config.tension_force:
+                    note("taut", f"drew the cable taut: out {1000 * moved:.0f} mm, pulled back with {pull:.1f} N")
+                    return
+                T = H.arm.tcp()
+                T[:3, 3] += 0.002 * along
+                move_one(H, T, "drawing the cable taut")
+                moved += 0.002
+            note("taut", f"the cable did not pull back within {1000 * moved:.0f} mm: left as it is")
+
         def free_ik(role: _Role, T: np.ndarray) -> np.ndarray | None:
             """IK of a pose that is free of collision: from the arm's present configuration, then from
             seeded random ones (the Panda's elbow can swing out of the other arm's way)."""
@@ -620,14 +604,14 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
             starts = [role.arm.q()] + [rng_ik.uniform(kin.lower, kin.upper) for _ in range(config.free_ik_starts)]
             for q0 in starts:
                 res = kin.ik(T, q0, restarts=0)
-                if res.q is not None and role.contact(res.q, holds=True) is None:
+                if res.q is not None and not role.scene.collides(res.q):
                     return res.q
             return None
 
         def cable_scene(role: _Role, cable_at: np.ndarray):
             """The cell for a hand about to grasp at cable_at: the held cable an obstacle, from the
-            other hand straight through cable_at and on beyond it (along the row behind the other
-            hand), except near the grasp."""
+            other hand straight through cable_at (along the row behind the other hand; level beyond
+            cable_at), except near the grasp."""
             jc = config.join
             holder = other(role)
             held_at = (holder.arm.tcp() @ np.r_[offset_in_hand(holder), 1.0])[:3]
@@ -641,9 +625,8 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                 sideways[2] = 0.0
                 toward = s / out >= 0
                 line[toward] += (s[toward] / out)[:, None] * sideways
-                # ... and on down (or up) beyond it as it comes (level there, it stood 5 mm under the
-                # corner of a palm leaning 40 deg over a grasp 10 mm under it; the cable hangs lower)
-                line[:, 2] = held_at[2] + np.maximum(s / out, 0.0) * (cable_at[2] - held_at[2])
+                line[:, 2] = np.interp(s, sorted([0.0, out]),
+                                       [held_at[2], cable_at[2]] if out > 0 else [cable_at[2], held_at[2]])
             return PlanningScene(cell.to_world(), role.name, cable=line, cable_radius=r, grasp_point=cable_at,
                                  keep_clear=jc.keep_clear, cable_margin=jc.cable_margin,
                                  robot_margin=config.robot_margin)
@@ -718,14 +701,14 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
             jaws tried, the least joint motion wins; with ``cable_at`` (where the hand is to grasp)
             the held cable is an obstacle too (a leaning palm can meet it). Returns (pose, its IK)."""
             o = other(role)
-            role.set_robot(o.name, q_other)
-            o.set_robot(role.name, role.arm.q())
+            role.scene.set_robot(o.name, q_other)
+            o.scene.set_robot(role.name, role.arm.q())
             with_cable = None if cable_at is None else cable_scene(role, cable_at)
             if with_cable is not None:
                 with_cable.set_robot(o.name, q_other)
 
-            def free(q) -> bool:  # the hand will hold the cable there
-                return role.contact(q, holds=True) is None and (with_cable is None or not with_cable.collides(q))
+            def free(q) -> bool:
+                return not role.scene.collides(q) and (with_cable is None or not with_cable.collides(q))
 
             for lean in (0.0,) + tuple(config.leans_deg):
                 best = None
@@ -748,6 +731,7 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
             raise _Failed(f"no pose of the {role.name} at {np.round(p, 3).tolist()} is free of the {o.name}")
 
         try:
+            last = len(fixtures) - 1
             for i, clip in enumerate(fixtures):
                 record = ClipPush(clip=clip.name)
                 log.pushes.append(record)
@@ -768,22 +752,19 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                         level = float(np.clip(np.arctan2(d[2], d[1]), -np.radians(config.max_level_deg),
                                               np.radians(config.max_level_deg)))
                     record.note = f"the cable crossed the carrier's pads at {np.degrees(level):.0f} deg"
-                    # the carrier's pose there and the helper's beyond the clip, together: the
+                    # the carrier's pose there and the helper's beyond the last clip, together: the
                     # carrier's elbow may stand where the helper's forearm must pass
+                    far = beside(last, 1, config.anchor_beyond if last else config.lean_beside)
                     far_z = z_push + config.approach_height
                     pair, why = None, f"the {carrier} cannot hold the cable before {clip.name}"
                     kin_c = kins[carrier]
                     starts = [C.arm.q()] + [rng_ik.uniform(kin_c.lower, kin_c.upper) for _ in range(config.free_ik_starts)]
-                    carrier_poses = []
                     for sg in ((sign,) if sign is not None else (nearest, -nearest)):
                         T_c = top_down(p, sg) @ _pitch(-level)
                         for q0 in starts:
                             q_c = kin_c.ik(T_c, q0, restarts=0).q
-                            if q_c is not None and C.contact(q_c, holds=True) is None:
-                                carrier_poses.append((T_c, q_c))
-                    for offset in config.lean_beside:
-                        far = beside(0, 1, offset)
-                        for T_c, q_c in carrier_poses:
+                            if q_c is None or C.scene.collides(q_c):
+                                continue
                             try:
                                 lean_pose(H, far * [1, 1, 0] + [0, 0, far_z], q_c)
                             except _Failed as e:
@@ -801,28 +782,15 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                     note("carry", f"to {100 * config.grasp_beside:.1f} cm before {clip.name}", C)
                     plan_to(C, T_up, f"carrying the cable to {clip.name}", q_hint=q_c)
                     C.arm.hold(0.5)
-                    # 2. join just beyond the clip: the helper grasps the cable's free part where it
+                    # 2. join beyond the last clip: the helper grasps the cable's free part where it
                     # should hang (its droop guessed, found along the fingers and by feel)
-                    # where the carrier's ViTac puts the cable now, and its slope leaving the pads: the
-                    # carry can turn it in the pads (run 1 of an assembly experiment: level before the
-                    # carry, 2.6 cm lower 6 cm out after it)
-                    seen = in_hand(cell, C.arm, config.grasp, seed=config.seed + 11)
-                    T_now = C.arm.tcp()
-                    held_at = (T_now @ np.r_[np.zeros(3) if seen is None else seen[0], 1.0])[:3]
-                    slope = 0.0
-                    if seen is not None:
-                        d = T_now[:3, :3] @ seen[2]
-                        if abs(d @ along) > 0.3:  # not across the row: the pads hold it along their width
-                            slope = float(np.clip(d[2] / (d @ along), -1.0, 1.0))
+                    held_at = (C.arm.tcp() @ np.r_[offset_in_hand(C), 1.0])[:3]
                     reach_out = float((far - held_at) @ along)
 
                     def droop_guess(x: float) -> np.ndarray:
-                        return held_at + x * along + [0.0, 0.0, slope * x - config.droop * x ** 2]
+                        return held_at + x * along - [0.0, 0.0, config.droop * x ** 2]
 
                     cable_at = droop_guess(reach_out)
-                    note("guess", f"the cable leaves the pads at {np.degrees(np.arctan(slope)):+.0f} deg "
-                         f"({'ViTac' if seen is not None else 'no imprint: level'}); {100 * reach_out:.1f} cm out "
-                         f"it should hang {1000 * (held_at[2] - cable_at[2]):+.0f} mm lower", C)
                     if config.sight.enabled:
                         seen_at, how = sighted(C, held_at, reach_out, guess=droop_guess)
                         if seen_at is not None:
@@ -832,21 +800,36 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                         note("sight", how, C)
                     T_h, q_h = lean_pose(H, far * [1, 1, 0] + [0, 0, cable_at[2]], C.arm.q(), cable_at=cable_at)
                     approach(H, 0, T_h, q_h, cable_at, record)
+                    if last:
+                        # 3. both hands down onto the row, the helper's xy brought onto it; then the
+                        # helper draws the cable taut
+                        watch.phase = "formation"
+                        targets = {}
+                        for role, at in ((C, beside(0, -1)), (H, far)):
+                            T = role.arm.tcp().copy()
+                            T[:2, 3] = at[:2]
+                            T[2, 3] = z_push + config.approach_height - (T[:3, :3] @ offset_in_hand(role))[2]
+                            targets[role.name] = T
+                        move_pair(targets, "bringing the cable over the clips")
+                        tension(config.tension_travel)
                     pushers = [C, H]
+                elif i < last:
+                    # 5. a middle clip: the carrier lets go behind and grasps just beyond this clip,
+                    # the cable held at the seated clip behind and in the helper's hand ahead; the
+                    # helper eases the cable towards it while it pushes
+                    p, T_n, q_n = beyond(C, i)
+                    let_go(C, f"the {carrier} letting go at {fixtures[i - 1].name}")
+                    approach(C, i, T_n, q_n, p, record)
+                    pushers, giver = [C], H
                 else:
-                    # 5. a later clip: the helper lets go and walks on to just beyond it (the cable
-                    # lies on the clip's lips or beside them: the wide jaws bring it onto the row) and
-                    # pushes. At the second clip the carrier still holds the cable behind the first,
-                    # the one seated clip, and eases it towards the pusher; after that it lets go
-                    # and backs off, two seated clips hold the cable along the row behind the
-                    # helper's grasp, and the hands no longer meet (the carrier's wrist, its hand
-                    # pitched to level the cable, stood where the helper's next grasp 13 cm on would go)
-                    if i >= 2 and carrier in holding:
-                        let_go(C, f"the {carrier} letting go before {fixtures[0].name}")
+                    # 6. the last clip: the carrier makes room; the helper lets go beyond the clip and
+                    # grasps just beyond it, the cable held by the seated clips behind
+                    if carrier in holding:
+                        let_go(C, f"the {carrier} making room", make_room=config.make_room)
                     p, T_n, q_n = beyond(H, i)
-                    let_go(H, f"the {helper} letting go beyond {fixtures[i - 1].name}")
+                    let_go(H, f"the {helper} letting go beyond {clip.name}")
                     approach(H, i, T_n, q_n, p, record)
-                    pushers, giver = [H], (C if carrier in holding else None)
+                    pushers = [H]
                 for attempt in range(1 + config.push_retries):
                     if attempt:
                         # the cable slid up the fingers: grasp it afresh where the hand is, push again
@@ -876,7 +859,6 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
             watch.letting_go = set(holding)
             for role in hands:
                 role.arm.grip(min(role.arm.spec.gripper.stroke, cable.diameter + config.release_opening))
-            closed_on.clear()
             targets = {}
             for role in hands:
                 T = role.arm.tcp().copy()

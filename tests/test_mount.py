@@ -44,10 +44,9 @@ def test_one_clip_mount(held_by_panda):
 
 
 def test_three_clip_mount(held_by_panda):
-    """The row: the helper joins just beyond the first clip, which both push; the helper walks on to
-    the second, the carrier holding the cable behind the first, then, the carrier gone, to the third;
-    every clip holds the cable after both let go, and no arm touched anything but the cable (the
-    simulator's contacts)."""
+    """The row: the helper joins beyond the last clip, the first is pushed by both, the carrier walks
+    to the middle one, the helper to the last; every clip holds the cable after both let go, and no
+    arm touched anything but the cable (the simulator's contacts)."""
     after, log, truth = mount(held_by_panda, None, MountConfig())
     assert log.outcome == "mounted", log.failure
     assert [p.clip for p in log.pushes] == ["clip1", "clip2", "clip3"]

@@ -31,10 +31,8 @@ class SceneStats:
     checks: int = 0
 
 
-def robot_models(spec, world: World, finger_opening: float | None = None):
-    """(pinocchio model with the fingers locked, collision model, URDF text) of a robot of the cell:
-    its fingers wide open, or ``finger_opening`` apart (a hand holding a cable: closed on it, its
-    fingers stand where open ones do not, e.g. over a clip's posts beside the row)."""
+def robot_models(spec, world: World):
+    """(pinocchio model with the fingers locked, collision model, URDF text) of a robot of the cell."""
     import pinocchio as pin
 
     from dlo.sim import assets
@@ -48,9 +46,7 @@ def robot_models(spec, world: World, finger_opening: float | None = None):
     q_ref = pin.neutral(model)
     if lock:
         for j in lock:  # fingers open: the planned approach keeps them clear of the cable
-            k = model.joints[j].idx_q
-            lo, hi = model.lowerPositionLimit[k], model.upperPositionLimit[k]
-            q_ref[k] = hi if finger_opening is None else min(hi, max(lo, finger_opening / 2))
+            q_ref[model.joints[j].idx_q] = model.upperPositionLimit[model.joints[j].idx_q]
         model, collision = pin.buildReducedModel(model, collision, lock, q_ref)
     for g in collision.geometryObjects:
         # convex hulls of the link meshes: GJK on a hull is ~10x faster than a BVH traversal of
@@ -64,14 +60,14 @@ def robot_models(spec, world: World, finger_opening: float | None = None):
 class PlanningScene:
     def __init__(self, world: World, robot: str, *, cable: np.ndarray | None = None, cable_radius: float = 0.0,
                  grasp_point=None, keep_clear: float = 0.03, cable_margin: float = 0.005,
-                 capsule_length: float = 0.04, robot_margin: float = 0.0, finger_opening: float | None = None):
+                 capsule_length: float = 0.04, robot_margin: float = 0.0):
         import coal
         import pinocchio as pin
 
         from dlo.sim import assets
 
         self.spec = world.robot(robot)
-        self.model, self.collision, _ = robot_models(self.spec, world, finger_opening)
+        self.model, self.collision, _ = robot_models(self.spec, world)
         self.data = self.model.createData()
         self.T_world_base = np.asarray(self.spec.T_world_base, float)
         T_base_world = invert(self.T_world_base)
