@@ -440,6 +440,10 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
             holding.discard(role.name)
             watch.grasping, watch.letting_go = set(holding), set()
 
+        def wide(role: _Role) -> float:
+            """The jaws' opening as a hand comes down on the cable (``approach_opening``)."""
+            return min(role.arm.spec.gripper.stroke, cable.diameter + config.approach_opening)
+
         def grasp_here(role: _Role, i: int, record: ClipPush) -> None:
             clip = fixtures[i]
 
@@ -466,8 +470,7 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
             result = searching_grasp(cell, role.arm, cable.diameter, config.grasp, config.search, move,
                                      seed=config.seed + 10 * i, true_gap=true_gap,
                                      note=lambda st, tx="": note(st, tx, role), phase=phase,
-                                     opening=min(role.arm.spec.gripper.stroke,
-                                                 cable.diameter + config.approach_opening))
+                                     opening=wide(role))
             tries, gaps = result.tries, result.true_gaps
             record.grasp, record.grasp_outcome = tries, result.outcome
             truth.grasp_gaps[clip.name] = gaps
@@ -512,7 +515,7 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
             role.arm.grip(role.arm.spec.gripper.stroke)
             note("approach", f"{len(path)} waypoints to the pre-grasp at {clip.name} ({planner})", role)
             role.arm.follow(list(path[1:]), speed=config.joint_speed)
-            role.arm.grip(min(role.arm.spec.gripper.stroke, cable.diameter + config.approach_opening))
+            role.arm.grip(wide(role))
             # the last, straight stretch: the open fingers may brush the cable they go round
             watch.grasping = set(holding) | {role.name}
             role.arm.follow([r_g.q], speed=0.25)
