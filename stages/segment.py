@@ -33,11 +33,15 @@ def floor_cutoff(frame: Frame, band: float) -> np.ndarray | None:
     K = frame.intrinsics
     H, W = frame.depth.shape
     T = np.asarray(frame.T_world_camera, float)
-    xs, ys = np.meshgrid(np.arange(W), np.arange(H))
-    slope = T[2, 0] * (xs - K.cx) / K.fx + T[2, 1] * (ys - K.cy) / K.fy + T[2, 2]
+    # the slope is a row term plus a column term: broadcast, not an image-sized grid per term
+    across = (T[2, 0] * (np.arange(W) - K.cx) / K.fx).astype(np.float32)
+    down = (T[2, 1] * (np.arange(H) - K.cy) / K.fy + T[2, 2]).astype(np.float32)
+    slope = down[:, None] + across[None, :]
     with np.errstate(divide="ignore"):
         # a ray that does not descend never meets the floor: no cut-off on it
-        return np.where(slope < 0, (floor_z + band - T[2, 3]) / slope, np.inf).astype(np.float32)
+        cutoff = np.float32(floor_z + band - T[2, 3]) / slope
+    cutoff[slope >= 0] = np.inf
+    return cutoff
 
 
 def segment_frame(frame: Frame, config: SegmentConfig) -> Segmentation:

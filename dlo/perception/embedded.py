@@ -47,6 +47,7 @@ import numpy as np
 
 from dlo.config import field
 from dlo.geometry import Intrinsics
+from dlo.perception.prompts import FAR
 from dlo.world import BIN_CABLE_DIAMETER
 
 
@@ -96,15 +97,24 @@ class Image:
     focal: np.ndarray | float  # px per metre at unit range: fx / cos(angle off the optical axis)
 
     def __post_init__(self):
-        # float64 planes: scalar reads from them are plain Python floats (the walker's hot loop)
         self.lab_channels = tuple(np.ascontiguousarray(self.lab[..., k], np.float64) for k in range(3))
-        self.valley_depth = None
+        self.valley_depth = self.surface = None
         self.focal_max = float(np.max(self.focal))
         if self.depth is not None:
             self.depth = self.depth.astype(np.float64)
             # measured depth where there is some, else the cleaned one (for valleys, see recentre)
             raw = self.raw_depth.astype(np.float64)
             self.valley_depth = np.where(np.isfinite(raw), raw, self.depth)
+            # the cable's surface where there is foreground, +inf elsewhere: one read per sample
+            # of a cross-section instead of two (the walker's hot loop)
+            self.surface = np.where(self.foreground, self.depth, np.inf)
+        # The walker's hot loop reads ~10^4 single pixels a frame: through a memoryview a read is a
+        # Python float (the same value), which reads and computes in half the time of a numpy scalar.
+        self.views = {name: None if plane is None else memoryview(np.ascontiguousarray(plane))
+                      for name, plane in (("foreground", self.foreground), ("depth", self.depth),
+                                          ("surface", self.surface), ("valley_depth", self.valley_depth),
+                                          ("L", self.lab_channels[0]), ("A", self.lab_channels[1]),
+                                          ("B", self.lab_channels[2]))}
 
 
 def prepare(rgb: np.ndarray, depth: np.ndarray | None, intrinsics: Intrinsics, foreground: np.ndarray,
@@ -118,7 +128,7 @@ def prepare(rgb: np.ndarray, depth: np.ndarray | None, intrinsics: Intrinsics, f
     """
     import cv2
 
-    from dlo.perception.prompts import FAR, clean_depth
+    from dlo.perception.prompts import clean_depth
 
     lab = cv2.cvtColor(rgb, cv2.COLOR_RGB2LAB).astype(np.float32)
     if depth is not None:
@@ -174,10 +184,10 @@ class _Walker:
     def __init__(self, img: Image, cfg: EmbeddedConfig):
         self.img, self.cfg = img, cfg
         self.H, self.W = img.foreground.shape
-        self._fg = img.foreground
-        self._depth = img.depth
-        self._valley_depth = img.valley_depth
-        self._L, self._A, self._B = img.lab_channels
+        v = img.views
+        self._fg, self._depth, self._surface, self._valley_depth = (v["foreground"], v["depth"], v["surface"],
+                                                                    v["valley_depth"])
+        self._L, self._A, self._B = v["L"], v["A"], v["B"]
 
     def focal_at(self, x: float, y: float) -> float:
         f = self.img.focal
@@ -200,10 +210,14 @@ class _Walker:
         middle (robust to depth noise, unlike the nearest pixel). The run taken is the one
         nearest to ``q``; the shift is clamped to ``max_shift`` pixels so that one step can turn
         the walk only so far. Scalar indexing: for ~13 samples it is ~5x faster than array ops.
+
+        Where ``q`` itself is on the section (nearly every step), the run through it is found by
+        scanning outwards from ``q``: any piece of it that survives the splitting and the width
+        limit is nearer than every other run, so the rest of the section need not be sampled.
         """
         qx, qy = float(q[0]), float(q[1])
         W, H = self.W, self.H
-        fg, depth = self._fg, self._depth
+        fg, depth, surface = self._fg, self._depth, self._surface
         if not (0 <= qx < W - 0.5 and 0 <= qy < H - 0.5):
             return None
         n0, n1 = -float(u[1]), float(u[0])
@@ -218,47 +232,69 @@ class _Walker:
         if check_colour:
             c0, c1, c2 = float(colour[0]), float(colour[1]), float(colour[2])
             lim2 = self.cfg.max_colour_delta ** 2
-        runs, start, prev = [], None, None
-        for o in range(-half, half + 1):
+            L, A, B = self._L, self._A, self._B
+
+        def on_cable(o: int) -> bool:
             x, y = int(qx + o * n0 + 0.5), int(qy + o * n1 + 0.5)
-            ok = 0 <= x < W and 0 <= y < H and fg[y, x]
-            if ok and depth is not None:
-                ok = abs(depth[y, x] - z_ref) <= tolerance
-            if ok and check_colour:
-                d0, d1, d2 = self._L[y, x] - c0, self._A[y, x] - c1, self._B[y, x] - c2
-                ok = d0 * d0 + d1 * d1 + d2 * d2 <= lim2
-            if ok:
-                if start is None:
-                    start = o
-                prev = o
-            elif start is not None:
-                runs.append((start, prev))
-                start = None
-        if start is not None:
-            runs.append((start, prev))
+            if not (0 <= x < W and 0 <= y < H):
+                return False
+            if surface is not None:
+                if abs(surface[y, x] - z_ref) > tolerance:
+                    return False
+            elif not fg[y, x]:
+                return False
+            if check_colour:
+                d0, d1, d2 = L[y, x] - c0, A[y, x] - c1, B[y, x] - c2
+                return d0 * d0 + d1 * d1 + d2 * d2 <= lim2
+            return True
+
         # Two cables lying side by side at one height make one wide run: split it at its deepest
         # pixel (the valley where they touch). A section still much wider than a cable is another
         # cable crossing at an angle (its section along our normal is w / sin(angle)) or a
         # connector: not the continuation.
         limit = self.cfg.max_section * width + 1
-        if depth is not None:
-            split = []
-            raw = self._valley_depth
-            for a, b in runs:
-                if b - a + 1 <= 1.1 * width:  # one cable's top band: no room for two
-                    split.append((a, b))
-                    continue
-                # on the unfiltered depth: the median keeps tops, but fills a 1 px valley
-                prof = [raw[int(qy + o * n1 + 0.5), int(qx + o * n0 + 0.5)] for o in range(a, b + 1)]
-                cut = _valley(prof, self.cfg.valley)
-                if cut is None and b - a + 1 > limit and b - a >= 4:
-                    cut = max(range(2, b - a - 1), key=lambda i: prof[i])
-                if cut is None:
-                    split.append((a, b))
-                else:
-                    split += [(a, a + cut - 1), (a + cut + 1, b)]
-            runs = split
-        runs = [r for r in runs if r[1] - r[0] + 1 <= limit]
+
+        def pieces(runs):
+            if depth is not None:
+                split = []
+                raw = self._valley_depth
+                for a, b in runs:
+                    if b - a + 1 <= 1.1 * width:  # one cable's top band: no room for two
+                        split.append((a, b))
+                        continue
+                    # on the unfiltered depth: the median keeps tops, but fills a 1 px valley
+                    prof = [raw[int(qy + o * n1 + 0.5), int(qx + o * n0 + 0.5)] for o in range(a, b + 1)]
+                    cut = _valley(prof, self.cfg.valley)
+                    if cut is None and b - a + 1 > limit and b - a >= 4:
+                        cut = max(range(2, b - a - 1), key=lambda i: prof[i])
+                    if cut is None:
+                        split.append((a, b))
+                    else:
+                        split += [(a, a + cut - 1), (a + cut + 1, b)]
+                runs = split
+            return [r for r in runs if r[1] - r[0] + 1 <= limit]
+
+        runs = []
+        if on_cable(0):
+            a = b = 0
+            while a > -half and on_cable(a - 1):
+                a -= 1
+            while b < half and on_cable(b + 1):
+                b += 1
+            runs = pieces([(a, b)])
+        if not runs:
+            start = prev = None
+            for o in range(-half, half + 1):
+                if on_cable(o):
+                    if start is None:
+                        start = o
+                    prev = o
+                elif start is not None:
+                    runs.append((start, prev))
+                    start = None
+            if start is not None:
+                runs.append((start, prev))
+            runs = pieces(runs)
         if not runs:
             return None
         a, b = min(runs, key=lambda r: 0 if r[0] <= 0 <= r[1] else min(abs(r[0]), abs(r[1])))
@@ -290,20 +326,19 @@ class _Walker:
         depth = self._depth
         if depth is None:
             return True
-        from dlo.perception.prompts import FAR
-
         # scalar loop: called on every step, over ~3-5 pixels
         px, py, qx, qy = float(p[0]), float(p[1]), float(q[0]), float(q[1])
         n = max(2, int(((qx - px) ** 2 + (qy - py) ** 2) ** 0.5))
+        W1, H1, dx, dy = self.W - 1, self.H - 1, qx - px, qy - py
+        missing, max_jump = FAR / 2, self.cfg.max_jump
         prev = None
         for i in range(n):
             t = i / (n - 1)
-            x = min(max(int(px + t * (qx - px) + 0.5), 0), self.W - 1)
-            y = min(max(int(py + t * (qy - py) + 0.5), 0), self.H - 1)
-            d = depth[y, x]
-            if d >= FAR / 2:
+            x, y = int(px + t * dx + 0.5), int(py + t * dy + 0.5)
+            d = depth[0 if y < 0 else (H1 if y > H1 else y), 0 if x < 0 else (W1 if x > W1 else x)]
+            if d >= missing:
                 continue
-            if prev is not None and abs(d - prev) > self.cfg.max_jump:
+            if prev is not None and abs(d - prev) > max_jump:
                 return False
             prev = d
         return True
@@ -345,8 +380,6 @@ class _Walker:
         img = self.img
         if img.depth is None:
             return False
-        from dlo.perception.prompts import FAR
-
         xs, ys = self._line(p, q)
         d = img.depth[ys, xs]
         D = self.cfg.cable_diameter
@@ -367,7 +400,9 @@ class _Walker:
         px, py = float(p0[0]), float(p0[1])
         ux, uy = float(u0[0]), float(u0[1])
         z, slope, step = z0, 0.0, cfg.step
-        colour = None if colour0 is None else colour0.copy()
+        # the running colour as plain floats: updated on every step, numpy would cost ~8 us each
+        colour = None if colour0 is None else tuple(float(c) for c in colour0)
+        L, A, B = self._L, self._A, self._B
         pts, vis, zs, residuals = [], [], [], []
         self.stop = "max-steps"
         # the focal length at the walk's start serves the whole walk (it varies by ~3 % along a
@@ -420,7 +455,7 @@ class _Walker:
             if hidden:  # the hidden stretch is walked straight, unpainted
                 t = step
                 while t < norm - 0.5 * step:
-                    pts.append(np.array([px + t * dx / norm, py + t * dy / norm]))
+                    pts.append((px + t * dx / norm, py + t * dy / norm))
                     vis.append(False)
                     zs.append(np.nan)
                     t += step
@@ -435,9 +470,10 @@ class _Walker:
             else:
                 residuals.append(0.0)
             if colour is not None:
-                colour = 0.9 * colour + 0.1 * img.lab[yi, xi]
+                colour = (0.9 * colour[0] + 0.1 * L[yi, xi], 0.9 * colour[1] + 0.1 * A[yi, xi],
+                          0.9 * colour[2] + 0.1 * B[yi, xi])
             px, py = cx, cy
-            pts.append(np.array([px, py]))
+            pts.append((px, py))
             vis.append(True)
             zs.append(z if has_depth else np.nan)
         return pts, vis, zs, residuals
@@ -498,7 +534,7 @@ def walk(img: Image, prompt, cfg: EmbeddedConfig) -> Walk | None:
                     fwd, stop_fwd = again, w.stop
                 else:
                     bwd, stop_bwd = again, w.stop
-    pts = bwd[0][::-1] + [np.array(c)] + fwd[0]
+    pts = bwd[0][::-1] + [tuple(c)] + fwd[0]
     vis = bwd[1][::-1] + [True] + fwd[1]
     zs = bwd[2][::-1] + [z] + fwd[2]
     res = bwd[3] + fwd[3]
@@ -581,11 +617,14 @@ def walk_mask(img: Image, wk: Walk, cfg: EmbeddedConfig) -> np.ndarray:
     step_of_label[1:] = which[ly, lx] - 1  # labels number the line's pixels in scan order
     cy, cx = np.nonzero(coarse <= reach)
     k = step_of_label[nearest[cy, cx]]
-    pa, pb = pts[k] - (x0, y0), pts[k + 1] - (x0, y0)
-    ab = pb - pa
-    q = np.column_stack([cx, cy]) - pa
-    t = np.clip(np.sum(q * ab, 1) / np.maximum(np.sum(ab * ab, 1), 1e-9), 0.0, 1.0)
-    dist = np.hypot(*(q - t[:, None] * ab).T)
+    # per step once, per pixel by index: the band holds some thousand pixels, the walk ~60 steps
+    local = pts - (x0, y0)
+    seg = local[1:] - local[:-1]
+    seg_len2 = np.maximum(np.sum(seg * seg, 1), 1e-9)
+    qx, qy = cx - local[k, 0], cy - local[k, 1]
+    abx, aby = seg[k, 0], seg[k, 1]
+    t = np.clip((qx * abx + qy * aby) / seg_len2[k], 0.0, 1.0)
+    dist = np.hypot(qx - t * abx, qy - t * aby)
     if has_depth:
         z = wk.heights[k]
         half = 0.5 * cfg.cable_diameter * img.focal[cy + y0, cx + x0] / z
@@ -632,9 +671,12 @@ def connector_masks(img: Image, wk: Walk, cfg: EmbeddedConfig, body: np.ndarray)
     if len(vis) < 3:
         return out
     D = cfg.cable_diameter
-    if not body.any():
+    bx, by, bw, bh = cv2.boundingRect(body.view(np.uint8))
+    if bw == 0:
         return out
-    cable_colour = img.lab[body].mean(0)
+    # the mean over the body's box, not the image: the body is a few hundred pixels of ~10^5
+    box = (slice(by, by + bh), slice(bx, bx + bw))
+    cable_colour = np.float32(cv2.mean(img.lab[box], mask=body[box].view(np.uint8))[:3])
     for end, inner in ((vis[0], vis[min(3, len(vis) - 1)]), (vis[-1], vis[max(-4, -len(vis))])):
         # An end reached by a jump across a hidden stretch and a step or two beyond it may be
         # a glimpse of another cable: its direction is unknown, and so is whose connector is there.
@@ -654,9 +696,10 @@ def connector_masks(img: Image, wk: Walk, cfg: EmbeddedConfig, body: np.ndarray)
         length, half_w = 1.6 * cfg.connector_length * px, 0.5 * cfg.connector_width * px
         # A connector sits on the axis: where nothing of another colour at the cable's height
         # lies on the axis just beyond the end, there is none (and the footprint costs ~1 ms).
-        t = np.arange(1.0, 0.4 * length + 1)
-        ax = np.clip(np.round(e[0] + np.outer(t, u[0]) + np.array([-2, 0, 2]) * n[0]).astype(int), 0, W - 1)
-        ay = np.clip(np.round(e[1] + np.outer(t, u[1]) + np.array([-2, 0, 2]) * n[1]).astype(int), 0, H - 1)
+        t = np.arange(1.0, 0.4 * length + 1)[:, None]
+        beside = np.array([-2.0, 0.0, 2.0])[None, :]
+        ax = np.clip(np.round(e[0] + t * u[0] + beside * n[0]).astype(int), 0, W - 1)
+        ay = np.clip(np.round(e[1] + t * u[1] + beside * n[1]).astype(int), 0, H - 1)
         da = img.depth[ay, ax]
         dlab = img.lab[ay, ax] - cable_colour
         if not ((np.einsum("ijk,ijk->ij", dlab, dlab) > cfg.max_colour_delta ** 2)
@@ -664,7 +707,15 @@ def connector_masks(img: Image, wk: Walk, cfg: EmbeddedConfig, body: np.ndarray)
             continue
         r = int(np.ceil(length + half_w)) + 2
         x0, x1, y0, y1 = max(0, xi - r), min(W, xi + r + 1), max(0, yi - r), min(H, yi + r + 1)
-        gx, gy = np.meshgrid(np.arange(x0, x1) - e[0], np.arange(y0, y1) - e[1])
+        # the footprint's own box (and a pixel around it, the depth-jump test's neighbours) inside
+        # that square: a connector lies ahead of the end, not around it
+        corners = e + np.array([[a * u[0] + c * n[0], a * u[1] + c * n[1]]
+                                for a in (-1.0, length) for c in (-1.25 * half_w, 1.25 * half_w)])
+        (cx0, cy0), (cx1, cy1) = np.floor(corners.min(0)).astype(int) - 1, np.ceil(corners.max(0)).astype(int) + 1
+        x0, x1, y0, y1 = max(x0, int(cx0)), min(x1, int(cx1) + 1), max(y0, int(cy0)), min(y1, int(cy1) + 1)
+        if x1 <= x0 or y1 <= y0:
+            continue
+        gx, gy = (np.arange(x0, x1) - e[0])[None, :], (np.arange(y0, y1) - e[1])[:, None]
         along, across = gx * u[0] + gy * u[1], gx * n[0] + gy * n[1]
         footprint = (along >= -1) & (along <= length) & (np.abs(across) <= 1.25 * half_w)
         d = img.depth[y0:y1, x0:x1]
@@ -680,7 +731,9 @@ def connector_masks(img: Image, wk: Walk, cfg: EmbeddedConfig, body: np.ndarray)
         hit = np.unique(labels[seed & (labels > 0)])
         if len(hit) == 0:
             continue
-        blob = np.isin(labels, hit)
+        blob = np.zeros(k, bool)
+        blob[hit] = True
+        blob = blob[labels]
         # the ring of pixels on the connector's side of its outline (a jump, so not in cand)
         ring = cv2.dilate(blob.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool) & ~blob
         near_enough = (d <= d[blob].max() + cfg.max_jump) | ~np.isfinite(img.raw_depth[y0:y1, x0:x1])
@@ -696,8 +749,6 @@ def connector_masks(img: Image, wk: Walk, cfg: EmbeddedConfig, body: np.ndarray)
 
 def _no_depth_jump(d: np.ndarray, jump: float) -> np.ndarray:
     """Pixels whose 4 neighbours all lie within ``jump`` of them (and that have depth)."""
-    from dlo.perception.prompts import FAR
-
     ok = d < FAR / 2
     ok[1:] &= np.abs(d[1:] - d[:-1]) <= jump
     ok[:-1] &= np.abs(d[:-1] - d[1:]) <= jump

@@ -42,7 +42,7 @@ def clean_depth(depth: np.ndarray, ksize: int = 5) -> np.ndarray:
 def _largest_area(binary: np.ndarray) -> int:
     import cv2
 
-    n, _, stats, _ = cv2.connectedComponentsWithStats(binary.astype(np.uint8), connectivity=8)
+    n, _, stats, _ = cv2.connectedComponentsWithStats(binary.view(np.uint8), connectivity=8)
     return int(stats[1:, cv2.CC_STAT_AREA].max()) if n > 1 else 0
 
 
@@ -65,17 +65,19 @@ def top_layer_from_depth(depth: np.ndarray, a_threshold: int, roi: np.ndarray | 
             raise InputError("nothing stands above the bin's floor: the bin is empty")
     values = d[valid]
     lo, hi = float(np.percentile(values, 0.05)), float(values.max())
-    if _largest_area(valid & (d <= hi)) < a_threshold:
+    # invalid pixels at +inf: each pass of the search is one comparison
+    d = np.where(valid, d, np.inf).astype(np.float32)
+    if _largest_area(d <= hi) < a_threshold:
         if floor is not None:
             return valid, hi
         raise InputError(f"no contiguous region of {a_threshold} px in the depth image (A_threshold too large?)")
     while hi - lo > tolerance:
         mid = (lo + hi) / 2
-        if _largest_area(valid & (d <= mid)) >= a_threshold:
+        if _largest_area(d <= mid) >= a_threshold:
             hi = mid
         else:
             lo = mid
-    return valid & (d <= hi), hi
+    return d <= hi, hi
 
 
 def foreground_auto(rgb: np.ndarray, max_width: int = 21, min_contrast: float = 12.0,

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-_OFFSETS = [(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)]
+# neighbour steps (dy, dx), the 4-connected ones first
+_STEP_ORDER = [(-1, 0), (0, -1), (0, 1), (1, 0), (-1, -1), (-1, 1), (1, -1), (1, 1)]
 
 
 def skeletonize(mask: np.ndarray) -> np.ndarray:
@@ -40,32 +41,36 @@ def _branches(skel: np.ndarray) -> tuple[list[np.ndarray], np.ndarray]:
     junction = skel & (neighbour_count(skel) >= 3)
     branch = skel & ~junction
     n, labels = cv2.connectedComponents(branch.astype(np.uint8), connectivity=8)
-    paths = []
     ys, xs = np.nonzero(branch)
     order = np.argsort(labels[ys, xs], kind="stable")
     ys, xs = ys[order], xs[order]
     bounds = np.searchsorted(labels[ys, xs], np.arange(1, n + 1))
+    # Each branch pixel's neighbours as indices (-1: none), the 4-connected steps first so that
+    # the trace never takes a diagonal shortcut past a pixel. A table, not a set per branch: the
+    # trace runs over every skeleton pixel of every frame.
+    H, W = skel.shape
+    index = np.full((H + 2, W + 2), -1, np.int64)
+    index[ys + 1, xs + 1] = np.arange(len(ys))
+    nbrs = np.stack([index[ys + 1 + dy, xs + 1 + dx] for dy, dx in _STEP_ORDER], 1)
+    degree = (nbrs >= 0).sum(1)
+    table = nbrs.tolist()
+    seen = [False] * len(ys)
+    paths = []
     for k in range(1, n):
-        pix = list(zip(ys[bounds[k - 1]:bounds[k]].tolist(), xs[bounds[k - 1]:bounds[k]].tolist()))
-        members = set(pix)
-
-        def nbrs(p):
-            y, x = p
-            return [(y + dy, x + dx) for dy, dx in _OFFSETS if (y + dy, x + dx) in members]
-
-        ends = [p for p in pix if len(nbrs(p)) <= 1]
-        start = ends[0] if ends else pix[0]  # a closed loop has no end: start anywhere
-        path, seen, cur = [start], {start}, start
+        lo, hi = int(bounds[k - 1]), int(bounds[k])
+        ends = np.flatnonzero(degree[lo:hi] <= 1)
+        cur = lo + (int(ends[0]) if len(ends) else 0)  # a closed loop has no end: start anywhere
+        path = [cur]
+        seen[cur] = True
         while True:
-            nxt = [q for q in nbrs(cur) if q not in seen]
-            if not nxt:
+            for cur in table[cur]:
+                if cur >= 0 and not seen[cur]:
+                    break
+            else:
                 break
-            # prefer the 4-connected step so diagonal shortcuts do not skip pixels
-            nxt.sort(key=lambda q: abs(q[0] - cur[0]) + abs(q[1] - cur[1]))
-            cur = nxt[0]
-            seen.add(cur)
+            seen[cur] = True
             path.append(cur)
-        paths.append(np.array([(x, y) for y, x in path], dtype=float))
+        paths.append(np.column_stack([xs[path], ys[path]]).astype(float))
     return paths, junction
 
 
@@ -157,17 +162,19 @@ def sample_equidistant(paths: list[np.ndarray], n: int) -> np.ndarray:
     """``n`` points spaced equally along the concatenated paths (never across a gap between paths)."""
     if n <= 0 or not paths:
         return np.zeros((0, 2))
-    lengths = np.array([path_length(p) for p in paths])
+    # arc length along each path, once (not once per point)
+    arcs = [np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(p, axis=0).T))]) for p in paths]
+    lengths = np.array([a[-1] for a in arcs])
     total = lengths.sum()
     if total <= 0:
         return np.zeros((0, 2))
     targets = (np.arange(n) + 0.5) * total / n
     starts = np.concatenate([[0.0], np.cumsum(lengths)[:-1]])
-    out = []
-    for t in targets:
-        k = int(np.searchsorted(starts, t, side="right") - 1)
-        p = paths[k]
-        s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(p, axis=0), axis=1))])
-        local = t - starts[k]
-        out.append([np.interp(local, s, p[:, 0]), np.interp(local, s, p[:, 1])])
-    return np.array(out)
+    which = np.searchsorted(starts, targets, side="right") - 1
+    out = np.zeros((n, 2))
+    for k in np.unique(which).tolist():
+        sel = which == k
+        local = targets[sel] - starts[k]
+        out[sel, 0] = np.interp(local, arcs[k], paths[k][:, 0])
+        out[sel, 1] = np.interp(local, arcs[k], paths[k][:, 1])
+    return out

@@ -1,0 +1,55 @@
+"""Skeleton paths and equidistant prompts on hand-drawn skeletons."""
+
+import numpy as np
+
+from dlo.perception.skeleton import path_length, sample_equidistant, skeleton_paths, skeletonize
+
+
+def _steps(path: np.ndarray) -> np.ndarray:
+    return np.abs(np.diff(path, axis=0)).max(1)
+
+
+def test_a_cross_is_cut_at_its_junction_into_four_ordered_arms():
+    skel = np.zeros((41, 41), bool)
+    skel[20, 5:36] = True
+    skel[5:36, 20] = True
+    paths = skeleton_paths(skel, min_length=5)
+    assert len(paths) == 4
+    for p in paths:
+        assert np.all(_steps(p) == 1)  # ordered end to end: every step to a neighbouring pixel
+        assert 13 <= path_length(p) <= 15
+        assert not np.any((p[:, 0] == 20) & (p[:, 1] == 20))  # the junction belongs to no arm
+
+
+def test_a_thick_arc_is_one_path_through_every_skeleton_pixel():
+    import cv2
+
+    mask = np.zeros((120, 160), np.uint8)
+    cv2.ellipse(mask, (80, 100), (60, 60), 0, 200, 340, 1, 7)
+    skel = skeletonize(mask.astype(bool))
+    (path,) = skeleton_paths(skel)
+    assert len(path) == skel.sum()
+    assert np.all(_steps(path) == 1)
+    assert path_length(path) > 0.9 * np.radians(140) * 60
+
+
+def test_a_closed_loop_is_one_path_through_all_its_pixels():
+    import cv2
+
+    mask = np.zeros((60, 60), np.uint8)
+    cv2.circle(mask, (30, 30), 20, 1, 5)
+    skel = skeletonize(mask.astype(bool))
+    (path,) = skeleton_paths(skel)
+    assert len(path) == skel.sum()
+    assert np.all(_steps(path) == 1)
+
+
+def test_prompts_are_equidistant_and_never_bridge_two_paths():
+    a = np.column_stack([np.arange(0, 101), np.zeros(101)]).astype(float)
+    b = np.column_stack([np.zeros(51), 200 + np.arange(0, 51)]).astype(float)
+    prompts = sample_equidistant([a, b], 6)
+    on_a = prompts[:, 1] == 0
+    assert on_a.sum() == 4  # 100 of 150 px: two thirds of the prompts
+    np.testing.assert_allclose(prompts[on_a, 0], [12.5, 37.5, 62.5, 87.5])
+    np.testing.assert_allclose(prompts[~on_a, 1], [212.5, 237.5])
+    assert sample_equidistant([], 5).shape == (0, 2)
