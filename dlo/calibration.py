@@ -67,3 +67,37 @@ def level_on_plane(frame, footprint: np.ndarray, plane_z: float, *, window: floa
     fix[:3, 3] = centre - R @ centre + [0.0, 0.0, plane_z - centre[2]]
     refined = dataclasses.replace(frame, T_world_camera=(fix @ T).round(12).tolist())
     return refined, (angle, float(plane_z - centre[2]))
+
+
+def shift_onto_tops(frame, tops: list[tuple[np.ndarray, float, np.ndarray]], *, band: float = 0.008,
+                    min_points: int = 30):
+    """The frame with its camera pose moved along the board so that fixtures of known pose that it
+    sees come out where they stand: after ``level_on_plane`` (which cannot tell a shift along the
+    plane) what is left of a calibration error is that shift and a turn about the vertical, here
+    taken as the shift alone (0.3 deg at 1.3 m: ~7 mm at the view's far side, the shift ~1 cm).
+    ``tops``: per fixture, the world xy centre of its flat top face, the top's height and its half
+    extents in xy (a box around the centre, world axes); the points within ``band`` of the top's
+    height inside that box grown by 2 cm are the top face seen, their centroid is where the view
+    puts the face's centre (the face is seen whole from above: the centroid of what is seen is
+    the face's). The frame unchanged, and None, where no fixture shows ``min_points``; else
+    (frame, the shift in m, world xy, that was removed)."""
+    import dataclasses
+
+    from dlo.geometry import pixel_points
+
+    T = np.asarray(frame.T_world_camera, float)
+    pts = pixel_points(frame.depth, frame.intrinsics, T).reshape(-1, 3)
+    pts = pts[np.isfinite(pts[:, 2])]
+    offsets, weights = [], []
+    for centre, top_z, half in tops:
+        box = (np.all(np.abs(pts[:, :2] - centre[:2]) <= np.asarray(half) + 0.02, axis=1)
+               & (np.abs(pts[:, 2] - top_z) <= band))
+        if box.sum() >= min_points:
+            offsets.append(pts[box, :2].mean(0) - centre[:2])
+            weights.append(box.sum())
+    if not offsets:
+        return frame, None
+    shift = np.average(offsets, axis=0, weights=weights)
+    fix = np.eye(4)
+    fix[:2, 3] = -shift
+    return dataclasses.replace(frame, T_world_camera=(fix @ T).round(12).tolist()), shift

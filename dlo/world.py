@@ -290,6 +290,17 @@ def default_cell(bin_spec: BinSpec) -> tuple[list[RobotSpec], list[CameraSpec], 
         ClipSpec(f"clip{i + 1}", _T(rot_z(-np.pi / 2), [bx + 0.95 + dx, by - 0.60, 0.02]))
         for i, dx in enumerate((-0.10, 0.0, 0.10))
     ]
+    # A second D435 straight over the board's row, 0.93 m above it: the mounting Pandas reach in from
+    # the row's +x end and hold the cable low over it, so from above only their hands stand over the
+    # cable, while from the inclined camera the carrier's arm hides the whole row (its base lies
+    # between that camera and the board). Calibrated like the inclined one.
+    board_cam = CameraSpec(
+        "board", "realsense_d435", Intrinsics(640, 480, 615.0, 615.0, 319.5, 239.5),
+        look_at([bx + 0.95, by - 0.60, 0.95], [bx + 0.95, by - 0.60, 0.02]).round(12).tolist(),
+        near=0.2, far=3.0,
+        noise=SensorNoise(depth_sigma0=0.0005, depth_sigma_z2=0.0040, edge_dropout=0.6, random_dropout=0.01,
+                          extrinsic_trans_sigma=0.008, extrinsic_rot_sigma_deg=0.3),
+    )
     # A noise-free view of the whole cell, for people (debugging, image sequences), not perception.
     overview = CameraSpec(
         "overview", "virtual", Intrinsics(960, 540, 700.0, 700.0, 479.5, 269.5),
@@ -297,4 +308,4 @@ def default_cell(bin_spec: BinSpec) -> tuple[list[RobotSpec], list[CameraSpec], 
         near=0.3, far=6.0,
         noise=SensorNoise(depth_sigma0=0, depth_sigma_z2=0, edge_dropout=0, random_dropout=0, rgb_sigma=0),
     )
-    return robots, [top, inclined, overview], board, clips
+    return robots, [top, inclined, board_cam, overview], board, clips

@@ -11,14 +11,17 @@ segment into the clip; then the helper walks on from clip to clip.
    along the row), jaws vertical and closing across the row, the cable along the row with its
    longer free part (from the shape, when given) ahead, ``approach_height`` above the push height.
    A straight line, IK per waypoint, each waypoint checked against the cell (dlo/planning/scene.py).
-2. **join**: the helper's co-grasp beyond the last clip, top-down, where the inclined camera sees
-   the carrier's free cable (``sight``): the view levelled on the board (dlo/calibration.py: the
-   camera's calibration tilts and lifts it by centimetres), the held cable reconstructed as at the
-   handover (dlo/perception/held.py; looked for beside the jaws and near where its droop should
-   put it, above the board, below the hand: the arm over it hides the stretch at the jaws),
-   corrected by the carrier's ViTac when that sees it, and read where it crosses the grasp's
-   distance along the row. Where the camera does not see so far, the droop guess from where the
-   carrier's ViTac puts the cable. Then the plan-handover machinery (candidates, IK, OMPL;
+2. **join**: the helper's co-grasp beyond the last clip, top-down, where the board's camera sees
+   the carrier's free cable (``sight``): the view levelled on the board and shifted along it onto
+   the clips' tops (dlo/calibration.py: the camera's calibration is off by a centimetre and some
+   tenths of a degree), then the largest piece of the view in a vertical slab across the row at
+   the grasp's distance, between the board and the carrier's hand and clear of the clips, is the
+   cable (dlo/perception/held.py ``free_part_at``; 25 cm out it hangs up to 9 cm beside the row).
+   ``sight.method = "shape"``: the held cable's whole shape reconstructed as at the handover and
+   corrected by the carrier's ViTac, read at that distance (it needs the stretch at the jaws in
+   view, which the hand hides from above, and from the inclined camera the carrier's arm hides the
+   row). Where the camera does not see the cable there, the droop guess from where the carrier's
+   ViTac puts the cable. Then the plan-handover machinery (candidates, IK, OMPL;
    dlo/planning/cograsp.py) and the ViTac grasp with re-grasps (dlo/control/vitac_grasp.py).
 3. **push**: both TCPs go down together to the push height — the cable's axis (where the ViTac puts
    it in each hand) ``push_below`` under the lips' underside — quasi-statically in 1 mm legs, a
@@ -59,22 +62,28 @@ from dlo.control.vitac_grasp import VitacGraspConfig
 
 @dataclasses.dataclass
 class SightConfig:
-    enabled: bool = field(True, "the helper's first grasp goes where the camera sees the carrier's free cable "
-                          "(reconstructed, corrected by the carrier's ViTac); off, or where the camera does not "
-                          "see that far: the droop guess")
-    camera: str = field("inclined", "the camera")
-    extrapolate: float = field(0.05, "past the farthest point it sees, the cable is followed straight this far at "
-                               "most, m")
+    enabled: bool = field(True, "the helper's first grasp goes where the camera sees the carrier's free cable; off, "
+                          "or where the camera does not see it there: the droop guess")
+    camera: str = field("board", "the camera (the board's, over the row: from the inclined one the carrier's arm "
+                        "hides the row)")
+    method: str = field("slab", "slab: the largest piece of the view in a vertical slab across the row at the grasp's "
+                        "distance, clear of the clips (dlo/perception/held.py free_part_at); shape: the held cable's "
+                        "whole shape reconstructed as at the handover, read at that distance")
+    half_width: float = field(0.12, "slab: it reaches this far beside the row, m (the free part hung up to 9 cm "
+                              "beside it 25 cm out)")
+    clip_margin: float = field(0.01, "slab: the clips' boxes grown by this, m (their edges in a noisy view)")
+    extrapolate: float = field(0.05, "shape: past the farthest point it sees, the cable is followed straight this "
+                               "far at most, m")
     tip_clearance: float = field(0.003, "the fingertips grasping where it is seen stay this far above the board, m")
     above_board: float = field(0.012, "the cable is looked for no lower than this above the board (the view levelled "
                                "on it), m (the cable's top lies a diameter above it where it lies on it)")
     ceiling: float = field(0.02, "... and no higher than this above the carrier's TCP, m (the arm over it)")
-    near_guess: float = field(0.06, "... beside the jaws, and this near where the droop guess puts it, m")
+    near_guess: float = field(0.06, "shape: ... beside the jaws, and this near where the droop guess puts it, m")
     reconstruct: ReconstructConfig = field(
         dataclasses.replace(ReconstructConfig(), near_gripper=0.10),
-        "the held cable's reconstruction (the cable's diameter is the world's; the hand's body hides the cable "
+        "shape: the held cable's reconstruction (the cable's diameter is the world's; the hand's body hides the cable "
         "within 6-9 cm of a level grasp from the inclined camera)")
-    correct: CorrectConfig = field(CorrectConfig(), "its correction from the carrier's ViTac")
+    correct: CorrectConfig = field(CorrectConfig(), "shape: its correction from the carrier's ViTac")
 
 
 @dataclasses.dataclass
@@ -204,6 +213,8 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
     from dlo.planning.scene import PlanningScene
     from dlo.sim.cell import SimCell
 
+    if config.sight.method not in ("slab", "shape"):
+        raise InputError(f"unknown sight method {config.sight.method!r} (slab or shape)")
     held = {r: c for r, c in holders(world).items() if world.robot(r).model == "panda"}
     if not held:
         raise InputError("no Panda holds a cable in this world")
@@ -649,10 +660,12 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
 
         def sighted(role: _Role, held_at: np.ndarray, reach_out: float, guess) -> tuple[np.ndarray | None, str]:
             """Where the camera sees the cable that ``role`` holds, ``reach_out`` along the row from
-            its jaws (at ``held_at``): the held shape reconstructed from one frame (the handover's
+            its jaws (at ``held_at``), the view levelled on the board first. ``slab`` (the module
+            docstring, 2.): the view shifted onto the clips' tops, the cable's piece in a slab across
+            the row. ``shape``: the held shape reconstructed from one frame (the handover's
             perception, dlo/perception/held.py), moved onto the ViTac's grasp centre where the gel
             sees the cable and the shape reaches the jaws (Algorithm 2's correction of the camera's
-            calibration error), read where it crosses that distance along the row. ``guess(x)``:
+            calibration error), read where it crosses that distance along the row; ``guess(x)``:
             where the cable should be x out; the view looks for it there too, beyond a stretch that
             the arm may hide. None, and why, where it is not seen so far out."""
             from dlo.calibration import level_on_plane
@@ -670,6 +683,29 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
             # cable is what lies above the board and below the carrier's hand (the arm over it is not).
             frame, levelled = level_on_plane(frame, board_outline, board_top)
             ceiling = float(np.asarray(tactile.T_world_tcp)[2, 3]) + config.sight.ceiling
+            if config.sight.method == "slab":
+                from dlo.calibration import shift_onto_tops
+                from dlo.perception.held import free_part_at
+                from dlo.sim.clips import clip_boxes
+
+                tops = []
+                for c in world.clips:
+                    T_c = np.asarray(c.T_world_clip, float)
+                    half = np.abs(T_c[:2, :2]) @ [c.pocket_width / 2 + c.post_thickness, c.length / 2]
+                    tops.append((T_c[:3, 3], T_c[2, 3] + c.base_height + c.slot_depth, half))
+                frame, shifted = shift_onto_tops(frame, tops)
+                grow = config.sight.clip_margin
+                exclude = [(np.asarray(c.T_world_clip, float) @ b.T_clip_box, np.asarray(b.half_extents) + grow)
+                           for c in world.clips for b in clip_boxes(c)]
+                cut = free_part_at(frame, held_at, along, reach_out, diameter=cable.diameter,
+                                   floor_z=board_top + config.sight.above_board, ceiling=ceiling,
+                                   half_width=config.sight.half_width, exclude=exclude)
+                p, how = cut.point, f"the {config.sight.camera} view's slab {100 * reach_out:.1f} cm out: {cut.why}"
+                if shifted is not None:
+                    how += f", the view shifted {1000 * shifted[0]:+.0f}, {1000 * shifted[1]:+.0f} mm onto the clips"
+                if levelled is None:
+                    how += ", the view not levelled (too little of the board seen)"
+                return (None, how) if p is None else lowest_for(role, p, how)
             try:
                 shape = reconstruct(frame, tactile, dataclasses.replace(
                     config.sight.reconstruct, cable_diameter=cable.diameter,
@@ -687,15 +723,19 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                                      config.sight.extrapolate)
             if levelled is None:
                 how += ", the view not levelled (too little of the board seen)"
-            if p is not None:
-                # seen lower than the fingertips may go (the view is a few mm off): the grasp as low
-                # as they may, the cable then lands towards the palm and is re-grasped
-                lowest = (board_top + role.arm.spec.gripper.tcp_above_tips + config.grasp_bias
-                          + config.sight.tip_clearance)
-                if p[2] < lowest:
-                    how += f", {1000 * (lowest - p[2]):.0f} mm lower than the fingertips may go"
-                    p = p * [1, 1, 0] + [0.0, 0.0, lowest]
-            return p, f"the {config.sight.camera} view: {how}, {corrected}"
+            if p is None:
+                return None, f"the {config.sight.camera} view: {how}, {corrected}"
+            return lowest_for(role, p, f"the {config.sight.camera} view: {how}, {corrected}")
+
+        def lowest_for(role: _Role, p: np.ndarray, how: str) -> tuple[np.ndarray, str]:
+            """Seen lower than the fingertips may go (the view is a few mm off): the grasp as low as
+            they may, the cable then lands towards the palm and is re-grasped."""
+            lowest = (board_top + role.arm.spec.gripper.tcp_above_tips + config.grasp_bias
+                      + config.sight.tip_clearance)
+            if p[2] < lowest:
+                how += f", {1000 * (lowest - p[2]):.0f} mm lower than the fingertips may go"
+                p = p * [1, 1, 0] + [0.0, 0.0, lowest]
+            return p, how
 
         def lean_pose(role: _Role, p: np.ndarray, q_other: np.ndarray, cable_at: np.ndarray | None = None,
                       ) -> tuple[np.ndarray, np.ndarray]:

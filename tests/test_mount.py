@@ -116,6 +116,86 @@ def test_a_view_levelled_on_the_board():
     assert level_on_plane(frame, outline + 5.0, 0.02) == (frame, None), "no board in view: unchanged"
 
 
+def _depth_image(K, T_world_camera, plane_z, boxes=(), cylinder=None):
+    """A depth image, by ray casting, of a plane at height plane_z with axis-aligned boxes (lo, hi
+    corners) standing on it and a horizontal cylinder along world x ((y, z) of its axis, radius)."""
+    H, W = K.height, K.width
+    v, u = np.mgrid[0:H, 0:W].astype(float)
+    T = np.asarray(T_world_camera, float)
+    D = np.stack([(u - K.cx) / K.fx, (v - K.cy) / K.fy, np.ones((H, W))], -1) @ T[:3, :3].T
+    C = T[:3, 3]
+    t = (plane_z - C[2]) / D[..., 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        for lo, hi in boxes:
+            a, b = (np.asarray(lo) - C) / D, (np.asarray(hi) - C) / D
+            near, far = np.minimum(a, b).max(-1), np.maximum(a, b).min(-1)
+            t = np.where((near <= far) & (near > 0), np.minimum(t, near), t)
+        if cylinder is not None:
+            (y0, z0), r = cylinder
+            dy, dz = C[1] - y0, C[2] - z0
+            qa = D[..., 1] ** 2 + D[..., 2] ** 2
+            qb = 2 * (dy * D[..., 1] + dz * D[..., 2])
+            disc = qb ** 2 - 4 * qa * (dy ** 2 + dz ** 2 - r ** 2)
+            hit = (-qb - np.sqrt(np.maximum(disc, 0))) / (2 * qa)
+            t = np.where((disc > 0) & (hit > 0), np.minimum(t, hit), t)
+    return t.astype(np.float32)  # the rays' optical-axis component is 1: t is the depth
+
+
+def _frame(K, T, depth):
+    from dlo.schema import Frame
+
+    return Frame(camera="c", model="m", intrinsics=K, T_world_camera=np.asarray(T).tolist(), source="sim",
+                 rgb=np.zeros((K.height, K.width, 3), np.uint8), depth=depth)
+
+
+def test_the_free_part_found_in_a_slab_across_the_row():
+    """From above, a cable 3 cm beside the row and 4 cm above the board, 25 cm out from the jaws:
+    the slab across the row there finds its axis within a millimetre; a block standing in the slab
+    on the row (larger in the view than the cable: a clip's box grown) is left out by its box; a
+    cable below the slab's floor is not seen."""
+    from dlo.geometry import Intrinsics, look_at, transform
+    from dlo.perception.held import free_part_at
+
+    K = Intrinsics(640, 480, 615.0, 615.0, 319.5, 239.5)
+    T = look_at([0.0, 0.0, 0.95], [0.0, 0.0, 0.02])
+    r = 0.00475
+    block = ((-0.015, -0.012, 0.02), (0.015, 0.012, 0.064))
+    frame = _frame(K, T, _depth_image(K, T, 0.02, boxes=[block], cylinder=((0.03, 0.06), r)))
+    held_at, along = np.array([-0.25, 0.0, 0.10]), np.array([1.0, 0.0])
+    kw = dict(diameter=2 * r, floor_z=0.032, ceiling=0.12)
+    exclude = [(transform(None, [0.0, 0.0, 0.042]), np.array([0.015, 0.012, 0.022]) + 0.01)]  # grown 1 cm
+    found = free_part_at(frame, held_at, along, 0.25, exclude=exclude, **kw)
+    assert found.point is not None, found.why
+    assert np.linalg.norm(found.point - [0.0, 0.03, 0.06]) < 0.001, found.point
+    block_taken = free_part_at(frame, held_at, along, 0.25, **kw)
+    assert abs(block_taken.point[1]) < 0.01, "without its box the block, the larger piece, is taken"
+    low = _frame(K, T, _depth_image(K, T, 0.02, cylinder=((0.03, 0.025), r)))
+    missed = free_part_at(low, held_at, along, 0.25, **kw)
+    assert missed.point is None and "slab" in missed.why
+
+
+def test_a_view_shifted_onto_the_clip_tops():
+    """A camera whose calibration is 6 mm off along the board (and levelled: no tilt left) puts two
+    clips' tops 6 mm off; shifted onto them, the view puts them where they stand."""
+    from dlo.calibration import shift_onto_tops
+    from dlo.geometry import Intrinsics, look_at
+
+    K = Intrinsics(640, 480, 615.0, 615.0, 319.5, 239.5)
+    T_true = np.asarray(look_at([0.0, 0.0, 0.95], [0.0, 0.0, 0.02]), float)
+    half = np.array([0.012, 0.008])
+    centres = [np.array([-0.1, 0.0]), np.array([0.1, 0.0])]
+    boxes = [((*(c - half), 0.02), (*(c + half), 0.064)) for c in centres]
+    depth = _depth_image(K, T_true, 0.02, boxes=boxes)
+    T_reported = T_true.copy()
+    T_reported[:2, 3] += [0.006, -0.004]
+    frame = _frame(K, T_reported, depth)
+    tops = [(np.r_[c, 0.02], 0.064, half) for c in centres]
+    shifted, shift = shift_onto_tops(frame, tops)
+    assert np.allclose(shift, [0.006, -0.004], atol=5e-4), shift
+    assert np.allclose(np.asarray(shifted.T_world_camera)[:3, 3], T_true[:3, 3], atol=5e-4)
+    assert shift_onto_tops(frame, [(np.array([2.0, 0.0, 0.02]), 0.064, half)]) == (frame, None)
+
+
 def test_a_world_where_no_panda_holds_a_cable_is_refused():
     world = artifacts.load(World, SCENES / "small" / "world.json")
     with pytest.raises(InputError, match="no Panda holds a cable"):

@@ -32,6 +32,10 @@
 8. **Where the jaws are seen** (``jaws_offset``): the middle of the gripper body's visible width
    along the cable, against where proprioception puts it: how far along the cable the view has
    drifted, which the cable's own shape cannot tell (stages/correct.py uses it).
+
+Far from the jaws, where one point of the cable is wanted and it hangs clear of everything
+(``free_part_at``, the mount's join): the largest piece of the view in a vertical slab across the
+cable, lifted onto the axis and read on a line through it; no mask, no chain to the jaws.
 """
 
 from __future__ import annotations
@@ -449,3 +453,57 @@ def reconstruct(frame: Frame, holder: TactileFrame, config: "ReconstructConfig",
                       jaws_offset=None if offset is None else offset.round(6).tolist())
     return Reconstruction(shape, prompt_xy, region,
                           {"prompts": t1 - t0, "segment": t2 - t1, "shape": t3 - t2, "total": t3 - t0})
+
+
+@dataclass
+class CrossSection:
+    """Where a held cable's free part crosses a vertical slab of the view (``free_part_at``)."""
+
+    point: np.ndarray | None  # world, on the cable's axis; None where it is not seen
+    pixels: int  # the seen cross-section's pixels
+    why: str
+
+
+def free_part_at(frame: Frame, held_at: np.ndarray, along: np.ndarray, reach_out: float, *, diameter: float,
+                 floor_z: float, ceiling: float, half_length: float = 0.02, half_width: float = 0.12,
+                 exclude: list[tuple[np.ndarray, np.ndarray]] = (), min_pixels: int = 12) -> CrossSection:
+    """The held cable where it crosses the slab ``reach_out`` +- ``half_length`` along the
+    horizontal unit vector ``along`` from the jaws at ``held_at``, up to ``half_width`` beside
+    that line, between ``floor_z`` and ``ceiling`` (world heights).
+
+    The whole-shape reconstruction needs a mask that reaches the jaws; far out (25 cm) the free
+    part hangs clear of everything, and all it takes is the slab: the largest connected piece of
+    the view in it, outside the ``exclude`` boxes (T_world_box, half extents: the clips, a margin
+    included), is the cable. Its seen surface lifted onto the axis (a cylinder's visible pixels lie
+    pi/4 of a radius nearer the camera than its axis, on average), a line through them (PCA), read
+    at ``reach_out``. Moves of the calibration along the board are not corrected here."""
+    import cv2
+
+    T_wc = np.asarray(frame.T_world_camera, float)
+    points = pixel_points(frame.depth, frame.intrinsics, T_wc)
+    along = np.array([along[0], along[1], 0.0]) / np.hypot(along[0], along[1])
+    across = np.array([-along[1], along[0], 0.0])
+    rel = points - np.asarray(held_at, float)
+    with np.errstate(invalid="ignore"):
+        s, c, z = rel @ along, rel @ across, points[..., 2]
+        inside = (np.abs(s - reach_out) <= half_length) & (np.abs(c) <= half_width) & (z > floor_z) & (z < ceiling)
+        for T_box, half in exclude:
+            local = (points - np.asarray(T_box, float)[:3, 3]) @ np.asarray(T_box, float)[:3, :3]
+            inside &= ~np.all(np.abs(local) <= np.asarray(half, float), axis=-1)
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(inside.astype(np.uint8), connectivity=8)
+    if n < 2:
+        return CrossSection(None, 0, f"nothing in the slab {100 * reach_out:.0f} cm out")
+    best = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+    area = int(stats[best, cv2.CC_STAT_AREA])
+    if area < min_pixels:
+        return CrossSection(None, area, f"{area} px in the slab {100 * reach_out:.0f} cm out (fewer than {min_pixels})")
+    P = points[labels == best]
+    rays = P - T_wc[:3, 3]
+    P = P + (np.pi / 4) * (diameter / 2) * rays / np.linalg.norm(rays, axis=1, keepdims=True)
+    centre = P.mean(0)
+    direction = np.linalg.svd(P - centre, full_matrices=False)[2][0]
+    rate = float(direction @ along)
+    if abs(rate) < 0.3:  # the piece runs across the slab's normal: its middle is the crossing
+        return CrossSection(centre, area, f"{area} px, across the row")
+    point = centre + direction * (reach_out - float((centre - held_at) @ along)) / rate
+    return CrossSection(point, area, f"{area} px")
