@@ -17,11 +17,11 @@ segment into the clip; then the helper walks on from clip to clip.
    tenths of a degree), then the largest piece of the view in a vertical slab across the row at
    the grasp's distance, between the board and the carrier's hand and clear of the clips, is the
    cable (dlo/perception/held.py ``free_part_at``; 25 cm out it hangs up to 9 cm beside the row).
-   ``sight.method = "shape"``: the held cable's whole shape reconstructed as at the handover and
-   corrected by the carrier's ViTac, read at that distance (it needs the stretch at the jaws in
-   view, which the hand hides from above, and from the inclined camera the carrier's arm hides the
-   row). Where the camera does not see the cable there, the droop guess from where the carrier's
-   ViTac puts the cable. Then the plan-handover machinery (candidates, IK, OMPL;
+   Where the slab sees nothing (near the carrier's jaws its hand hides the cable from above: a join
+   beside one clip), the inclined camera's view (``sight.views``), the held cable's whole shape
+   reconstructed as at the handover, corrected by the carrier's ViTac and read at that distance
+   (further out the carrier's arm hides the row from it). Where neither sees the cable there, the
+   droop guess from where the carrier's ViTac puts the cable. Then the plan-handover machinery (candidates, IK, OMPL;
    dlo/planning/cograsp.py) and the ViTac grasp with re-grasps (dlo/control/vitac_grasp.py).
 3. **push**: both TCPs go down together to the push height — the cable's axis (where the ViTac puts
    it in each hand) ``push_below`` under the lips' underside — quasi-statically in 1 mm legs, a
@@ -64,11 +64,13 @@ from dlo.control.vitac_grasp import VitacGraspConfig
 class SightConfig:
     enabled: bool = field(True, "the helper's first grasp goes where the camera sees the carrier's free cable; off, "
                           "or where the camera does not see it there: the droop guess")
-    camera: str = field("board", "the camera (the board's, over the row: from the inclined one the carrier's arm "
-                        "hides the row)")
-    method: str = field("slab", "slab: the largest piece of the view in a vertical slab across the row at the grasp's "
-                        "distance, clear of the clips (dlo/perception/held.py free_part_at); shape: the held cable's "
-                        "whole shape reconstructed as at the handover, read at that distance")
+    views: tuple[tuple[str, str], ...] = field(
+        (("board", "slab"), ("inclined", "shape")),
+        "(camera, method) looked through in turn until one sees the cable. slab: the largest piece of the view in a "
+        "vertical slab across the row at the grasp's distance, clear of the clips (dlo/perception/held.py "
+        "free_part_at); shape: the held cable's whole shape reconstructed as at the handover, read at that distance. "
+        "From above the carrier's hand hides the cable near its jaws (a join beside one clip), from the inclined "
+        "camera its arm hides the row further out")
     half_width: float = field(0.12, "slab: it reaches this far beside the row, m (the free part hung up to 9 cm "
                               "beside it 25 cm out)")
     clip_margin: float = field(0.01, "slab: the clips' boxes grown by this, m (their edges in a noisy view)")
@@ -213,8 +215,9 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
     from dlo.planning.scene import PlanningScene
     from dlo.sim.cell import SimCell
 
-    if config.sight.method not in ("slab", "shape"):
-        raise InputError(f"unknown sight method {config.sight.method!r} (slab or shape)")
+    for _, method in config.sight.views:
+        if method not in ("slab", "shape"):
+            raise InputError(f"unknown sight method {method!r} (slab or shape)")
     held = {r: c for r, c in holders(world).items() if world.robot(r).model == "panda"}
     if not held:
         raise InputError("no Panda holds a cable in this world")
@@ -658,8 +661,9 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                     why = str(e)
             raise _Failed(why)
 
-        def sighted(role: _Role, held_at: np.ndarray, reach_out: float, guess) -> tuple[np.ndarray | None, str]:
-            """Where the camera sees the cable that ``role`` holds, ``reach_out`` along the row from
+        def sighted(role: _Role, held_at: np.ndarray, reach_out: float, guess, camera: str,
+                    method: str) -> tuple[np.ndarray | None, str]:
+            """Where ``camera`` sees the cable that ``role`` holds, ``reach_out`` along the row from
             its jaws (at ``held_at``), the view levelled on the board first. ``slab`` (the module
             docstring, 2.): the view shifted onto the clips' tops, the cable's piece in a slab across
             the row. ``shape``: the held shape reconstructed from one frame (the handover's
@@ -673,9 +677,9 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
             from stages.correct import correct
 
             try:
-                frame = cell.frame(config.sight.camera, seed=config.seed + 31)
+                frame = cell.frame(camera, seed=config.seed + 31)
             except InputError as e:
-                return None, f"no {config.sight.camera} camera ({e})"
+                return None, f"no {camera} camera ({e})"
             tactile = cell.tactile_frame(role.name, dataclasses.replace(
                 config.grasp.sensing, seed=config.grasp.sensing.seed + config.seed + 37))
             # The camera's calibration tilts and lifts the board's points by up to 2-3 cm (1.4 cm
@@ -683,7 +687,7 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
             # cable is what lies above the board and below the carrier's hand (the arm over it is not).
             frame, levelled = level_on_plane(frame, board_outline, board_top)
             ceiling = float(np.asarray(tactile.T_world_tcp)[2, 3]) + config.sight.ceiling
-            if config.sight.method == "slab":
+            if method == "slab":
                 from dlo.calibration import shift_onto_tops
                 from dlo.perception.held import free_part_at
                 from dlo.sim.clips import clip_boxes
@@ -700,7 +704,7 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                 cut = free_part_at(frame, held_at, along, reach_out, diameter=cable.diameter,
                                    floor_z=board_top + config.sight.above_board, ceiling=ceiling,
                                    half_width=config.sight.half_width, exclude=exclude)
-                p, how = cut.point, f"the {config.sight.camera} view's slab {100 * reach_out:.1f} cm out: {cut.why}"
+                p, how = cut.point, f"the {camera} view's slab {100 * reach_out:.1f} cm out: {cut.why}"
                 if shifted is not None:
                     how += f", the view shifted {1000 * shifted[0]:+.0f}, {1000 * shifted[1]:+.0f} mm onto the clips"
                 if levelled is None:
@@ -713,7 +717,7 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                     also_near=np.array([guess(x) for x in np.arange(0.0, reach_out + 0.05, 0.01)]),
                     near_radius=config.sight.near_guess).shape
             except InputError as e:
-                return None, f"the {config.sight.camera} view: {e}"
+                return None, f"the {camera} view: {e}"
             corrected = "corrected by the ViTac"
             try:
                 shape = correct(shape, tactile, config.sight.correct)
@@ -724,8 +728,8 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
             if levelled is None:
                 how += ", the view not levelled (too little of the board seen)"
             if p is None:
-                return None, f"the {config.sight.camera} view: {how}, {corrected}"
-            return lowest_for(role, p, f"the {config.sight.camera} view: {how}, {corrected}")
+                return None, f"the {camera} view: {how}, {corrected}"
+            return lowest_for(role, p, f"the {camera} view: {how}, {corrected}")
 
         def lowest_for(role: _Role, p: np.ndarray, how: str) -> tuple[np.ndarray, str]:
             """Seen lower than the fingertips may go (the view is a few mm off): the grasp as low as
@@ -835,7 +839,13 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
 
                     cable_at = droop_guess(reach_out)
                     if config.sight.enabled:
-                        seen_at, how = sighted(C, held_at, reach_out, guess=droop_guess)
+                        looks = []
+                        for camera, method in config.sight.views:
+                            seen_at, how = sighted(C, held_at, reach_out, droop_guess, camera, method)
+                            looks.append(how)
+                            if seen_at is not None:
+                                break
+                        how = "; ".join(looks)
                         if seen_at is not None:
                             off = 1000 * (seen_at - cable_at)
                             how += f"; {off @ across:+.0f} mm across the row, {off[2]:+.0f} mm up from the droop guess"
