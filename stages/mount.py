@@ -686,18 +686,14 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
             # and 0.5 deg off): the board, flat and of known height, levels the view first; then the
             # cable is what lies above the board and below the carrier's hand (the arm over it is not).
             frame, levelled = level_on_plane(frame, board_outline, board_top)
+            unlevelled = "" if levelled is not None else ", the view not levelled (too little of the board seen)"
             ceiling = float(np.asarray(tactile.T_world_tcp)[2, 3]) + config.sight.ceiling
             if method == "slab":
                 from dlo.calibration import shift_onto_tops
                 from dlo.perception.held import free_part_at
-                from dlo.sim.clips import clip_boxes
+                from dlo.sim.clips import clip_boxes, top_face
 
-                tops = []
-                for c in world.clips:
-                    T_c = np.asarray(c.T_world_clip, float)
-                    half = np.abs(T_c[:2, :2]) @ [c.pocket_width / 2 + c.post_thickness, c.length / 2]
-                    tops.append((T_c[:3, 3], T_c[2, 3] + c.base_height + c.slot_depth, half))
-                frame, shifted = shift_onto_tops(frame, tops)
+                frame, shifted = shift_onto_tops(frame, [top_face(c) for c in world.clips])
                 grow = config.sight.clip_margin
                 exclude = [(np.asarray(c.T_world_clip, float) @ b.T_clip_box, np.asarray(b.half_extents) + grow)
                            for c in world.clips for b in clip_boxes(c)]
@@ -707,8 +703,7 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                 p, how = cut.point, f"the {camera} view's slab {100 * reach_out:.1f} cm out: {cut.why}"
                 if shifted is not None:
                     how += f", the view shifted {1000 * shifted[0]:+.0f}, {1000 * shifted[1]:+.0f} mm onto the clips"
-                if levelled is None:
-                    how += ", the view not levelled (too little of the board seen)"
+                how += unlevelled
                 return (None, how) if p is None else lowest_for(role, p, how)
             try:
                 shape = reconstruct(frame, tactile, dataclasses.replace(
@@ -725,8 +720,7 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                 corrected = f"uncorrected ({e})"
             p, how = point_out_along(shape.points, shape.observed, held_at, along, reach_out,
                                      config.sight.extrapolate)
-            if levelled is None:
-                how += ", the view not levelled (too little of the board seen)"
+            how += unlevelled
             if p is None:
                 return None, f"the {camera} view: {how}, {corrected}"
             return lowest_for(role, p, f"the {camera} view: {how}, {corrected}")

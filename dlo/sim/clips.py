@@ -58,6 +58,19 @@ def clip_boxes(clip: ClipSpec) -> list[ClipBox]:
     return boxes
 
 
+def top_face(clip: ClipSpec) -> tuple[np.ndarray, float, np.ndarray]:
+    """The clip's flat top (its posts' and lips' tops, the entrance between them) as a camera sees
+    it from above: the world point at its centre, its height, its half extents along world x and y."""
+    T = np.asarray(clip.T_world_clip, float)
+    boxes = [(T @ b.T_clip_box, np.asarray(b.half_extents)) for b in clip_boxes(clip)]
+    tops = [Tb[2, 3] + np.abs(Tb[2, :3]) @ h for Tb, h in boxes]
+    z = max(tops)
+    face = [(Tb, h) for (Tb, h), t in zip(boxes, tops) if t >= z - 1e-9]
+    lo = np.min([Tb[:2, 3] - np.abs(Tb[:2, :3]) @ h for Tb, h in face], axis=0)
+    hi = np.max([Tb[:2, 3] + np.abs(Tb[:2, :3]) @ h for Tb, h in face], axis=0)
+    return np.r_[(lo + hi) / 2, z], float(z), (hi - lo) / 2
+
+
 def build(p, clip: ClipSpec, **kw) -> int:
     """Create the clip as a static pybullet body; ``kw``: the physics client. Returns its id."""
     T = np.asarray(clip.T_world_clip, float)
