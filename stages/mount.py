@@ -12,11 +12,12 @@ segment into the clip; then the helper walks on from clip to clip.
    longer free part (from the shape, when given) ahead, ``approach_height`` above the push height.
    A straight line, IK per waypoint, each waypoint checked against the cell (dlo/planning/scene.py).
 2. **join**: the helper's co-grasp beyond the last clip, top-down, where the board's camera sees
-   the carrier's free cable (``sight``): the view levelled on the board and shifted along it onto
-   the clips' tops (dlo/calibration.py: the camera's calibration is off by a centimetre and some
-   tenths of a degree), then the largest piece of the view in a vertical slab across the row at
-   the grasp's distance, between the board and the carrier's hand and clear of the clips, is the
-   cable (dlo/perception/held.py ``free_part_at``; 25 cm out it hangs up to 9 cm beside the row).
+   the carrier's free cable (``sight``), looked at once the helper waits over the join out of the
+   camera's way (``wait_over``; the free part keeps moving in the carrier's jaws): the view
+   levelled on the board and shifted along it onto the clips' tops (dlo/calibration.py: the
+   camera's calibration is off by a centimetre and some tenths of a degree), then the largest
+   piece of the view in a vertical slab across the row at the grasp's distance, between the board
+   and the carrier's hand and clear of the clips, is the cable (dlo/perception/held.py ``free_part_at``; 25 cm out it hangs up to 9 cm beside the row).
    Where the slab sees nothing (near the carrier's jaws its hand hides the cable from above: a join
    beside one clip), the inclined camera's view (``sight.views``), the held cable's whole shape
    reconstructed as at the handover, corrected by the carrier's ViTac and read at that distance
@@ -106,6 +107,13 @@ class MountConfig:
                          "towards the palm and is re-grasped)")
     sight: SightConfig = field(SightConfig(), "the helper's first grasp where the inclined camera sees the "
                                "carrier's free cable")
+    wait_over: tuple[float, float] = field(
+        (0.08, 0.10), "before the look the helper waits this far out along the row and this much higher than its "
+        "pre-grasp over where the droop guess puts the free cable, m, clear of the board camera's view of it ((0, 0): "
+        "where it stands). The free part keeps moving in the carrier's jaws (an experiment's seed 15: 31 mm down "
+        "over 4.5 s after the carry, the look 4.4 s before the closing put it 25 mm too high): waiting there, the "
+        "look comes after the helper's move and 4.3 s before the closing (seeds 7 and 15; 5.4 and 4.4 s from where "
+        "it stood)")
     tension_force: float = field(1.0, "the helper draws the cable straight until it pulls back with this, N")
     tension_travel: float = field(0.03, "... moving out along the row at most this far, m")
     give_travel: float = field(0.01, "... the hand ahead easing the cable towards the pusher at most this far, m")
@@ -725,6 +733,20 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                 return None, f"the {camera} view: {how}, {corrected}"
             return lowest_for(role, p, f"the {camera} view: {how}, {corrected}")
 
+        def wait_near(cable_at: np.ndarray) -> None:
+            """The helper over the join, ``wait_over`` out and up from its pre-grasp there; where it
+            cannot go, it waits where it stands."""
+            out, up = config.wait_over
+            try:
+                T_g, q_g = lean_pose(H, far * [1, 1, 0] + [0, 0, cable_at[2]], C.arm.q(), cable_at=cable_at)
+                T_w = T_g.copy()
+                T_w[:3, 3] += -config.join.pregrasp * T_g[:3, 2] + out * along + [0.0, 0.0, up]
+                watch.phase = "waiting over the join"
+                plan_to(H, T_w, "waiting over the join", q_hint=q_g)
+                note("wait", f"over the join, {100 * out:.0f} cm out and {100 * up:.0f} cm up from its pre-grasp")
+            except _Failed as e:
+                note("wait", f"where it stands ({e})")
+
         def lowest_for(role: _Role, p: np.ndarray, how: str) -> tuple[np.ndarray, str]:
             """Seen lower than the fingertips may go (the view is a few mm off): the grasp as low as
             they may, the cable then lands towards the palm and is re-grasped."""
@@ -832,6 +854,8 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                         return held_at + x * along - [0.0, 0.0, config.droop * x ** 2]
 
                     cable_at = droop_guess(reach_out)
+                    if config.sight.enabled and any(config.wait_over):
+                        wait_near(cable_at)
                     if config.sight.enabled:
                         looks = []
                         for camera, method in config.sight.views:

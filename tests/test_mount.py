@@ -51,25 +51,17 @@ def three_clips(held_by_panda):
 def test_three_clip_mount(three_clips):
     """The row: the helper joins beyond the last clip where the board's camera sees the free cable,
     the first clip is pushed by both, the carrier walks to the middle one, the helper to the last;
-    the robots find every clip seated, the first and last hold the cable after both let go, and no
-    arm touched anything but the cable (the simulator's contacts)."""
+    the robots find every clip seated, every clip holds the cable after both let go, and no arm
+    touched anything but the cable (the simulator's contacts)."""
     after, log, truth = three_clips
     assert log.outcome == "mounted", log.failure
     assert [p.clip for p in log.pushes] == ["clip1", "clip2", "clip3"]
     assert "the board view's slab 25.5 cm out" in next(t.note for t in log.transitions if t.state == "sight")
     assert all(p.seated for p in log.pushes)
-    assert truth.mounted["clip1"] and truth.mounted["clip3"]
+    assert truth.mounted == {"clip1": True, "clip2": True, "clip3": True}
     assert truth.collisions == []
     for p in log.pushes:  # every grasp beside a clip ended with the cable near the TCP
         assert p.grasp and p.grasp[-1].gap is not None and p.grasp[-1].gap < 0.0093
-
-
-@pytest.mark.xfail(strict=True, reason="the seat check judges the cable's height in the pushing hand, beside "
-                   "the clip: at clip2 the hand reached the push height while over the clip the cable "
-                   "stayed on the lips (its axis 1.1 mm above their underside, the push stalled at 12.7 N)")
-def test_three_clip_mount_holds_the_cable_in_every_clip(three_clips):
-    _, _, truth = three_clips
-    assert truth.mounted == {"clip1": True, "clip2": True, "clip3": True}
 
 
 def test_the_cable_seen_out_along_the_row():

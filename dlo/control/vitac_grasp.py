@@ -49,10 +49,13 @@ class GraspResult:
 
 def vitac_grasp(cell, arm, cable_diameter: float, config: VitacGraspConfig, *, seed: int,
                 true_gap: Callable[[], float] | None, note: Callable[[str, str], None],
-                phase: Callable[[str], None] = lambda name: None) -> GraspResult:
+                phase: Callable[[str], None] = lambda name: None, blind_opening: float | None = None) -> GraspResult:
     """Close ``arm``'s jaws where it stands, and re-grasp as above. ``true_gap`` reads the
     simulator's truth after each closing (for the record, never for the decision; None on the real cell); ``note`` logs a
-    transition; ``phase`` names the phase for a contact watch."""
+    transition; ``phase`` names the phase for a contact watch. ``blind_opening``: how far the jaws
+    open before backing off from a cable on the finger's blind part (default: ``regrasp_opening``
+    wider than the cable). A free cable bent against one finger rides up with it: the mount's join,
+    an experiment's seed 7, five such re-grasps each found the cable 16-20 mm towards the palm again."""
     from dlo.geometry import transform
     from dlo.perception.tactile import axis_in_tcp, find_contact, grasp_centre_in_tcp
 
@@ -62,6 +65,7 @@ def vitac_grasp(cell, arm, cable_diameter: float, config: VitacGraspConfig, *, s
     gaps: list[float] = []
     outcome = "held"
     for attempt in range(1 + config.max_regrasps):
+        reopen = cable_diameter + config.regrasp_opening
         phase("grasp" if attempt == 0 else f"re-grasp {attempt}")
         arm.grip(0.0)
         arm.hold(config.settle_s)
@@ -89,6 +93,7 @@ def vitac_grasp(cell, arm, cable_diameter: float, config: VitacGraspConfig, *, s
             # its tip, so the cable lies on the blind part towards the palm. Back off by half the
             # gel and look again.
             move = np.array([0.0, 0.0, -half_gel])
+            reopen = blind_opening or reopen
         else:
             outcome = "held"
             T_tcp_gel = np.asarray(frame.T_tcp_gel, float)
@@ -105,7 +110,7 @@ def vitac_grasp(cell, arm, cable_diameter: float, config: VitacGraspConfig, *, s
             if last or (gap <= config.regrasp_above and not clipped):
                 break
         attempt_log.move = move.round(6).tolist()
-        arm.grip(min(gripper.stroke, cable_diameter + config.regrasp_opening))
+        arm.grip(min(gripper.stroke, reopen))
         # the move is measured from the encoders' TCP; the arm's own kinematics carry it out
         T_target = arm.tcp() @ transform(None, move)
         path = arm.line_waypoints(T_target, spacing=0.002)
@@ -129,7 +134,8 @@ def searching_grasp(cell, arm, cable_diameter: float, config: VitacGraspConfig,
     comes to the offset pose from as far behind it and closes there. ``move(T)`` takes the TCP to T
     by the caller's means and returns '' or why it could not (that offset is skipped; a back-off
     refused ends the search). ``opening``: how far the jaws open for each offset (default: the
-    re-grasp's ``regrasp_opening`` wider than the cable). The result holds every closing's tries
+    re-grasp's ``regrasp_opening`` wider than the cable), and before backing off from a cable on the
+    fingers' blind part (``vitac_grasp``'s ``blind_opening``). The result holds every closing's tries
     and true gaps."""
     from dlo.geometry import transform
 
@@ -150,7 +156,7 @@ def searching_grasp(cell, arm, cable_diameter: float, config: VitacGraspConfig,
             if why:
                 continue
         result = vitac_grasp(cell, arm, cable_diameter, config, seed=seed + k, true_gap=true_gap, note=note,
-                             phase=phase)
+                             phase=phase, blind_opening=opening)
         tries += result.tries
         gaps += result.true_gaps
         if result.outcome != "missed":
