@@ -17,7 +17,8 @@ segment into the clip; then the helper walks on from clip to clip.
    levelled on the board and shifted along it onto the clips' tops (dlo/calibration.py: the
    camera's calibration is off by a centimetre and some tenths of a degree), then the largest
    piece of the view in a vertical slab across the row at the grasp's distance, between the board
-   and the carrier's hand and clear of the clips, is the cable (dlo/perception/held.py ``free_part_at``; 25 cm out it hangs up to 9 cm beside the row).
+   and the carrier's hand and clear of the clips, is the cable (dlo/perception/held.py
+   ``free_part_at``; 25 cm out it hangs up to 9 cm beside the row).
    Where the slab sees nothing (near the carrier's jaws its hand hides the cable from above: a join
    beside one clip), the inclined camera's view (``sight.views``), the held cable's whole shape
    reconstructed as at the handover, corrected by the carrier's ViTac and read at that distance
@@ -196,6 +197,18 @@ def point_out_along(points: np.ndarray, observed: np.ndarray, held_at: np.ndarra
     return p, f"seen {100 * seen_to:.1f} cm out, followed straight to {100 * reach_out:.1f} cm"
 
 
+def free_cable(points: np.ndarray, held_at: np.ndarray, length: float) -> tuple[float, float, np.ndarray]:
+    """How far a cable of ``length`` runs beyond a grasp at ``held_at`` on its shape ``points``:
+    (on the longer side seen, at most, that side's end). The shape seen may stop short of the
+    cable's ends (an experiment's seed 19: 34 of its 60 cm seen, the longer side 21.8 cm beyond the
+    grasp, 41 cm in truth); the rest of its length lies beyond one end or the other."""
+    s = arc_length(points)
+    k = int(np.argmin(np.linalg.norm(points - held_at, axis=1)))
+    sides = (s[k], s[-1] - s[k])
+    longer = 1 if sides[1] >= sides[0] else 0
+    return float(sides[longer]), float(max(sides[longer], length - sides[1 - longer])), points[-1 if longer else 0]
+
+
 @dataclasses.dataclass
 class _Role:
     name: str
@@ -288,20 +301,19 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
 
     # which way the carrier turns its hand: the cable's longer free part ahead along the row
     T_carrier = kins[carrier].fk(world.robot_q.get(carrier, world.robot(carrier).home))
-    sign = None
+    sign, shape_note = None, ""
     if shape is not None:
         if len(shape.points) < 3:
             raise InputError("the shape has fewer than 3 points")
-        S = np.asarray(shape.points, float)
-        s = arc_length(S)
-        k = int(np.argmin(np.linalg.norm(S - T_carrier[:3, 3], axis=1)))
-        ahead = S[-1] if s[-1] - s[k] >= s[k] else S[0]
-        free = max(s[-1] - s[k], s[k])
+        seen, at_most, ahead = free_cable(np.asarray(shape.points, float), T_carrier[:3, 3], cable.length)
         row = float((origins[-1] - origins[0]) @ along) + 2 * config.grasp_beside
-        if free < row:
-            raise ActionError(f"the cable reaches {100 * free:.1f} cm beyond the carrier's grasp, the row of "
+        if at_most < row:
+            raise ActionError(f"the cable reaches {100 * at_most:.1f} cm beyond the carrier's grasp, the row of "
                               f"{len(fixtures)} clip(s) needs {100 * row:.1f} cm (the bin grasp left too little "
                               "free cable)")
+        if seen < row:
+            shape_note = (f"; the shape seen ends {100 * seen:.1f} cm beyond the grasp, the cable's length leaves up "
+                          f"to {100 * at_most:.1f} cm")
         sign = 1.0 if (ahead - T_carrier[:3, 3]) @ T_carrier[:3, 1] >= 0 else -1.0
 
     # every fixture within reach before anything moves (exit 1, the world unchanged)
@@ -814,7 +826,7 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                         d = seen[2] * (1.0 if seen[2][1] >= 0 else -1.0)  # along the TCP's y
                         level = float(np.clip(np.arctan2(d[2], d[1]), -np.radians(config.max_level_deg),
                                               np.radians(config.max_level_deg)))
-                    record.note = f"the cable crossed the carrier's pads at {np.degrees(level):.0f} deg"
+                    record.note = f"the cable crossed the carrier's pads at {np.degrees(level):.0f} deg" + shape_note
                     # the carrier's pose there and the helper's beyond the last clip, together: the
                     # carrier's elbow may stand where the helper's forearm must pass
                     far = beside(last, 1, config.anchor_beyond if last else config.lean_beside)

@@ -14,7 +14,7 @@ from dlo.sim import clips
 from dlo.sim.cable import world_centrelines
 from dlo.world import CableSpec, FULL_RUN_CABLE_DIAMETER
 from dlo.holding import holders
-from stages.mount import MountConfig, mount, point_out_along
+from stages.mount import MountConfig, free_cable, mount, point_out_along
 from stages.new_held import NewHeldConfig, new_held
 from tests.conftest import SCENES, run_dlo
 
@@ -85,6 +85,21 @@ def test_the_cable_seen_out_along_the_row():
     p, _ = point_out_along(shape, far, held_at, along, 0.05, extrapolate=0.05)
     first = shape[np.flatnonzero(far)[0]]
     assert np.allclose(p, first * 0.05 / first[0], atol=1e-9)
+
+
+def test_the_free_cable_beyond_the_grasp_from_a_shape_seen_in_part():
+    """A shape that stops short of the cable's ends: the longer side seen leads, and the cable's
+    length bounds how far it may reach (34 of 60 cm seen, 21.8 cm beyond the grasp: up to 47.6 cm,
+    not too little for a 25 cm row); a whole shape reaches as far as seen."""
+    x = np.linspace(-0.124, 0.218, 343)
+    points = np.column_stack([x, np.zeros_like(x), np.zeros_like(x)])
+    for pts in (points, points[::-1]):
+        seen, at_most, ahead = free_cable(pts, np.zeros(3), length=0.60)
+        assert seen == pytest.approx(0.218, abs=1e-3) and at_most == pytest.approx(0.476, abs=1e-3)
+        assert ahead == pytest.approx([0.218, 0.0, 0.0])
+    whole = np.column_stack([np.linspace(-0.20, 0.40, 601), np.zeros(601), np.zeros(601)])
+    seen, at_most, _ = free_cable(whole, np.zeros(3), length=0.60)
+    assert seen == pytest.approx(0.40, abs=1e-3) and at_most == pytest.approx(0.40, abs=1e-3)
 
 
 def test_a_view_levelled_on_the_board():
