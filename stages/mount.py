@@ -201,7 +201,7 @@ def free_cable(points: np.ndarray, held_at: np.ndarray, length: float) -> tuple[
     """How far a cable of ``length`` runs beyond a grasp at ``held_at`` on its shape ``points``:
     (on the longer side seen, at most, that side's end). The shape seen may stop short of the
     cable's ends (an experiment's seed 19: 34 of its 60 cm seen, the longer side 21.8 cm beyond the
-    grasp, 41 cm in truth); the rest of its length lies beyond one end or the other."""
+    grasp, 40 cm in truth); the rest of its length lies beyond one end or the other."""
     s = arc_length(points)
     k = int(np.argmin(np.linalg.norm(points - held_at, axis=1)))
     sides = (s[k], s[-1] - s[k])
@@ -745,9 +745,9 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                 return None, f"the {camera} view: {how}, {corrected}"
             return lowest_for(role, p, f"the {camera} view: {how}, {corrected}")
 
-        def wait_near(cable_at: np.ndarray) -> None:
-            """The helper over the join, ``wait_over`` out and up from its pre-grasp there; where it
-            cannot go, it waits where it stands."""
+        def wait_near(far: np.ndarray, cable_at: np.ndarray) -> None:
+            """The helper over its join at ``far`` on the row, ``wait_over`` out and up from its
+            pre-grasp there; where it cannot go, it waits where it stands."""
             out, up = config.wait_over
             try:
                 T_g, q_g = lean_pose(H, far * [1, 1, 0] + [0, 0, cable_at[2]], C.arm.q(), cable_at=cable_at)
@@ -866,9 +866,9 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                         return held_at + x * along - [0.0, 0.0, config.droop * x ** 2]
 
                     cable_at = droop_guess(reach_out)
-                    if config.sight.enabled and any(config.wait_over):
-                        wait_near(cable_at)
                     if config.sight.enabled:
+                        if any(config.wait_over):
+                            wait_near(far, cable_at)
                         looks = []
                         for camera, method in config.sight.views:
                             seen_at, how = sighted(C, held_at, reach_out, droop_guess, camera, method)
