@@ -26,14 +26,16 @@ segment into the clip; then the helper walks on from clip to clip.
    droop guess from where the carrier's ViTac puts the cable. Then the plan-handover machinery (candidates, IK, OMPL;
    dlo/planning/cograsp.py) and the ViTac grasp with re-grasps (dlo/control/vitac_grasp.py).
 3. **push**: both TCPs go down together to the push height — the cable's axis (where the ViTac puts
-   it in each hand) ``push_below`` under the lips' underside — quasi-statically in 1 mm legs, a
+   it in each hand) over the row, ``push_below`` under the lips' underside — quasi-statically in 1 mm legs, a
    feedforward push: the descent pauses while the pushing hand feels more than
    ``feedforward_force`` (its external force estimated from the joint torques, as a Panda does).
 4. **seat check** (the robots' own, no truth): the pushing hand reached the push height under the
    cap (geometry and force: a push that jams against the clip stalls short of it), and its ViTac
    still sees the cable in its hand (tactile). The force is logged, peak and end, but cannot
    confirm the snap by itself: a seated cable pressed onto the slot's floor reads as much as one
-   jammed on the lips.
+   jammed on the lips. Seated, the pushing hands ease up until the cable's axis in them is at the
+   pocket's middle height (``ease``) before any hand opens: bent over the pocket's floor edge by
+   the push, the cable sprang back out through the lips when the jaws let it go.
 5. **walk**: the carrier lets go and makes room; the helper lets go, backs off up and grasps the
    cable just beyond the next clip (it lies there on the clip's lips, cantilevered from the seated
    clip behind; ViTac re-grasps find it along the fingers), and pushes it in alone, the seated clip
@@ -136,6 +138,10 @@ class MountConfig:
     push_speed: float = field(0.01, "descent speed of the push, m/s")
     feedforward_force: float = field(10.0, "the push pauses while the pushing hand feels more than this, N",
                                      "Sec. III-C")
+    ease: bool = field(True, "after a seated push the pushing hands rise until the cable's axis in them lies at the "
+                       "pocket's middle height before anything lets go: pushed to the push height the cable beside the "
+                       "clip is bent over the pocket's floor edge, and a hand opening on it flung it back out through the "
+                       "lips (an experiment's seeds 4 and 5, the middle clip, the moment the jaws opened)")
     push_timeout: float = field(3.0, "a push held back by the cap this long in all is given up, s")
     reach_tolerance: float = field(0.003, "the push counts as reaching the push height within this, m (short of it "
                                    "by less than push_below, the axis is under the lips)")
@@ -214,6 +220,20 @@ class _Role:
     name: str
     arm: object  # SimArm
     scene: object  # PlanningScene
+
+
+def axis_onto(T_tcp: np.ndarray, axis_in_tcp: np.ndarray, on_row: np.ndarray | None, across: np.ndarray, z: float,
+              at_least: float = -np.inf) -> np.ndarray:
+    """The TCP pose, turned as ``T_tcp``, that puts the cable's axis where the hand holds it
+    (``axis_in_tcp``, from the ViTac) at height ``z`` and, given a point ``on_row``, onto the
+    vertical plane through it along the row (``across`` its horizontal normal); the TCP no lower
+    than ``at_least``."""
+    T = np.array(T_tcp, float)
+    seen = T[:3, :3] @ np.asarray(axis_in_tcp, float)
+    if on_row is not None:
+        T[:3, 3] -= ((T[:3, 3] + seen - np.asarray(on_row, float)) @ across) * across
+    T[2, 3] = max(at_least, z - seen[2])
+    return T
 
 
 def _pitch(angle: float) -> np.ndarray:
@@ -565,16 +585,26 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
             z_axis = push_axis_z(clip)
             targets, start_z = {}, feeler.arm.tcp()[2, 3]
             for role in movers:
-                T = role.arm.tcp().copy()
-                T[2, 3] = z_axis - (T[:3, :3] @ offset_in_hand(role))[2]  # the axis, not the TCP, to z_axis
-                targets[role.name] = T
-            # quickly down to 5 mm above where the cable meets the lips, then the push proper
-            near = {}
+                # onto the row too: a re-grasp that found the cable across the jaws leaves the hand
+                # where it found it (an experiment's seed 4: 4 cm across the row, the cable pushed
+                # down beside the clip, no force felt)
+                targets[role.name] = axis_onto(role.arm.tcp(), offset_in_hand(role),
+                                               origins[fixtures.index(clip)], across, z_axis)
+            # quickly down to 5 mm above where the cable meets the lips (first up to there, where a
+            # hand lower than that has to move across), then the push proper
+            lifts, near = {}, {}
             for n, T in targets.items():
                 Tn = roles[n].arm.tcp().copy()
                 Tn[:3, :3] = T[:3, :3]
-                Tn[2, 3] = max(T[2, 3], min(Tn[2, 3], T[2, 3] + (lips_z(clip) + 0.005 - z_axis)))
+                z_near = T[2, 3] + (lips_z(clip) + 0.005 - z_axis)
+                if np.linalg.norm(T[:2, 3] - Tn[:2, 3]) > 0.001 and Tn[2, 3] < z_near:
+                    Tn[2, 3] = z_near
+                    lifts[n] = Tn.copy()
+                Tn[:2, 3] = T[:2, 3]
+                Tn[2, 3] = max(T[2, 3], min(Tn[2, 3], z_near))
                 near[n] = Tn
+            if lifts:
+                move_pair(lifts, f"up over {clip.name}")
             move_pair(near, f"down to {clip.name}")
             tare = feeler.arm.external_force(np.zeros(3))
             peak, force, waited, gave = 0.0, 0.0, 0.0, 0.0
@@ -616,6 +646,15 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
             record.reached = bool(axis_z <= z_axis + config.reach_tolerance)
             record.peak_force = round(peak, 3)
             record.end_force = round(force, 3)
+
+        def ease(clip, movers: list[_Role]) -> None:
+            """The pushing hands up until the cable's axis in them is at the pocket's middle height."""
+            z_mid = top_of[clip.name] + clip.base_height + (clip.slot_depth - clip.lip_height) / 2
+            targets = {}
+            for role in movers:
+                T = role.arm.tcp()
+                targets[role.name] = axis_onto(T, offset_in_hand(role), None, across, z_mid, at_least=T[2, 3])
+            move_pair(targets, f"easing the push on {clip.name}", speed=config.push_speed)
 
         def tension(travel: float) -> None:
             """The helper moves out along the row in 2 mm steps until the cable pulls it back: a
@@ -917,6 +956,8 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                     if attempt:
                         # the cable slid up the fingers: grasp it afresh where the hand is, push again
                         pusher = pushers[0]
+                        if config.ease:  # opening on the cable bent into the clip flings it out (seed 4)
+                            ease(clip, [pusher])
                         pusher.arm.grip(min(pusher.arm.spec.gripper.stroke,
                                             cable.diameter + config.grasp.regrasp_opening))
                         grasp_here(pusher, i, record)
@@ -936,6 +977,8 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                         break
                 if not record.seated:
                     raise _Failed(f"{clip.name} not seated ({record.note})")
+                if config.ease:
+                    ease(clip, pushers)
             # 6. release
             watch.phase = "release"
             hands = [roles[n] for n in (carrier, helper) if n in holding]

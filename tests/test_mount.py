@@ -14,7 +14,7 @@ from dlo.sim import clips
 from dlo.sim.cable import world_centrelines
 from dlo.world import CableSpec, FULL_RUN_CABLE_DIAMETER
 from dlo.holding import holders
-from stages.mount import MountConfig, free_cable, mount, point_out_along
+from stages.mount import MountConfig, axis_onto, free_cable, mount, point_out_along
 from stages.new_held import NewHeldConfig, new_held
 from tests.conftest import SCENES, run_dlo
 
@@ -100,6 +100,26 @@ def test_the_free_cable_beyond_the_grasp_from_a_shape_seen_in_part():
     whole = np.column_stack([np.linspace(-0.20, 0.40, 601), np.zeros(601), np.zeros(601)])
     seen, at_most, _ = free_cable(whole, np.zeros(3), length=0.60)
     assert seen == pytest.approx(0.40, abs=1e-3) and at_most == pytest.approx(0.40, abs=1e-3)
+
+
+def test_the_push_brings_the_cable_in_hand_onto_the_row():
+    """A hand that re-grasped the cable 4 cm across the row (the jaws closing across it), the cable
+    2 mm off its TCP: the push target puts the cable's axis, not the TCP, over the clip's row at the
+    push height, the hand turned as it is; the ease only ever raises the hand."""
+    along, across = np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])
+    T = np.eye(4)
+    T[:3, 0], T[:3, 1], T[:3, 2] = across, np.cross([0.0, 0.0, -1.0], across), [0.0, 0.0, -1.0]
+    T[:3, 3] = [0.90, -0.56, 0.10]
+    in_hand = np.array([0.002, 0.0, 0.003])  # across the jaws and towards the palm, TCP frame
+    clip_at = np.array([0.95, -0.60, 0.02])
+    target = axis_onto(T, in_hand, clip_at, across, 0.05)
+    axis = (target @ np.r_[in_hand, 1.0])[:3]
+    assert np.allclose(target[:3, :3], T[:3, :3])
+    assert (axis - clip_at) @ across == pytest.approx(0.0, abs=1e-12)
+    assert axis[2] == pytest.approx(0.05) and axis @ along == pytest.approx(0.90)
+    raised = axis_onto(target, in_hand, None, across, 0.04, at_least=target[2, 3])
+    assert np.allclose(raised, target)
+    assert (axis_onto(target, in_hand, None, across, 0.06) @ np.r_[in_hand, 1.0])[2] == pytest.approx(0.06)
 
 
 def test_a_view_levelled_on_the_board():
