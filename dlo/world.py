@@ -185,9 +185,10 @@ class ClipSpec:
     base_height: float = field(0.03, "the pedestal under the slot, m: a formboard clip stands off the board, so "
                                "that fingers holding the cable either side of it clear the board (the Pandas' "
                                "fingertips reach 12 mm below the held cable's axis)")
-    lip_stiffness: float = field(6e3, "contact stiffness of the clip's plastic, N/m: how much the lips give to a "
-                                 "cable pressed into them (the 9.5 mm cable seats under 3 N, the 11 mm under 10 N: "
-                                 "tests/test_clips.py)")
+    lip_stiffness: float = field(1.2e4, "contact stiffness of the clip's plastic, N/m: how much the lips give to a "
+                                 "cable pressed into them, and give it back (the 9.5 mm cable seats under 8 N, the "
+                                 "11 mm under 20 N: tests/test_clips.py; at 6000 N/m, 3 and 10 N, a seated cable "
+                                 "sprang back out when the mounting hand beside the clip let go)")
     lip_damping: float = field(60.0, "contact damping of the clip's plastic, N s/m")
     friction: float = field(0.6, "friction of the clip's plastic")
 

@@ -139,9 +139,9 @@ class MountConfig:
     feedforward_force: float = field(10.0, "the push pauses while the pushing hand feels more than this, N",
                                      "Sec. III-C")
     ease: bool = field(True, "after a seated push the pushing hands rise until the cable's axis in them lies at the "
-                       "pocket's middle height before anything lets go: pushed to the push height the cable beside the "
-                       "clip is bent over the pocket's floor edge, and a hand opening on it flung it back out through the "
-                       "lips (an experiment's seeds 4 and 5, the middle clip, the moment the jaws opened)")
+                       "pocket's middle height before anything lets go: pushed to the push height the cable beside "
+                       "the clip is bent over the pocket's floor edge, and a hand opening on it flung it back out "
+                       "through the lips (an experiment's seed 5, the middle clip, the moment the jaws opened)")
     push_timeout: float = field(3.0, "a push held back by the cap this long in all is given up, s")
     reach_tolerance: float = field(0.003, "the push counts as reaching the push height within this, m (short of it "
                                    "by less than push_below, the axis is under the lips)")

@@ -22,9 +22,10 @@ PUSH_SPEED = 0.02  # m/s
 PUSHER_MASS = 0.2  # kg
 PAD_HALF = (0.010, 0.006, 0.005)  # m: across the cable, along it, height
 PUSH_BELOW = 0.009  # m: MountConfig.push_below
-BELOW_9_5, ABOVE_9_5 = 2.0, 4.0  # N: the 9.5 mm cable stays out under 2 N; fresh it seats under 3 N (onto the floor,
-# 6.8 mm under the lips), after the 2 N push under 4 N
-BELOW_11, ABOVE_11 = 8.0, 10.0  # N: the stiffer 11 mm bin cable: out under 8 N, in under 10 N
+BELOW_9_5, ABOVE_9_5 = 6.0, 8.0  # N: the 9.5 mm cable stays out under 6 N, seats under 8 N (onto the floor, 6.8 mm
+# under the lips)
+BELOW_11, ABOVE_11 = 16.0, 20.0  # N: the stiffer 11 mm bin cable: out under 16 N, in under 20 N
+HOLDS_9_5, PULLED_OUT_9_5 = 6.0, 8.0  # N: a seated 9.5 mm cable stays under a pull of 6 N up, comes out under 8 N
 FULL_RUN_CABLE = CableSpec(length=0.60, diameter=FULL_RUN_CABLE_DIAMETER, mass=0.10)
 
 
@@ -73,6 +74,23 @@ def push(cell: SimCell, clip, force: float, radius: float) -> None:
         p.applyExternalForce(body, -1, [0, 0, PUSHER_MASS * 9.81], at, p.WORLD_FRAME, **kw)
         cell.step(1)
     p.removeBody(body, **kw)
+
+
+def pull_up(cell: SimCell, clip, force: float, seconds: float = 1.0) -> None:
+    """Pull the cable's segments over ``clip`` (within 2 cm of its ends) straight up with ``force`` N
+    in all, ramped up over half of ``seconds``, as a cable bent elsewhere pulls on a clip."""
+    p, kw = cell.p, cell._kw
+    at = np.asarray(clip.T_world_clip)[:3, 3]
+    reach = clip.length / 2 + 0.02
+    over = [b for b in cell.body_ids
+            if np.abs(np.asarray(p.getBasePositionAndOrientation(b, **kw)[0][:2]) - at[:2]).sum() < reach]
+    steps = int(seconds / cell.world.sim.timestep)
+    for k in range(steps):
+        for b in over:
+            where = p.getBasePositionAndOrientation(b, **kw)[0]
+            p.applyExternalForce(b, -1, [0.0, 0.0, force * min(1.0, 2 * k / steps) / len(over)], where, p.WORLD_FRAME,
+                                 **kw)
+        cell.step(1)
 
 
 def seats(cell: SimCell) -> list[clips.Seat]:
@@ -146,7 +164,7 @@ def test_push_seats_the_cable_above_a_threshold_and_it_stays(spec, below, above)
     between their lips, and what a pad push does depends on the whole span: the robots push every
     clip): it holds against a push too weak to squeeze the cable through its entrance and lets it in
     under a stronger one; once in, the cable stays under the lips. Thresholds measured with the
-    default clip (lip stiffness 6000 N/m), the push stepped by 1 N: see BELOW_9_5 and the rest."""
+    default clip (lip stiffness 12000 N/m), the push stepped by 2 N: see BELOW_9_5 and the rest."""
     with SimCell(cell_world([spec], only=1)) as cell:
         lay_cable(cell, spec)
         cell.step(120)
@@ -165,6 +183,22 @@ def test_push_seats_the_cable_above_a_threshold_and_it_stays(spec, below, above)
         assert 0.0 < s.depth < 0.008 and s.lateral < 0.0015 and s.covered == 1.0
         assert abs(s.depth - first[0].depth) < 0.0005  # settled, not creeping out
         assert clips.mounted(cell.cable_nodes()[0], middle)
+
+
+@pytest.mark.parametrize("force,stays", [(HOLDS_9_5, True), (PULLED_OUT_9_5, False)], ids=["holds", "pulled-out"])
+def test_a_seated_cable_holds_against_a_pull(force, stays):
+    """Once seated, the lips keep the cable against a pull up of 6 N (the cable's own spring-back
+    beside a clip: at 6000 N/m the clip let it go under 4 N, and a seated cable sprang out as the
+    mounting hand beside it opened), and give it back under 8 N: the contact gives both ways alike."""
+    with SimCell(cell_world([FULL_RUN_CABLE], only=1)) as cell:
+        lay_cable(cell, FULL_RUN_CABLE)
+        cell.step(120)
+        clip = cell.world.clips[0]
+        push(cell, clip, ABOVE_9_5, FULL_RUN_CABLE.radius)
+        cell.step(240)
+        assert seats(cell)[0].mounted
+        pull_up(cell, clip, force)
+        assert seats(cell)[0].mounted == stays
 
 
 def test_planning_scene_clip_boxes_are_the_simulated_boxes():

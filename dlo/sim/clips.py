@@ -16,7 +16,10 @@ multibody with moving links); with those in the cell every held cable settled di
 solver couples all multibody constraints — and the handover experiment fell from 32 to 20 of 32
 successes, so the clip's give is in its contact instead. Measured by tests/test_clips.py (one clip
 alone, two pads either side pushing the cable's axis 9 mm under the lips): the 9.5 mm cable seats
-under 3 N and not under 2 N, the 11 mm bin cable under 10 N, not 8 N.
+under 8 N and not under 6 N, the 11 mm bin cable under 20 N, not 16 N. The lips give a seated cable
+back about as easily as they took it (the contact is symmetric): at half that stiffness (3 N to
+seat the 9.5 mm cable) a seated cable sprang back out as the mounting hand beside the clip opened
+(an assembly experiment: 3 of 20 runs lost a clip that way).
 """
 
 from __future__ import annotations
