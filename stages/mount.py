@@ -654,7 +654,10 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
             for role in movers:
                 T = role.arm.tcp()
                 targets[role.name] = axis_onto(T, offset_in_hand(role), None, across, z_mid, at_least=T[2, 3])
-            move_pair(targets, f"easing the push on {clip.name}", speed=config.push_speed)
+            try:
+                move_pair(targets, f"easing the push on {clip.name}", speed=config.push_speed)
+            except _Failed as e:  # a hand stays pushing: the release as before the ease, not a failed mount
+                note("ease", f"not eased: {e}", movers[0])
 
         def tension(travel: float) -> None:
             """The helper moves out along the row in 2 mm steps until the cable pulls it back: a
