@@ -169,6 +169,7 @@ def one_run(cfg: AssemblyExperimentConfig, i: int, out: Path | None) -> dict:
         row["mount_clips_tried"] = len(mlog.pushes)
         row["clips_mounted"] = mtruth.mounted
         row["clips_seated_by_robots"] = {p.clip: p.seated for p in mlog.pushes}
+        row["mount_pushes"] = [p.pushes for p in mlog.pushes]
         row["mount_collisions"] = [f"{x['robot']}/{x['link']} - {x['other']} ({x['phase']})" for x in mtruth.collisions]
         row["handover_collisions"] = len(truth.collisions)
         picture(5, "mounted", mounted_world)
@@ -194,14 +195,17 @@ def classify(row: dict) -> str:
     if stage == "mount":
         if "too little free cable" in why:
             return "mount: too little free cable beyond the handover grasp (the bin grasp near the cable's end)"
-        if "grasp at" in why and row.get("mount_clips_tried") == 1:
+        first_clip = row.get("mount_clips_tried") == 1
+        if "grasp at" in why and first_clip and not any(row.get("mount_pushes") or []):
             return "mount: the helper's join on the carrier's free cable missed it"
+        if "grasp at" in why and first_clip:  # a push lost the cable and the fresh grasp missed it
+            return "mount: the fresh grasp after a push at the first clip missed the cable"
         if "not seated" in why:
             return "mount: a clip not seated (the push left the cable's axis short)"
         if "simulator not" in why:
             return "mount: the robots' check passed, the cable not in a clip after letting go"
         if "grasp at" in why:
-            return "mount: the helper's grasp beyond a later clip missed the cable"
+            return "mount: the grasp beyond a later clip missed the cable"
         return "mount: " + why.split(":")[0]
     if "no pick held a cable" in why:
         return "bin picking: " + why.split(" (")[0]
