@@ -7,6 +7,8 @@ seated cable's top (so it stalls there instead of pressing on). Its weight is ca
 is the constraint's force alone. Then it is taken away and the cable left to settle.
 """
 
+import contextlib
+
 import numpy as np
 import pytest
 
@@ -48,6 +50,16 @@ def lay_cable(cell: SimCell, spec: CableSpec):
     s = np.linspace(-spec.length / 2, spec.length / 2, spec.n_segments + 1)
     nodes = T[:3, 3] + s[:, None] * T[:3, 1] + above * T[:3, 2]
     return cell.add_cable(0, nodes)
+
+
+@contextlib.contextmanager
+def laid_over_one_clip(spec: CableSpec):
+    """One clip alone on the board (the middle one), the cable laid over it and settled: the cell
+    and the clip."""
+    with SimCell(cell_world([spec], only=1)) as cell:
+        lay_cable(cell, spec)
+        cell.step(120)
+        yield cell, cell.world.clips[0]
 
 
 def push(cell: SimCell, clip, force: float, radius: float) -> None:
@@ -165,10 +177,7 @@ def test_push_seats_the_cable_above_a_threshold_and_it_stays(spec, below, above)
     clip): it holds against a push too weak to squeeze the cable through its entrance and lets it in
     under a stronger one; once in, the cable stays under the lips. Thresholds measured with the
     default clip (lip stiffness 12000 N/m), the push stepped by 2 N: see BELOW_9_5 and the rest."""
-    with SimCell(cell_world([spec], only=1)) as cell:
-        lay_cable(cell, spec)
-        cell.step(120)
-        middle = cell.world.clips[0]
+    with laid_over_one_clip(spec) as (cell, middle):
         push(cell, middle, below, spec.radius)
         cell.step(240)
         assert not any(s.mounted for s in seats(cell))
@@ -190,10 +199,7 @@ def test_a_seated_cable_holds_against_a_pull(force, stays):
     """Once seated, the lips keep the cable against a pull up of 6 N (the cable's own spring-back
     beside a clip: at 6000 N/m the clip let it go under 4 N, and a seated cable sprang out as the
     mounting hand beside it opened), and give it back under 8 N: the contact gives both ways alike."""
-    with SimCell(cell_world([FULL_RUN_CABLE], only=1)) as cell:
-        lay_cable(cell, FULL_RUN_CABLE)
-        cell.step(120)
-        clip = cell.world.clips[0]
+    with laid_over_one_clip(FULL_RUN_CABLE) as (cell, clip):
         push(cell, clip, ABOVE_9_5, FULL_RUN_CABLE.radius)
         cell.step(240)
         assert seats(cell)[0].mounted
