@@ -648,7 +648,10 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
             record.end_force = round(force, 3)
 
         def ease(clip, movers: list[_Role]) -> None:
-            """The pushing hands up until the cable's axis in them is at the pocket's middle height."""
+            """The pushing hands up until the cable's axis in them is at the pocket's middle height
+            (``config.ease``; off, nothing moves)."""
+            if not config.ease:
+                return
             z_mid = top_of[clip.name] + clip.base_height + (clip.slot_depth - clip.lip_height) / 2
             targets = {}
             for role in movers:
@@ -959,8 +962,7 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                     if attempt:
                         # the cable slid up the fingers: grasp it afresh where the hand is, push again
                         pusher = pushers[0]
-                        if config.ease:  # opening on the cable bent into the clip flings it out (seed 4)
-                            ease(clip, [pusher])
+                        ease(clip, [pusher])  # opening on the cable bent into the clip flings it out (seed 4)
                         pusher.arm.grip(min(pusher.arm.spec.gripper.stroke,
                                             cable.diameter + config.grasp.regrasp_opening))
                         grasp_here(pusher, i, record)
@@ -980,8 +982,7 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                         break
                 if not record.seated:
                     raise _Failed(f"{clip.name} not seated ({record.note})")
-                if config.ease:
-                    ease(clip, pushers)
+                ease(clip, pushers)
             # 6. release
             watch.phase = "release"
             hands = [roles[n] for n in (carrier, helper) if n in holding]
