@@ -96,6 +96,17 @@ class SightConfig:
 class MountConfig:
     clips: tuple[str, ...] = field((), "the clips in mounting order (empty: all of the world's, in their order "
                                    "along the row)")
+    longer_side: str = field("weight", "how the carrier tells the side of its grasp with the longer free part, which "
+                             "it turns ahead along the row: weight (the cable's weight moment about its grasp from "
+                             "the joint torques, the cable hanging free where the handover left it; the shape where "
+                             "the hand feels too little of the cable's weight or moment), shape (the longer side of "
+                             "the handover's shape, seen in part)")
+    weigh_settle: float = field(0.3, "weight: the carrier holds still this long before it feels the cable, s")
+    free_share: float = field(0.8, "weight: ... trusted where the hand feels at least this share of the cable's "
+                              "weight (less: the cable rests on something)")
+    min_moment: float = field(0.005, "weight: ... and a moment of at least this, N m (the kept runs of an experiment "
+                              "read 11-83 mN m; on the real cell libfranka's estimate is biased by as much: raise it "
+                              "there)")
     grasp_beside: float = field(0.025, "the hands hold the cable this far from a clip's centre along the row, m "
                                 "(the fingers are 24 mm wide, a clip 16 mm long)")
     anchor_beyond: float = field(0.03, "with more than one clip the helper first holds the cable this far beyond the "
@@ -203,16 +214,43 @@ def point_out_along(points: np.ndarray, observed: np.ndarray, held_at: np.ndarra
     return p, f"seen {100 * seen_to:.1f} cm out, followed straight to {100 * reach_out:.1f} cm"
 
 
-def free_cable(points: np.ndarray, held_at: np.ndarray, length: float) -> tuple[float, float, np.ndarray]:
+def free_cable(points: np.ndarray, held_at: np.ndarray, length: float, toward: np.ndarray | None = None,
+               ) -> tuple[float, float, np.ndarray]:
     """How far a cable of ``length`` runs beyond a grasp at ``held_at`` on its shape ``points``:
-    (on the longer side seen, at most, that side's end). The shape seen may stop short of the
-    cable's ends (an experiment's seed 19: 34 of its 60 cm seen, the longer side 21.8 cm beyond the
-    grasp, 40 cm in truth); the rest of its length lies beyond one end or the other."""
+    (on the side seen, at most, that side's end); the side whose end lies along ``toward``, or
+    the longer side seen. The shape seen may stop short of the cable's ends (an experiment's seed
+    19: 34 of its 60 cm seen, the longer side 21.8 cm beyond the grasp, 40 cm in truth); the rest
+    of its length lies beyond one end or the other."""
     s = arc_length(points)
     k = int(np.argmin(np.linalg.norm(points - held_at, axis=1)))
     sides = (s[k], s[-1] - s[k])
-    longer = 1 if sides[1] >= sides[0] else 0
-    return float(sides[longer]), float(max(sides[longer], length - sides[1 - longer])), points[-1 if longer else 0]
+    if toward is None:
+        side = 1 if sides[1] >= sides[0] else 0
+    else:
+        side = 1 if (points[-1] - points[0]) @ np.asarray(toward, float) >= 0 else 0
+    return float(sides[side]), float(max(sides[side], length - sides[1 - side])), points[-1 if side else 0]
+
+
+def heavier_side(wrench: np.ndarray, T_tcp: np.ndarray, weight: float, free_share: float,
+                 min_moment: float) -> tuple[float | None, str]:
+    """Which way along the TCP's y (+1 or -1) the held cable's weight pulls the more, from the
+    ``wrench`` felt at the TCP (world frame, N and N m about it) where the cable hangs free: its
+    first moment sum(w_i (r_i . d)) along d, the y turned level, is -tau . (d x z), and the longer
+    side weighs and reaches the more. None, and why, where the hand feels less than ``free_share``
+    of the cable's ``weight`` (it rests on something), the moment is under ``min_moment`` or the
+    jaws' y is too steep to say."""
+    d = np.asarray(T_tcp, float)[:3, 1].copy()
+    d[2] = 0.0
+    if np.linalg.norm(d) < 0.3:
+        return None, "the jaws' y too steep to tell the sides by the cable's weight"
+    d /= np.linalg.norm(d)
+    felt = -float(wrench[2])
+    if felt < free_share * weight:
+        return None, f"the hand feels {felt:.2f} N of the cable's {weight:.2f} N (it rests on something)"
+    moment = -float(np.asarray(wrench[3:], float) @ np.cross(d, [0.0, 0.0, 1.0]))
+    if abs(moment) < min_moment:
+        return None, f"the cable's weight moment {1000 * moment:+.0f} mN m, too little to tell the sides"
+    return float(np.sign(moment)), f"the cable's weight moment {1000 * moment:+.0f} mN m about the grasp"
 
 
 @dataclasses.dataclass
@@ -319,22 +357,30 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
         T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = x, np.cross(z, x), z, p
         return T
 
-    # which way the carrier turns its hand: the cable's longer free part ahead along the row
+    # which way the carrier turns its hand: the cable's longer free part ahead along the row (the
+    # shape's sides, or the cable's weight felt where it hangs, once the cell runs)
     T_carrier = kins[carrier].fk(world.robot_q.get(carrier, world.robot(carrier).home))
-    sign, shape_note = None, ""
-    if shape is not None:
-        if len(shape.points) < 3:
-            raise InputError("the shape has fewer than 3 points")
-        seen, at_most, ahead = free_cable(np.asarray(shape.points, float), T_carrier[:3, 3], cable.length)
-        row = float((origins[-1] - origins[0]) @ along) + 2 * config.grasp_beside
+    if shape is not None and len(shape.points) < 3:
+        raise InputError("the shape has fewer than 3 points")
+    if config.longer_side not in ("weight", "shape"):
+        raise InputError(f"unknown longer_side {config.longer_side!r} (weight or shape)")
+    row = float((origins[-1] - origins[0]) @ along) + 2 * config.grasp_beside
+
+    def free_ahead(toward: np.ndarray | None) -> tuple[float | None, str]:
+        """The side of the shape along ``toward`` (the longer seen without it) checked against the
+        row: its sign along the carrier's y and a note; ActionError where it is too short."""
+        if shape is None:
+            return None, ""
+        seen, at_most, ahead = free_cable(np.asarray(shape.points, float), T_carrier[:3, 3], cable.length, toward)
         if at_most < row:
             raise ActionError(f"the cable reaches {100 * at_most:.1f} cm beyond the carrier's grasp, the row of "
                               f"{len(fixtures)} clip(s) needs {100 * row:.1f} cm (the bin grasp left too little "
                               "free cable)")
-        if seen < row:
-            shape_note = (f"; the shape seen ends {100 * seen:.1f} cm beyond the grasp, the cable's length leaves up "
-                          f"to {100 * at_most:.1f} cm")
-        sign = 1.0 if (ahead - T_carrier[:3, 3]) @ T_carrier[:3, 1] >= 0 else -1.0
+        note = "" if seen >= row else (f"; the shape seen ends {100 * seen:.1f} cm beyond the grasp, the cable's "
+                                       f"length leaves up to {100 * at_most:.1f} cm")
+        return (1.0 if (ahead - T_carrier[:3, 3]) @ T_carrier[:3, 1] >= 0 else -1.0), note
+
+    sign, shape_note = free_ahead(None)
 
     # every fixture within reach before anything moves (exit 1, the world unchanged)
     reach = [(carrier, beside(0, -1)), (helper, beside(0, 1, config.lean_beside))] + [(helper, beside(i, 1)) for i in range(1, len(fixtures))]
@@ -850,6 +896,19 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                     return best[1], best[2]
             raise _Failed(f"no pose of the {role.name} at {np.round(p, 3).tolist()} is free of the {o.name}")
 
+        if config.longer_side == "weight":
+            # the handover's shape sees the cable in part and its sides came out 2-7 cm too long: it
+            # turned the shorter side ahead in an experiment's seeds 5, 10 and 19 (17 and 20 cm ahead
+            # where the row needs 25); the weight felt there told all 13 kept runs right
+            C.arm.hold(config.weigh_settle)
+            felt, why = heavier_side(C.arm.external_wrench(samples=48), C.arm.tcp(), cable.mass * 9.81,
+                                     config.free_share, config.min_moment)
+            if felt is None:
+                shape_note += f"; {why}: the shape's longer side ahead" if shape is not None else f"; {why}"
+            else:
+                sign, ahead_note = free_ahead(felt * C.arm.tcp()[:3, 1])
+                sign = felt if sign is None else sign
+                shape_note = f"; {why}: that side ahead" + ahead_note
         try:
             last = len(fixtures) - 1
             for i, clip in enumerate(fixtures):
@@ -879,7 +938,9 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                     pair, why = None, f"the {carrier} cannot hold the cable before {clip.name}"
                     kin_c = kins[carrier]
                     starts = [C.arm.q()] + [rng_ik.uniform(kin_c.lower, kin_c.upper) for _ in range(config.free_ik_starts)]
-                    for sg in ((sign,) if sign is not None else (nearest, -nearest)):
+                    # the side the shape or the weight puts ahead; without a shape the other side is tried too
+                    # where that has no pose (either may be long enough)
+                    for sg in ((nearest, -nearest) if sign is None else (sign,) if shape is not None else (sign, -sign)):
                         T_c = top_down(p, sg) @ _pitch(-level)
                         for q0 in starts:
                             q_c = kin_c.ik(T_c, q0, restarts=0).q

@@ -14,7 +14,7 @@ from dlo.sim import clips
 from dlo.sim.cable import world_centrelines
 from dlo.world import CableSpec, FULL_RUN_CABLE_DIAMETER
 from dlo.holding import holders
-from stages.mount import MountConfig, axis_onto, free_cable, mount, point_out_along
+from stages.mount import MountConfig, axis_onto, free_cable, heavier_side, mount, point_out_along
 from stages.new_held import NewHeldConfig, new_held
 from tests.conftest import SCENES, run_dlo
 
@@ -100,6 +100,80 @@ def test_the_free_cable_beyond_the_grasp_from_a_shape_seen_in_part():
     whole = np.column_stack([np.linspace(-0.20, 0.40, 601), np.zeros(601), np.zeros(601)])
     seen, at_most, _ = free_cable(whole, np.zeros(3), length=0.60)
     assert seen == pytest.approx(0.40, abs=1e-3) and at_most == pytest.approx(0.40, abs=1e-3)
+
+
+def test_the_free_cable_on_a_given_side():
+    """Told which way the longer part runs (by the cable's weight), the side seen that way leads,
+    shorter seen or not: 12.4 cm seen there leaves up to 60 - 21.8 = 38.2 cm."""
+    x = np.linspace(-0.124, 0.218, 343)
+    points = np.column_stack([x, np.zeros_like(x), np.zeros_like(x)])
+    for pts in (points, points[::-1]):
+        seen, at_most, ahead = free_cable(pts, np.zeros(3), length=0.60, toward=np.array([-1.0, 0.0, 0.0]))
+        assert seen == pytest.approx(0.124, abs=1e-3) and at_most == pytest.approx(0.382, abs=1e-3)
+        assert ahead == pytest.approx([-0.124, 0.0, 0.0])
+
+
+def _hanging_wrench(a: float, b: float, weight_per_m: float, d: np.ndarray, droop: float = 0.8,
+                    supported: float = 0.0) -> np.ndarray:
+    """The wrench a cable held at the origin puts on the hand: side a along +d, b along -d, each
+    drooping droop * x^2 (its weight per length ``weight_per_m``); ``supported``: the share of
+    side a's weight that rests on something."""
+    F, tau = np.zeros(3), np.zeros(3)
+    for length, sign, share in ((a, 1.0, 1.0 - supported), (b, -1.0, 1.0)):
+        x = np.linspace(0.0, length, 200)[1:]
+        w = share * weight_per_m * length / len(x)
+        for xi in x:
+            r = sign * xi * d - [0.0, 0.0, droop * xi ** 2]
+            f = np.array([0.0, 0.0, -w])
+            F += f
+            tau += np.cross(r, f)
+    return np.concatenate([F, tau])
+
+
+def test_the_heavier_side_of_a_grasp_from_the_wrench_felt():
+    """The longer side of a hanging cable pulls its end of the hand down the more: its side along
+    the jaws' y from the moment felt, either way round; where the cable rests on something, the
+    moment is too little or the jaws' y is steep, no answer."""
+    T = np.eye(4)
+    T[:3, :3] = [[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]]  # top-down, y along world x
+    weight = 0.10 * 9.81
+    for a, b, side in ((0.42, 0.18, 1.0), (0.18, 0.42, -1.0)):
+        wrench = _hanging_wrench(a, b, weight / 0.6, np.array([1.0, 0.0, 0.0]))
+        assert heavier_side(wrench, T, weight, 0.8, 0.005)[0] == side
+        flipped = T.copy()
+        flipped[:3, 1] *= -1
+        assert heavier_side(wrench, flipped, weight, 0.8, 0.005)[0] == -side
+    on_board = _hanging_wrench(0.42, 0.18, weight / 0.6, np.array([1.0, 0.0, 0.0]), supported=0.5)
+    felt, why = heavier_side(on_board, T, weight, 0.8, 0.005)
+    assert felt is None and "rests on something" in why
+    balanced = _hanging_wrench(0.30, 0.30, weight / 0.6, np.array([1.0, 0.0, 0.0]))
+    assert heavier_side(balanced, T, weight, 0.8, 0.005)[0] is None
+    steep = T.copy()
+    steep[:3, :3] = np.eye(3)[:, [0, 2, 1]] * [1, 1, -1]  # y straight up
+    assert heavier_side(_hanging_wrench(0.42, 0.18, weight / 0.6, np.array([1.0, 0.0, 0.0])), steep, weight,
+                        0.8, 0.005)[0] is None
+
+
+@pytest.mark.parametrize("grasp_at", [0.3, 0.7])
+def test_the_carrier_feels_which_side_of_its_grasp_is_longer(grasp_at):
+    """In the simulator: panda_a holds the full-run cable 18 cm from one end, the joint torques'
+    wrench says the 42 cm side, whichever it is."""
+    from dlo.planning.kinematics import Arm
+    from dlo.sim.cell import SimCell
+
+    world = new_held(NewHeldConfig(robot="panda_a", cable=FULL_RUN_CABLE, grasp_at=grasp_at, tcp=(0.88, -0.60, 0.50)))
+    kin = Arm.for_robot(world.robot("panda_a"))
+    with SimCell(world) as cell:
+        arm = cell.arm("panda_a", np.random.default_rng(0), kinematics=kin)
+        arm.finger_target = cell.gripper_command.get("panda_a", arm.spec.gripper.stroke) / 2
+        arm.hold(0.3)
+        wrench = arm.external_wrench(samples=48)
+        T = arm.tcp()
+        nodes = cell.cable_nodes()[0]
+    felt, why = heavier_side(wrench, T, FULL_RUN_CABLE.mass * 9.81, 0.8, 0.005)
+    k = int(np.argmin(np.linalg.norm(nodes - T[:3, 3], axis=1)))
+    longer_end = nodes[-1] if k < len(nodes) / 2 else nodes[0]
+    assert felt == np.sign((longer_end - T[:3, 3]) @ T[:3, 1]), why
 
 
 def test_the_push_brings_the_cable_in_hand_onto_the_row():

@@ -108,19 +108,24 @@ class PandaArm(GatedArm):
     def wrench(self, samples: int = 60) -> np.ndarray:
         raise ActionError(f"{self.name}: the cell has no F/T sensor on this Panda")
 
-    def external_force(self, tare, samples: int = 24) -> np.ndarray:
-        """The force on the TCP from outside, world frame, N, less ``tare``: libfranka's estimate
-        from the joint torque sensors (``O_F_ext_hat_K``, base frame) averaged over ``samples``
-        states, like ``SimArm.external_force``."""
+    def external_wrench(self, samples: int = 24) -> np.ndarray:
+        """The wrench on the TCP from outside, world frame (N, then N m): libfranka's estimate from
+        the joint torque sensors (``O_F_ext_hat_K``, base frame) averaged over ``samples`` states,
+        like ``SimArm.external_wrench``."""
         self.gate.reading(f"the {self.name}'s external force")
         R = np.asarray(self.spec.T_world_base, float)[:3, :3]
-        acc = np.zeros(3)
+        acc = np.zeros(6)
         for _ in range(samples):
             try:
-                acc += np.asarray(self.robot.get_state().O_F_ext_hat_K, float)[:3]
+                acc += np.asarray(self.robot.get_state().O_F_ext_hat_K, float)[:6]
             except Exception as e:
                 raise self._vendor_error("reading the robot state", e) from None
-        return R @ (acc / samples) - np.asarray(tare, float)
+        acc /= samples
+        return np.concatenate([R @ acc[:3], R @ acc[3:]])
+
+    def external_force(self, tare, samples: int = 24) -> np.ndarray:
+        """``external_wrench``'s force less ``tare``, N."""
+        return self.external_wrench(samples)[:3] - np.asarray(tare, float)
 
     # -- acting --------------------------------------------------------------------------------
 

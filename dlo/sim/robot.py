@@ -52,18 +52,22 @@ class SimArm:
         """The torques the joint motors apply now, N m (a Panda's joint torque sensors)."""
         return np.array([self.p.getJointState(self.body, j, **self.kw)[3] for j in self.joints])
 
-    def external_force(self, tare: np.ndarray, samples: int = 24) -> np.ndarray:
-        """The force on the TCP from outside (world frame, N), estimated as a Panda does without a
-        wrist sensor: the joint torques beyond gravity mapped through the Jacobian, averaged over
-        ``samples`` steps, less ``tare`` (the same estimate taken before contact: it holds what the
-        model does not, the held cable's weight and the servos' offsets). Returns F (3,)."""
+    def external_wrench(self, samples: int = 24) -> np.ndarray:
+        """The wrench on the TCP from outside (world frame: N, then N m about the TCP), estimated as
+        a Panda does without a wrist sensor: the joint torques beyond gravity mapped through the
+        Jacobian, averaged over ``samples`` steps. It holds what the model does not: a held cable's
+        weight and its moment, and the servos' offsets. Returns (6,)."""
         acc = np.zeros(6)
         for _ in range(samples):
             self._step()
             q = self.q()
             tau = self.joint_torques() - self.kin.gravity(q)
             acc += np.linalg.lstsq(self.kin.jacobian(q).T, -tau, rcond=None)[0]
-        return acc[:3] / samples - np.asarray(tare, float)
+        return acc / samples
+
+    def external_force(self, tare: np.ndarray, samples: int = 24) -> np.ndarray:
+        """``external_wrench``'s force less ``tare`` (the same estimate taken before contact). Returns F (3,)."""
+        return self.external_wrench(samples)[:3] - np.asarray(tare, float)
 
     def wrench(self, samples: int = 60) -> np.ndarray:
         """Mean wrench over ``samples`` steps (the arm holding still), sensor frame, with noise."""
