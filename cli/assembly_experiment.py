@@ -170,6 +170,7 @@ def one_run(cfg: AssemblyExperimentConfig, i: int, out: Path | None) -> dict:
         row["clips_mounted"] = mtruth.mounted
         row["clips_seated_by_robots"] = {p.clip: p.seated for p in mlog.pushes}
         row["mount_pushes"] = [p.pushes for p in mlog.pushes]
+        row["mount_peak_forces"] = [p.peak_force for p in mlog.pushes]  # the last push's, N, per clip
         row["mount_collisions"] = [f"{x['robot']}/{x['link']} - {x['other']} ({x['phase']})" for x in mtruth.collisions]
         row["handover_collisions"] = len(truth.collisions)
         picture(5, "mounted", mounted_world)

@@ -52,6 +52,7 @@ contact of either Panda that is not part of the task (dlo/sim/contacts.py). On t
 from __future__ import annotations
 
 import dataclasses
+from typing import Callable
 
 import numpy as np
 
@@ -80,6 +81,10 @@ class SightConfig:
     clip_margin: float = field(0.01, "slab: the clips' boxes grown by this, m (their edges in a noisy view)")
     extrapolate: float = field(0.05, "shape: past the farthest point it sees, the cable is followed straight this "
                                "far at most, m")
+    looks: int = field(4, "a join beyond the last of several clips looks at the cable up to this many times, until "
+                       "two looks agree (beside one clip, 6 cm from the carrier's jaws, it keeps still: once)")
+    look_interval: float = field(1.0, "... this long apart, s")
+    steady: float = field(0.01, "... within this, m")
     tip_clearance: float = field(0.003, "the fingertips grasping where it is seen stay this far above the board, m")
     above_board: float = field(0.012, "the cable is looked for no lower than this above the board (the view levelled "
                                "on it), m (the cable's top lies a diameter above it where it lies on it)")
@@ -251,6 +256,26 @@ def heavier_side(wrench: np.ndarray, T_tcp: np.ndarray, weight: float, free_shar
     if abs(moment) < min_moment:
         return None, f"the cable's weight moment {1000 * moment:+.0f} mN m, too little to tell the sides"
     return float(np.sign(moment)), f"the cable's weight moment {1000 * moment:+.0f} mN m about the grasp"
+
+
+def look_until_still(look: Callable[[], tuple[np.ndarray | None, str]], wait: Callable[[], None], looks: int,
+                     steady: float) -> tuple[np.ndarray | None, str]:
+    """``look()`` (where the cable is seen, or None; and how) again after each ``wait()`` until two
+    looks in a row agree within ``steady`` m, ``looks`` looks at most: the last one seen, and how.
+    A look that sees nothing after one that did ends it with the earlier one."""
+    seen, how = look()
+    for k in range(1, looks):
+        if seen is None:
+            break
+        wait()
+        again, how_again = look()
+        if again is None:
+            return seen, how + f"; look {k + 1} saw nothing"
+        moved = float(np.linalg.norm(again - seen))
+        seen, how = again, how_again + f"; look {k + 1}, moved {1000 * moved:.0f} mm"
+        if moved <= steady:
+            break
+    return seen, how
 
 
 @dataclasses.dataclass
@@ -975,13 +1000,20 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                     if config.sight.enabled:
                         if any(config.wait_over):
                             wait_near(far, cable_at)
-                        looks = []
-                        for camera, method in config.sight.views:
-                            seen_at, how = sighted(C, held_at, reach_out, droop_guess, camera, method)
-                            looks.append(how)
-                            if seen_at is not None:
-                                break
-                        how = "; ".join(looks)
+
+                        def look() -> tuple[np.ndarray | None, str]:
+                            looks = []
+                            for camera, method in config.sight.views:
+                                seen_at, how = sighted(C, held_at, reach_out, droop_guess, camera, method)
+                                looks.append(how)
+                                if seen_at is not None:
+                                    break
+                            return seen_at, "; ".join(looks)
+
+                        # the free part swings on after the carry (an experiment's seed 17: 74 mm beside
+                        # the row at the look, on it 4 s later, when the helper closed)
+                        seen_at, how = look_until_still(look, lambda: C.arm.hold(config.sight.look_interval),
+                                                        config.sight.looks if last else 1, config.sight.steady)
                         if seen_at is not None:
                             off = 1000 * (seen_at - cable_at)
                             how += f"; {off @ across:+.0f} mm across the row, {off[2]:+.0f} mm up from the droop guess"

@@ -14,7 +14,8 @@ from dlo.sim import clips
 from dlo.sim.cable import world_centrelines
 from dlo.world import CableSpec, FULL_RUN_CABLE_DIAMETER
 from dlo.holding import holders
-from stages.mount import MountConfig, axis_onto, free_cable, heavier_side, mount, point_out_along
+from stages.mount import (MountConfig, axis_onto, free_cable, heavier_side, look_until_still, mount,
+                          point_out_along)
 from stages.new_held import NewHeldConfig, new_held
 from tests.conftest import SCENES, run_dlo
 
@@ -174,6 +175,30 @@ def test_the_carrier_feels_which_side_of_its_grasp_is_longer(grasp_at):
     k = int(np.argmin(np.linalg.norm(nodes - T[:3, 3], axis=1)))
     longer_end = nodes[-1] if k < len(nodes) / 2 else nodes[0]
     assert felt == np.sign((longer_end - T[:3, 3]) @ T[:3, 1]), why
+
+
+def test_the_swinging_cable_is_looked_at_until_it_keeps_still():
+    """Seen 74, 25, 8 and 3 mm beside the row one look after the other: the third and fourth agree
+    within 1 cm, the fourth is taken; a cable that keeps moving is taken at the last look allowed;
+    a look that loses it keeps the one before; one not seen at all is not looked for again."""
+    def looking(ys):
+        seq = iter(ys)
+        waits = []
+        def look():
+            y = next(seq)
+            return (None, "nothing") if y is None else (np.array([0.25, y, 0.07]), f"seen at {y}")
+        return look, (lambda: waits.append(1)), waits
+    look, wait, waits = looking([-0.074, -0.025, -0.008, -0.003])
+    seen, how = look_until_still(look, wait, 5, 0.01)
+    assert seen[1] == pytest.approx(-0.003) and len(waits) == 3 and "look 4, moved 5 mm" in how
+    look, wait, waits = looking([-0.074, -0.025, 0.02])
+    seen, _ = look_until_still(look, wait, 3, 0.01)
+    assert seen[1] == pytest.approx(0.02) and len(waits) == 2
+    look, wait, _ = looking([-0.074, None])
+    seen, how = look_until_still(look, wait, 4, 0.01)
+    assert seen[1] == pytest.approx(-0.074) and "look 2 saw nothing" in how
+    look, wait, waits = looking([None])
+    assert look_until_still(look, wait, 4, 0.01)[0] is None and waits == []
 
 
 def test_the_push_brings_the_cable_in_hand_onto_the_row():
