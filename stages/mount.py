@@ -9,11 +9,13 @@ segment into the clip; then the helper walks on from clip to clip.
 
 1. **carry**: the carrier's TCP goes over the first clip's near side (``grasp_beside`` before it
    along the row), jaws vertical and closing across the row, the cable along the row with its
-   longer free part (from the shape, when given) ahead, ``approach_height`` above the push height.
+   longer free part ahead (``longer_side``: felt by the cable's weight where the handover left it,
+   ``heavier_side``; else the shape's, when given), ``approach_height`` above the push height.
    A straight line, IK per waypoint, each waypoint checked against the cell (dlo/planning/scene.py).
 2. **join**: the helper's co-grasp beyond the last clip, top-down, where the board's camera sees
    the carrier's free cable (``sight``), looked at once the helper waits over the join out of the
-   camera's way (``wait_over``; the free part keeps moving in the carrier's jaws): the view
+   camera's way (``wait_over``), and again until two looks agree (the free part keeps moving in the
+   carrier's jaws, ``look_until_still``): the view
    levelled on the board and shifted along it onto the clips' tops (dlo/calibration.py: the
    camera's calibration is off by a centimetre and some tenths of a degree), then the largest
    piece of the view in a vertical slab across the row at the grasp's distance, between the board
