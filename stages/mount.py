@@ -112,8 +112,8 @@ class MountConfig:
     free_share: float = field(0.8, "weight: ... trusted where the hand feels at least this share of the cable's "
                               "weight (less: the cable rests on something)")
     min_moment: float = field(0.005, "weight: ... and a moment of at least this, N m (the kept runs of an experiment "
-                              "read 11-83 mN m; on the real cell libfranka's estimate is biased by as much: raise it "
-                              "there)")
+                              "read 11-83 mN m; libfranka's estimate may be offset by as much, not measured here: "
+                              "raise it on the real cell)")
     grasp_beside: float = field(0.025, "the hands hold the cable this far from a clip's centre along the row, m "
                                 "(the fingers are 24 mm wide, a clip 16 mm long)")
     anchor_beyond: float = field(0.03, "with more than one clip the helper first holds the cable this far beyond the "
@@ -407,7 +407,7 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                                        f"length leaves up to {100 * at_most:.1f} cm")
         return (1.0 if (ahead - T_carrier[:3, 3]) @ T_carrier[:3, 1] >= 0 else -1.0), note
 
-    sign, shape_note = free_ahead(None)
+    sign, side_note = free_ahead(None)
 
     # every fixture within reach before anything moves (exit 1, the world unchanged)
     reach = [(carrier, beside(0, -1)), (helper, beside(0, 1, config.lean_beside))] + [(helper, beside(i, 1)) for i in range(1, len(fixtures))]
@@ -925,17 +925,17 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
 
         if config.longer_side == "weight":
             # the handover's shape sees the cable in part and its sides came out 2-7 cm too long: it
-            # turned the shorter side ahead in an experiment's seeds 5, 10 and 19 (17 and 20 cm ahead
-            # where the row needs 25); the weight felt there told all 13 kept runs right
+            # turned the shorter side ahead in an experiment's seeds 5, 10 and 19 (17-23 cm ahead where
+            # the row needs 25); the weight felt there told all 13 kept runs right
             C.arm.hold(config.weigh_settle)
             felt, why = heavier_side(C.arm.external_wrench(samples=48), C.arm.tcp(), cable.mass * 9.81,
                                      config.free_share, config.min_moment)
             if felt is None:
-                shape_note += f"; {why}: the shape's longer side ahead" if shape is not None else f"; {why}"
+                side_note += f"; {why}: the shape's longer side ahead" if shape is not None else f"; {why}"
             else:
                 sign, ahead_note = free_ahead(felt * C.arm.tcp()[:3, 1])
                 sign = felt if sign is None else sign
-                shape_note = f"; {why}: that side ahead" + ahead_note
+                side_note = f"; {why}: that side ahead" + ahead_note
         try:
             last = len(fixtures) - 1
             for i, clip in enumerate(fixtures):
@@ -957,7 +957,7 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                         d = seen[2] * (1.0 if seen[2][1] >= 0 else -1.0)  # along the TCP's y
                         level = float(np.clip(np.arctan2(d[2], d[1]), -np.radians(config.max_level_deg),
                                               np.radians(config.max_level_deg)))
-                    record.note = f"the cable crossed the carrier's pads at {np.degrees(level):.0f} deg" + shape_note
+                    record.note = f"the cable crossed the carrier's pads at {np.degrees(level):.0f} deg" + side_note
                     # the carrier's pose there and the helper's beyond the last clip, together: the
                     # carrier's elbow may stand where the helper's forearm must pass
                     far = beside(last, 1, config.anchor_beyond if last else config.lean_beside)
@@ -967,7 +967,8 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                     starts = [C.arm.q()] + [rng_ik.uniform(kin_c.lower, kin_c.upper) for _ in range(config.free_ik_starts)]
                     # the side the shape or the weight puts ahead; without a shape the other side is tried too
                     # where that has no pose (either may be long enough)
-                    for sg in ((nearest, -nearest) if sign is None else (sign,) if shape is not None else (sign, -sign)):
+                    turns = (nearest, -nearest) if sign is None else (sign,) if shape is not None else (sign, -sign)
+                    for sg in turns:
                         T_c = top_down(p, sg) @ _pitch(-level)
                         for q0 in starts:
                             q_c = kin_c.ik(T_c, q0, restarts=0).q
