@@ -988,7 +988,8 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                     T_c, q_c = pair
                     T_up = T_c.copy()
                     T_up[2, 3] += config.approach_height
-                    note("carry", f"to {100 * config.grasp_beside:.1f} cm before {clip.name}", C)
+                    # the push's note replaces the record's: how the side ahead was told stays in the transition
+                    note("carry", f"to {100 * config.grasp_beside:.1f} cm before {clip.name}; " + record.note, C)
                     plan_to(C, T_up, f"carrying the cable to {clip.name}", q_hint=q_c)
                     C.arm.hold(0.5)
                     # 2. join beyond the last clip: the helper grasps the cable's free part where it
