@@ -147,8 +147,13 @@ class FakeRobotiq:
 
 
 class FakePanda:
-    def __init__(self, log, q):
+    def __init__(self, log, q, wrench=(0.0,) * 6):
         self.log, self.q = log, np.asarray(q, float)
+        self.wrench = wrench  # libfranka's O_F_ext_hat_K: what the joint torques say acts on the hand
+
+    def get_state(self):
+        self.log.append(("get_state", ()))
+        return types.SimpleNamespace(O_F_ext_hat_K=list(self.wrench))
 
     def move_to_joint_position(self, waypoints, speed_factor):
         self.log.append(("move_to_joint_position", ([np.asarray(w) for w in waypoints], speed_factor)))

@@ -289,6 +289,7 @@ def test_a_dry_run_mount_reads_the_vitac_plans_the_carry_and_stops_at_the_next_r
     with pytest.raises(DryRun, match="panda_a's ViTac image"):
         mount(holding, None, MountConfig(clips=("clip1",)), cell=cell)
     assert Gel.reads == 1  # before anything moved: how the cable crosses the pads
+    assert "get_state" in log.names()  # ... and the cable's weight in the joint torques (which side is longer)
     assert log.motions() == [] and cell.gate.planned and all(m.robot == "panda_a" for m in cell.gate.planned)
 
 
