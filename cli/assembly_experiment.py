@@ -194,6 +194,8 @@ def classify(row: dict) -> str:
         return "mounted"
     stage, why = row["failed_stage"], row.get("failure", "")
     if stage == "mount":
+        if "lost the cable on the carry" in why:
+            return "mount: the carrier lost the cable on the carry to the first clip"
         if "too little free cable" in why:
             return "mount: too little free cable beyond the handover grasp (the bin grasp near the cable's end)"
         first_clip = row.get("mount_clips_tried") == 1

@@ -136,6 +136,10 @@ class MountConfig:
         "look comes after the helper's move and 4.3 s before the closing (seeds 7 and 15; 5.4 and 4.4 s from where "
         "it stood)")
     tension_force: float = field(1.0, "the helper draws the cable straight until it pulls back with this, N")
+    tension_settle: float = field(0.2, "... the helper holding still this long after each move before it feels: read "
+                                  "at once, a 2 mm step's own transient read 5.6 N of push, the move over the clips' "
+                                  "1.5 N of pull (an experiment's seed 9: taut at once by that reading; held still, "
+                                  "1 N of pull came 8 mm out)")
     tension_travel: float = field(0.03, "... moving out along the row at most this far, m")
     give_travel: float = field(0.01, "... the hand ahead easing the cable towards the pusher at most this far, m")
     grasp_bias: float = field(0.004, "a grasp of the cable where it should lie puts the TCP this far lower, m: a "
@@ -739,6 +743,7 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
             """The helper moves out along the row in 2 mm steps until the cable pulls it back: a
             cable compressed between two grasps bows out of the row (1 cm too little apart over
             26 cm: a 3 cm bow)."""
+            H.arm.hold(config.tension_settle)
             tare = H.arm.external_force(np.zeros(3))
             moved = 0.0
             while moved < travel:
@@ -749,6 +754,7 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                 T = H.arm.tcp()
                 T[:3, 3] += 0.002 * along
                 move_one(H, T, "drawing the cable taut")
+                H.arm.hold(config.tension_settle)
                 moved += 0.002
             note("taut", f"the cable did not pull back within {1000 * moved:.0f} mm: left as it is")
 
@@ -992,6 +998,11 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                     note("carry", f"to {100 * config.grasp_beside:.1f} cm before {clip.name}; " + record.note, C)
                     plan_to(C, T_up, f"carrying the cable to {clip.name}", q_hint=q_c)
                     C.arm.hold(0.5)
+                    if C.arm.opening() < 0.3 * cable.diameter:
+                        # turned jaws down, a cable held near the fingertips slid out between them
+                        # (an experiment's seed 4: 6 mm from the TCP after the handover, 14 at the end)
+                        raise _Failed(f"the {carrier} lost the cable on the carry (its jaws closed to "
+                                      f"{1000 * C.arm.opening():.1f} mm)")
                     # 2. join beyond the last clip: the helper grasps the cable's free part where it
                     # should hang (its droop guessed, found along the fingers and by feel)
                     held_at = (C.arm.tcp() @ np.r_[offset_in_hand(C), 1.0])[:3]
