@@ -33,6 +33,7 @@ import numpy as np
 from dlo.config import field
 from dlo.errors import InputError
 from dlo.geometry import distance_to_polyline
+from dlo.holding import EMPTY_FRACTION
 from dlo.schema import HandoverLog, HandoverPlan, HandoverTruth, Transition, World
 from dlo.control.vitac_grasp import VitacGraspConfig
 
@@ -141,7 +142,7 @@ def handover(world: World, plan: HandoverPlan, config: HandoverConfig, holder: s
             released = True
             note("released", f"the {holder} opened and backed off {100 * config.retreat:.0f} cm")
             panda.hold(config.hold_s)
-        jaws_on_it = panda.opening() > 0.3 * cable.diameter
+        jaws_on_it = panda.opening() > EMPTY_FRACTION * cable.diameter
         truth = None
         if cell.simulated:
             final_gap = distance_to_axis()

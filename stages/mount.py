@@ -61,6 +61,7 @@ import numpy as np
 from dlo.config import field
 from dlo.errors import ActionError, InputError
 from dlo.geometry import arc_length, distance_to_polyline
+from dlo.holding import EMPTY_FRACTION
 from dlo.params import CorrectConfig, ReconstructConfig
 from dlo.planning.cograsp import PlanHandoverConfig
 from dlo.schema import ClipPush, HeldShape, MountLog, MountTruth, Transition, World
@@ -998,7 +999,7 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                     note("carry", f"to {100 * config.grasp_beside:.1f} cm before {clip.name}; " + record.note, C)
                     plan_to(C, T_up, f"carrying the cable to {clip.name}", q_hint=q_c)
                     C.arm.hold(0.5)
-                    if C.arm.opening() < 0.3 * cable.diameter:
+                    if C.arm.opening() < EMPTY_FRACTION * cable.diameter:
                         # turned jaws down, a cable held near the fingertips slid out between them
                         # (an experiment's seed 4: 6 mm from the TCP after the handover, 14 at the end)
                         raise _Failed(f"the {carrier} lost the cable on the carry (its jaws closed to "

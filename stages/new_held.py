@@ -17,6 +17,7 @@ import numpy as np
 
 from dlo.config import field
 from dlo.errors import ActionError, InputError
+from dlo.holding import EMPTY_FRACTION
 from dlo.schema import World
 from dlo.world import BinSpec, CableSpec, SimParams, default_cell, vitac_jaws
 
@@ -107,6 +108,6 @@ def new_held(config: NewHeldConfig, progress: Callable[[str], None] | None = Non
         out = cell.to_world(settle={"sim_time": arm.steps * config.sim.timestep, "in_hand_offset": float(offset),
                                     "still_after": still})
         opening = arm.opening()
-    if opening < 0.3 * config.cable.diameter:
+    if opening < EMPTY_FRACTION * config.cable.diameter:
         raise ActionError("the cable slipped out of the jaws while settling")
     return out

@@ -22,6 +22,7 @@ import numpy as np
 
 from dlo.config import field
 from dlo.errors import InputError
+from dlo.holding import EMPTY_FRACTION
 from dlo.perception.tactile import TactileConfig
 from dlo.schema import GraspTry
 from dlo.sim.tactile import TactileCaptureConfig
@@ -78,7 +79,7 @@ def vitac_grasp(cell, arm, cable_diameter: float, config: VitacGraspConfig, *, s
                                opening=round(opening, 6), contact=False)
         tries.append(attempt_log)
         last = attempt == config.max_regrasps or not config.correction
-        if opening < 0.3 * cable_diameter:
+        if opening < EMPTY_FRACTION * cable_diameter:
             outcome = "missed"
             note("closed", f"jaws closed to {1000 * opening:.1f} mm: nothing between them")
             break
