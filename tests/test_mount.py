@@ -32,16 +32,21 @@ def test_the_fixture_world_has_panda_a_holding_the_cable(held_by_panda):
 
 
 def test_one_clip_mount(held_by_panda):
-    """One clip: the carrier before it, the helper joins just beyond it (leaning away, the hands 6 cm
-    apart), both push; the cable's true centreline runs through the pocket after both let go."""
-    after, log, truth = mount(held_by_panda, None, MountConfig(clips=("clip2",)))
+    """One clip alone on the board: the carrier before it, the helper joins just beyond it (leaning
+    away, the hands 6 cm apart), both push; the cable's true centreline runs through the pocket after
+    both let go. With the row's other two clips left on the board, 10 cm either side, the cable's
+    free parts lie on their lips, 7 mm over the seated axis, and lever it out of the one clip when the
+    jaws open (seated 4.9 mm under the lips before, 0.7 mm over them after: the stiff cable's
+    capsules are 2.9 cm long); alone, it stays 6.7 mm under them."""
+    one_clip = dataclasses.replace(held_by_panda, clips=[c for c in held_by_panda.clips if c.name == "clip2"])
+    after, log, truth = mount(one_clip, None, MountConfig(clips=("clip2",)))
     assert log.outcome == "mounted", log.failure
     assert log.released and [p.seated for p in log.pushes] == [True]
     assert truth.mounted == {"clip2": True}
-    assert truth.depth["clip2"] > 0  # under the lips
+    assert truth.depth["clip2"] > 0.003  # well under the lips (6.75 mm: on the pocket's floor)
     assert truth.collisions == []
     assert holders(after) == {}  # both let go
-    assert clips.mounted(world_centrelines(after)[0], after.clips[1])
+    assert clips.mounted(world_centrelines(after)[0], after.clips[0])
 
 
 @pytest.fixture(scope="module")
