@@ -74,6 +74,15 @@ def test_planner_finds_a_way_around_an_obstacle(handover_cell):
     assert r.path is not None and np.allclose(r.path[0], q0) and np.allclose(r.path[-1], q1)
     assert all(motion.segment_free(scene, a, b, step=0.005) for a, b in zip(r.path[:-1], r.path[1:]))
     assert r.cost >= np.linalg.norm(q1 - q0)
+    # an arm settled a hair beyond a joint limit (OMPL refuses such a start): planned from the limit,
+    # the path from where it stands; far beyond, refused with the reason
+    q_over = q0.copy()
+    q_over[6] = scene.upper[6] + 0.004
+    r = motion.plan(scene, q_over, q1, time_limit=2.0)
+    assert r.path is not None and np.allclose(r.path[0], q_over) and np.allclose(r.path[-1], q1)
+    q_over[6] = scene.upper[6] + 0.1
+    refused = motion.plan(scene, q_over, q1, time_limit=2.0)
+    assert refused.path is None and "joint limit" in refused.status
 
 
 def test_bad_input(handover_cell, tmp_path):

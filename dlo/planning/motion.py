@@ -20,6 +20,7 @@ from dlo.errors import InputError
 
 _SEEDED = False
 PLANNERS = ("RRTConnect", "RRT", "RRTstar", "PRM", "BITstar", "AORRTC", "KPIECE1")
+START_SLACK = 0.02  # rad: a start this far beyond a joint limit is searched from the limit
 
 
 @dataclass
@@ -74,9 +75,17 @@ def plan(scene, q_start, q_goal, *, planner: str = "RRTConnect", time_limit: flo
 
     ss.setStateValidityChecker(valid)
     ss.getSpaceInformation().setStateValidityCheckingResolution(resolution / space.getMaximumExtent())
+    # a simulated (or real) arm settles a hair beyond a joint limit, and OMPL refuses such a start
+    # ("invalid bounds": an assembly experiment's run 3, the carrier stranded before clip 2): the
+    # search starts inside the bounds, the path from where the arm stands
+    q_start = np.asarray(q_start, float)
+    inside = np.clip(q_start, scene.lower, scene.upper)
+    beyond = float(np.abs(inside - q_start).max())
+    if beyond > START_SLACK:
+        return PathResult(None, planner, 0.0, 0.0, 0, status=f"the start lies {beyond:.3f} rad beyond a joint limit")
     start, goal = space.allocState(), space.allocState()
     for i in range(n):
-        start[i], goal[i] = float(q_start[i]), float(q_goal[i])
+        start[i], goal[i] = float(inside[i]), float(q_goal[i])
     ss.setStartAndGoalStates(start, goal)
     ss.setPlanner(getattr(og, planner)(ss.getSpaceInformation()))
     t0 = time.perf_counter()
@@ -88,6 +97,7 @@ def plan(scene, q_start, q_goal, *, planner: str = "RRTConnect", time_limit: flo
     t2 = time.perf_counter()
     p = ss.getSolutionPath()
     path = [np.array([p.getState(k)[i] for i in range(n)]) for k in range(p.getStateCount())]
+    path[0] = q_start
     return PathResult(path, planner, t1 - t0, t2 - t1, scene.stats.checks - checks0, path_cost(path),
                       len(path), str(status))
 
