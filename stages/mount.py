@@ -25,11 +25,7 @@ segment into the clip; then the helper walks on from clip to clip.
    beside one clip), the inclined camera's view (``sight.views``), the held cable's whole shape
    reconstructed as at the handover, corrected by the carrier's ViTac and read at that distance
    (further out the carrier's arm hides the row from it). Where neither sees the cable there, the
-   droop guess from where the carrier's ViTac puts the cable. A free part seen lower than the
-   fingertips may go lies on the board: the carrier lifts it (``lift_step``) and the helper looks
-   again. The helper's jaws close across the direction in which the slab sees the cable run (on
-   the board it can lie 20-90 deg off the row), and the hand turns back onto the row as both bring
-   the cable over the clips. Then the plan-handover machinery (candidates, IK, OMPL;
+   droop guess from where the carrier's ViTac puts the cable. Then the plan-handover machinery (candidates, IK, OMPL;
    dlo/planning/cograsp.py) and the ViTac grasp with re-grasps (dlo/control/vitac_grasp.py).
 3. **push**: both TCPs go down together to the push height — the cable's axis (where the ViTac puts
    it in each hand) over the row, ``push_below`` under the lips' underside — quasi-statically in 1 mm legs, a
@@ -126,9 +122,6 @@ class MountConfig:
     lean_beside: float = field(0.035, "... the helper's leaning hand at the first clip this far, m (leaning, its "
                                "fingertips come nearer the clip)")
     approach_height: float = field(0.06, "hands come down from this far above the push height, m")
-    lift_step: float = field(0.06, "where the helper sees the carrier's free cable lower than its fingertips may go "
-                             "(on the board), the carrier lifts it by this and the helper looks again, m")
-    lift_most: float = field(0.12, "... this much in all at most, m")
     max_level_deg: float = field(40.0, "the carrier pitches its hand by at most this to level the cable, deg")
     droop: float = field(0.8, "the helper looks for the carrier's free cable droop * x^2 below the carrier's jaws "
                          "x out, 1/m (a cantilever's sag grows with the square of the distance: the 9.5 mm cable "
@@ -384,29 +377,14 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
         """The axis of a cable resting on the clip's lips."""
         return top_of[clip.name] + clip.base_height + clip.slot_depth + r
 
-    def onto_row(T_tcp: np.ndarray) -> np.ndarray:
-        """The pose turned about the vertical through the TCP until a cable held in it runs along the
-        row (its TCP y onto +-along), the least turn."""
-        T = np.array(T_tcp, float)
-        y = T[:3, 1] * [1.0, 1.0, 0.0]
-        if np.linalg.norm(y) < 0.3:
-            return T
-        y /= np.linalg.norm(y)
-        to = along if y @ along >= 0 else -along
-        angle = float(np.arctan2(np.cross(y, to)[2], y @ to))
-        c, s_ = np.cos(angle), np.sin(angle)
-        T[:3, :3] = np.array([[c, -s_, 0.0], [s_, c, 0.0], [0.0, 0.0, 1.0]]) @ T[:3, :3]
-        return T
-
     def beside(i: int, side: float, offset: float | None = None) -> np.ndarray:
         return origins[i] * [1, 1, 0] + side * (config.grasp_beside if offset is None else offset) * along
 
-    def top_down(p, sign: float, run: np.ndarray | None = None) -> np.ndarray:
+    def top_down(p, sign: float) -> np.ndarray:
         """TCP pose at p, jaws vertical, closing across the row (PANDA_JAWS close along TCP x); its
-        y (along which a held cable runs) is sign * along. ``run``: closing across that horizontal
-        direction instead (a cable seen off the row)."""
+        y (along which a held cable runs) is sign * along."""
         T = np.eye(4)
-        x = sign * (across if run is None else np.cross([0.0, 0.0, 1.0], run))
+        x = sign * across
         z = np.array([0.0, 0.0, -1.0])
         T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = x, np.cross(z, x), z, p
         return T
@@ -517,9 +495,7 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
             checked against the cell and the other arm where it then stands."""
             starts = {n: roles[n].arm.tcp() for n in targets}
             length = max(float(np.linalg.norm(targets[n][:3, 3] - starts[n][:3, 3])) for n in targets)
-            turn = max(float(np.arccos(np.clip((np.trace(starts[n][:3, :3].T @ targets[n][:3, :3]) - 1) / 2, -1, 1)))
-                       for n in targets)
-            n_way = max(2, int(np.ceil(length / 0.005)), int(np.ceil(turn / 0.05)))
+            n_way = max(2, int(np.ceil(length / 0.005)))
             paths = {}
             for n in targets:
                 path = ik_path(roles[n], lerp_poses(starts[n], targets[n], n_way))
@@ -830,8 +806,6 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                     why = str(e)
             raise _Failed(why)
 
-        seen_runs: list[tuple[np.ndarray | None, np.ndarray | None]] = []  # (point, direction) of each slab look
-
         def sighted(role: _Role, held_at: np.ndarray, reach_out: float, guess, camera: str,
                     method: str) -> tuple[np.ndarray | None, str]:
             """Where ``camera`` sees the cable that ``role`` holds, ``reach_out`` along the row from
@@ -875,11 +849,7 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                 if shifted is not None:
                     how += f", the view shifted {1000 * shifted[0]:+.0f}, {1000 * shifted[1]:+.0f} mm onto the clips"
                 how += unlevelled
-                if p is None:
-                    return None, how
-                p, how = lowest_for(role, p, how)
-                seen_runs.append((p, cut.direction))
-                return p, how
+                return (None, how) if p is None else lowest_for(role, p, how)
             try:
                 shape = reconstruct(frame, tactile, dataclasses.replace(
                     config.sight.reconstruct, cable_diameter=cable.diameter,
@@ -914,26 +884,22 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
             except _Failed as e:
                 note("wait", f"where it stands ({e})")
 
-        def lowest_z(role: _Role) -> float:
-            """The lowest cable height that the hand grasps at: its fingertips ``tip_clearance`` over the board."""
-            return board_top + role.arm.spec.gripper.tcp_above_tips + config.grasp_bias + config.sight.tip_clearance
-
         def lowest_for(role: _Role, p: np.ndarray, how: str) -> tuple[np.ndarray, str]:
             """Seen lower than the fingertips may go (the view is a few mm off): the grasp as low as
             they may, the cable then lands towards the palm and is re-grasped."""
-            lowest = lowest_z(role)
+            lowest = (board_top + role.arm.spec.gripper.tcp_above_tips + config.grasp_bias
+                      + config.sight.tip_clearance)
             if p[2] < lowest:
                 how += f", {1000 * (lowest - p[2]):.0f} mm lower than the fingertips may go"
                 p = p * [1, 1, 0] + [0.0, 0.0, lowest]
             return p, how
 
         def lean_pose(role: _Role, p: np.ndarray, q_other: np.ndarray, cable_at: np.ndarray | None = None,
-                      run: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+                      ) -> tuple[np.ndarray, np.ndarray]:
             """The hand's top-down pose at p beside the other hand (at q_other), upright if that is
             free, else leaning away from it by the least of ``leans_deg`` that is; both turns of the
             jaws tried, the least joint motion wins; with ``cable_at`` (where the hand is to grasp)
-            the held cable is an obstacle too (a leaning palm can meet it); ``run``: the jaws close
-            across that direction (top_down). Returns (pose, its IK)."""
+            the held cable is an obstacle too (a leaning palm can meet it). Returns (pose, its IK)."""
             o = other(role)
             role.scene.set_robot(o.name, q_other)
             o.scene.set_robot(role.name, role.arm.q())
@@ -948,7 +914,7 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                 best = None
                 for sg in (1.0, -1.0):
                     for pitch in ((0.0,) if lean == 0 else (np.radians(lean), -np.radians(lean))):
-                        T = top_down(p, sg, run) @ _pitch(pitch)
+                        T = top_down(p, sg) @ _pitch(pitch)
                         res = free_ik(role, T)
                         if res is None or not free(res):
                             continue
@@ -1047,12 +1013,9 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                         return held_at + x * along - [0.0, 0.0, config.droop * x ** 2]
 
                     cable_at = droop_guess(reach_out)
-                    run_seen = None
                     if config.sight.enabled:
                         if any(config.wait_over):
                             wait_near(far, cable_at)
-
-                        seen_runs.clear()
 
                         def look() -> tuple[np.ndarray | None, str]:
                             looks = []
@@ -1067,50 +1030,14 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                         # the row at the look, on it 4 s later, when the helper closed)
                         seen_at, how = look_until_still(look, lambda: C.arm.hold(config.sight.look_interval),
                                                         config.sight.looks if last else 1, config.sight.steady)
-                        lifted = 0.0
-                        while (seen_at is not None and seen_at[2] <= lowest_z(H) + 1e-6
-                               and lifted + config.lift_step <= config.lift_most + 1e-9):
-                            # seen lower than the fingertips may go, the free part lies on the board (an
-                            # experiment's seeds 6 and 8: 37 and 34 cm of it beyond the grasp, on the board
-                            # from 15-20 cm out; the jaws closed on its top and squeezed it away): the
-                            # carrier lifts it, and the helper looks again
-                            T = C.arm.tcp()
-                            T[2, 3] += config.lift_step
-                            try:
-                                move_one(C, T, "lifting the free cable off the board")
-                            except _Failed as e:
-                                how += f"; not lifted ({e})"
-                                break
-                            lifted += config.lift_step
-                            held_at = (C.arm.tcp() @ np.r_[offset_in_hand(C), 1.0])[:3]
-                            reach_out = float((far - held_at) @ along)
-                            cable_at = droop_guess(reach_out)
-                            seen_at, again = look_until_still(look, lambda: C.arm.hold(config.sight.look_interval),
-                                                              config.sight.looks if last else 1, config.sight.steady)
-                            how += f"; seen on the board, the carrier {100 * lifted:.0f} cm higher: {again}"
                         if seen_at is not None:
                             off = 1000 * (seen_at - cable_at)
                             how += f"; {off @ across:+.0f} mm across the row, {off[2]:+.0f} mm up from the droop guess"
                             cable_at = seen_at
-                            # the jaws close across the cable where the slab sees it run (an experiment's seeds
-                            # 8, 10, 15: 18-70 deg off the row on the board, the jaws closing across the row
-                            # stopped at 16-20 mm on the pads' corners, the gel saw nothing)
-                            run_seen = next((d for p, d in seen_runs if p is seen_at), None)
-                            if run_seen is not None:
-                                turn = np.degrees(np.arctan2(np.cross(along, run_seen)[2], along @ run_seen))
-                                how += f", running {turn:+.0f} deg off the row"
                         note("sight", how, C)
                     # the pose checked where the hand will close, not over the row: an experiment's seed 5 saw the
                     # free part 14 mm across the row, and the pre-grasp there met the carrier's wrist
-                    grasp_at = cable_at - [0.0, 0.0, config.grasp_bias]
-                    try:
-                        T_h, q_h = lean_pose(H, grasp_at, C.arm.q(), cable_at=cable_at, run=run_seen)
-                    except _Failed as e:
-                        if run_seen is None:
-                            raise
-                        # turned that far (seed 15's slab saw the piece run 86 deg off the row) no pose is free
-                        note("sight", f"the jaws across the row: {e}", H)
-                        T_h, q_h = lean_pose(H, grasp_at, C.arm.q(), cable_at=cable_at)
+                    T_h, q_h = lean_pose(H, cable_at - [0.0, 0.0, config.grasp_bias], C.arm.q(), cable_at=cable_at)
                     approach(H, 0, T_h, q_h, cable_at, record)
                     if last:
                         # 3. both hands down onto the row, the helper's xy brought onto it; then the
@@ -1118,7 +1045,7 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                         watch.phase = "formation"
                         targets = {}
                         for role, at in ((C, beside(0, -1)), (H, far)):
-                            T = onto_row(role.arm.tcp())
+                            T = role.arm.tcp().copy()
                             T[:2, 3] = at[:2]
                             T[2, 3] = z_push + config.approach_height - (T[:3, :3] @ offset_in_hand(role))[2]
                             targets[role.name] = T

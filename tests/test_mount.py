@@ -320,26 +320,6 @@ def test_the_free_part_found_in_a_slab_across_the_row():
     assert missed.point is None and "slab" in missed.why
 
 
-def test_the_slab_tells_which_way_the_free_part_runs():
-    """The same cable seen along a row turned 30 deg from it (a free part lying off the row): the
-    slab puts its axis where it crosses, and its direction 30 deg off the row, pointing outwards:
-    the helper's jaws close across that, not across the row."""
-    from dlo.geometry import Intrinsics, look_at
-    from dlo.perception.held import free_part_at
-
-    K = Intrinsics(640, 480, 615.0, 615.0, 319.5, 239.5)
-    T = look_at([0.0, 0.0, 0.95], [0.0, 0.0, 0.02])
-    r = 0.00475
-    frame = _frame(K, T, _depth_image(K, T, 0.02, cylinder=((0.03, 0.06), r)))
-    along = np.array([np.cos(np.radians(30)), np.sin(np.radians(30))])
-    held_at = np.array([0.0, 0.03, 0.10]) - 0.25 * np.r_[along, 0.0]
-    found = free_part_at(frame, held_at, along, 0.25, diameter=2 * r, floor_z=0.032, ceiling=0.12)
-    assert np.linalg.norm(found.point - [0.0, 0.03, 0.06]) < 0.002, found.point
-    assert found.direction[2] == 0 and np.degrees(np.arccos(found.direction @ np.r_[along, 0.0])) == pytest.approx(
-        30, abs=2)
-    assert found.direction[0] > 0.99  # the cylinder's own axis, world x, outwards along the row
-
-
 def test_a_view_shifted_onto_the_clip_tops():
     """A camera whose calibration is 6 mm off along the board (and levelled: no tilt left) puts two
     clips' tops 6 mm off; shifted onto them, the view puts them where they stand."""

@@ -462,7 +462,6 @@ class CrossSection:
     point: np.ndarray | None  # world, on the cable's axis; None where it is not seen
     pixels: int  # the seen cross-section's pixels
     why: str
-    direction: np.ndarray | None = None  # the seen piece's horizontal direction (unit, outwards along the row)
 
 
 def free_part_at(frame: Frame, held_at: np.ndarray, along: np.ndarray, reach_out: float, *, diameter: float,
@@ -504,9 +503,7 @@ def free_part_at(frame: Frame, held_at: np.ndarray, along: np.ndarray, reach_out
     centre = P.mean(0)
     direction = np.linalg.svd(P - centre, full_matrices=False)[2][0]
     rate = float(direction @ along)
-    flat = np.array([direction[0], direction[1], 0.0])
-    flat = flat / np.linalg.norm(flat) * (1.0 if rate >= 0 else -1.0) if np.linalg.norm(flat) > 0.3 else None
     if abs(rate) < 0.3:  # the piece runs across the slab's normal: its middle is the crossing
-        return CrossSection(centre, area, f"{area} px, across the row", flat)
+        return CrossSection(centre, area, f"{area} px, across the row")
     point = centre + direction * (reach_out - float((centre - held_at) @ along)) / rate
-    return CrossSection(point, area, f"{area} px", flat)
+    return CrossSection(point, area, f"{area} px")
