@@ -155,6 +155,11 @@ class MountConfig:
         ((0.0, 0.012), (0.04, 0.012), (-0.04, 0.012), (0.0, 0.024), (0.0, -0.012)),
         "after a miss the hand feels for the cable at these offsets from its first guess (across the jaws, i.e. the "
         "row; further along the approach, i.e. lower), m (dlo/control/vitac_grasp.py searching_grasp)")
+    turns_deg: tuple[float, ...] = field(
+        (35.0, -35.0, 65.0, -65.0), "after jaws stopped on a cable crossing them (``grasp.crossed_above``) the hand "
+        "comes in again turned about its approach by these, deg, in turn, until they close across it (the free part "
+        "curls on the board 25 cm out: an experiment's joins closed on it 18-86 deg off the row); once the helper "
+        "holds it, its hand turns back to the row")
     push_retries: int = field(2, "a push that leaves the cable's axis short of the push height is repeated after a "
                               "fresh grasp this many times")
     push_below: float = field(0.009, "the push brings the cable's axis this far under the lips' underside, m")
@@ -173,6 +178,7 @@ class MountConfig:
     walk_offsets: tuple[float, ...] = field((0.025, 0.04, 0.055), "beyond a later clip the next hand grasps at the "
                                             "first of these that leaves it a pose free of the other hand, m")
     linear_speed: float = field(0.06, "TCP speed of the straight moves, m/s")
+    turn_speed: float = field(0.5, "... and the speed of their turn, rad/s")
     joint_speed: float = field(0.8, "the fastest joint's mean speed of the joint-space moves, rad/s (peak: pi/2 "
                                "of it)")
     release_opening: float = field(0.015, "a hand letting go opens this much wider than the cable, m")
@@ -190,8 +196,9 @@ class MountConfig:
     join: PlanHandoverConfig = field(PlanHandoverConfig(pregrasp=0.06, keep_clear=0.05, cable_margin=0.003), "the helper's way to its co-grasp at the "
                                      "first clip: pre-grasp back-off, planner, time limit, resolution, cable margins "
                                      "(dlo/planning/cograsp.py's settings)")
-    grasp: VitacGraspConfig = field(VitacGraspConfig(max_regrasps=5), "every grasp beside a clip and its re-grasps "
-                                    "(5: the first guess of where the cable lies can be 2-3 cm off)")
+    grasp: VitacGraspConfig = field(VitacGraspConfig(max_regrasps=5, crossed_above=1.5),
+                                    "every grasp beside a clip and its re-grasps (5: the first guess of where the "
+                                    "cable lies can be 2-3 cm off; a cable crossing the jaws told apart, ``turns_deg``)")
     seed: int = field(0, "seed of the sensor noise and the planner")
 
 
@@ -491,11 +498,14 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
             return poses
 
         def move_pair(targets: dict[str, np.ndarray], what: str, speed: float | None = None) -> None:
-            """The hands along straight lines to their targets at once, each waypoint of each arm
-            checked against the cell and the other arm where it then stands."""
+            """The hands along straight lines to their targets at once (a waypoint per 5 mm and per 3
+            deg of turn), each waypoint of each arm checked against the cell and the other arm where
+            it then stands."""
             starts = {n: roles[n].arm.tcp() for n in targets}
             length = max(float(np.linalg.norm(targets[n][:3, 3] - starts[n][:3, 3])) for n in targets)
-            n_way = max(2, int(np.ceil(length / 0.005)))
+            turn = max(float(np.arccos(np.clip((np.trace(starts[n][:3, :3].T @ targets[n][:3, :3]) - 1) / 2, -1, 1)))
+                       for n in targets)
+            n_way = max(2, int(np.ceil(length / 0.005)), int(np.ceil(np.degrees(turn) / 3.0)))
             paths = {}
             for n in targets:
                 path = ik_path(roles[n], lerp_poses(starts[n], targets[n], n_way))
@@ -509,7 +519,8 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                     roles[n].scene.set_robot(o.name, q_other)
                     if roles[n].scene.collides(paths[n][i]):
                         raise _Failed(f"{what}: the {n}'s path collides ({roles[n].scene.first_contact(paths[n][i])})")
-            steps = max(1, int(np.ceil(length / (speed or config.linear_speed) / dt / n_way)))
+            duration = max(length / (speed or config.linear_speed), turn / config.turn_speed)
+            steps = max(1, int(np.ceil(duration / dt / n_way)))
             cell.move_together([roles[n].arm for n in targets], [paths[n] for n in targets], steps)
 
         def move_one(role: _Role, T_target: np.ndarray, what: str) -> None:
@@ -602,7 +613,7 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
             result = searching_grasp(cell, role.arm, cable.diameter, config.grasp, config.search, move,
                                      seed=config.seed + 10 * i, true_gap=true_gap,
                                      note=lambda st, tx="": note(st, tx, role), phase=phase,
-                                     opening=wide(role))
+                                     opening=wide(role), turns=tuple(np.radians(config.turns_deg)))
             tries, gaps = result.tries, result.true_gaps
             record.grasp, record.grasp_outcome = tries, result.outcome
             truth.grasp_gaps[clip.name] = gaps
@@ -1049,7 +1060,14 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                             T[:2, 3] = at[:2]
                             T[2, 3] = z_push + config.approach_height - (T[:3, :3] @ offset_in_hand(role))[2]
                             targets[role.name] = T
-                        move_pair(targets, "bringing the cable over the clips")
+                        # a helper that closed turned (the cable crossed its jaws) turns back to the row
+                        turned_back = dict(targets)
+                        turned_back[helper] = targets[helper].copy()
+                        turned_back[helper][:3, :3] = T_h[:3, :3]
+                        try:
+                            move_pair(turned_back, "bringing the cable over the clips")
+                        except _Failed:
+                            move_pair(targets, "bringing the cable over the clips")
                         tension(config.tension_travel)
                     pushers = [C, H]
                 elif i < last:

@@ -9,7 +9,10 @@ are left, it opens a little, moves the TCP by the measured displacement (the yel
 Fig. 2b) along a straight line and closes again. Two readings make it re-grasp below the threshold
 too: an imprint cut by the gel's end (the axis may lie beyond what is seen, so the gap reads
 short), and jaws closed on the cable with no imprint at all (the cable on the finger's blind part
-towards the palm: the hand backs off by half the gel's length).
+towards the palm: the hand backs off by half the gel's length). Jaws that stop much wider than
+the cable (``crossed_above``) hold it crossing the pads at an angle, pinched at their corners: no
+move along the fingers helps there, and ``searching_grasp`` turns the hand about its approach
+instead.
 """
 
 from __future__ import annotations
@@ -37,13 +40,17 @@ class VitacGraspConfig:
     max_regrasps: int = field(3, "re-grasps after the first grasp", "Sec. IV-B")
     regrasp_opening: float = field(0.012, "for a re-grasp the jaws open this much wider than the cable, m")
     settle_s: float = field(0.3, "after closing, the jaws settle this long before the ViTac is read, s")
+    crossed_above: float = field(0.0, "jaws stopping wider than this many of the cable's diameters hold it crossing "
+                                 "the pads at an angle, on their corners (an experiment's mount joins: 16-20 mm on "
+                                 "the 9.5 mm cable, 53-70 N on the corners, the cable 18-86 deg off the jaws; held "
+                                 "across, 0.6-0.7 diameters): the grasp ends 'crossed' (0: not told apart)")
     tactile: TactileConfig = field(TactileConfig(), "contact detection in the ViTac image")
     sensing: TactileCaptureConfig = field(TactileCaptureConfig(), "the ViTac sensor and joint encoder model")
 
 
 @dataclass
 class GraspResult:
-    outcome: str  # held | missed (nothing between the jaws) | off-gel (held, no imprint)
+    outcome: str  # held | missed (nothing between the jaws) | off-gel (held, no imprint) | crossed (jaws stopped wide)
     tries: list[GraspTry]
     true_gaps: list[float]  # per try: the TCP to the cable's true axis, m
 
@@ -82,6 +89,11 @@ def vitac_grasp(cell, arm, cable_diameter: float, config: VitacGraspConfig, *, s
         if opening < EMPTY_FRACTION * cable_diameter:
             outcome = "missed"
             note("closed", f"jaws closed to {1000 * opening:.1f} mm: nothing between them")
+            break
+        if config.crossed_above and opening > config.crossed_above * cable_diameter:
+            outcome = "crossed"
+            note("closed", f"jaws stopped at {1000 * opening:.1f} mm on the {1000 * cable_diameter:.1f} mm cable: it "
+                           "crosses the pads at an angle")
             break
         try:
             contact = find_contact(frame.image, frame.reference, tuple(gripper.vitac.sensing_area), config.tactile)
@@ -123,44 +135,73 @@ def vitac_grasp(cell, arm, cable_diameter: float, config: VitacGraspConfig, *, s
     return GraspResult(outcome, tries, gaps)
 
 
+def _about_approach(angle: float) -> np.ndarray:
+    """Rotation about the TCP's z (the approach) by ``angle``, rad."""
+    c, s = np.cos(angle), np.sin(angle)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
 def searching_grasp(cell, arm, cable_diameter: float, config: VitacGraspConfig,
                     search: tuple[tuple[float, float], ...], move: Callable[[np.ndarray], str], *, seed: int,
                     true_gap: Callable[[], float] | None, note: Callable[[str, str], None],
                     phase: Callable[[str], None] = lambda name: None, back_off: float = 0.03,
-                    opening: float | None = None) -> GraspResult:
+                    opening: float | None = None, turns: tuple[float, ...] = ()) -> GraspResult:
     """``vitac_grasp`` where the arm stands; after a miss (nothing between the jaws: the cable is not
     where the shape put it) the hand feels for it at each of ``search``'s offsets from that first
     pose in turn, until one closes on something. An offset is (across the jaws, further along the
     approach), m, in the TCP frame: the hand opens, backs off ``back_off`` against its approach,
-    comes to the offset pose from as far behind it and closes there. ``move(T)`` takes the TCP to T
-    by the caller's means and returns '' or why it could not (that offset is skipped; a back-off
-    refused ends the search). ``opening``: how far the jaws open for each offset (default: the
-    re-grasp's ``regrasp_opening`` wider than the cable), and before backing off from a cable on the
-    fingers' blind part (``vitac_grasp``'s ``blind_opening``). The result holds every closing's tries
-    and true gaps."""
+    comes to the offset pose from as far behind it and closes there. After a closing on a cable
+    that crosses the pads (outcome 'crossed'), the hand comes in the same way turned about its
+    approach by the next of ``turns`` (rad, from the first pose; the offset it found the cable at
+    kept), until the jaws close across the cable. ``move(T)`` takes the TCP to T by the caller's
+    means and returns '' or why it could not (that pose is skipped; a back-off refused ends the
+    search). ``opening``: how far the jaws open for each new pose (default: the re-grasp's
+    ``regrasp_opening`` wider than the cable), and before backing off from a cable on the fingers'
+    blind part (``vitac_grasp``'s ``blind_opening``). The result holds every closing's tries and
+    true gaps."""
     from dlo.geometry import transform
 
     T_first = arm.tcp()
     tries: list[GraspTry] = []
     gaps: list[float] = []
-    for k, (across, deeper) in enumerate(((0.0, 0.0),) + tuple(search)):
+    pending = {"missed": iter(search), "crossed": iter(turns)}
+    pose = {"across": 0.0, "deeper": 0.0, "turn": 0.0}
+
+    def next_pose(after: str) -> bool:
+        """The next pose to try after a closing that ended ``after``; False where none is left."""
+        nxt = next(pending[after], None) if after in pending else None
+        if nxt is None:
+            return False
+        if after == "missed":
+            pose["across"], pose["deeper"] = nxt
+        else:
+            pose["turn"] = nxt
+        return True
+
+    result, k = None, 0
+    while True:
         if k:
             arm.grip(min(arm.spec.gripper.stroke, opening or cable_diameter + config.regrasp_opening))
-            where = f"{1000 * across:+.0f} mm across, {1000 * deeper:+.0f} mm along the approach"
+            where = (f"{1000 * pose['across']:+.0f} mm across, {1000 * pose['deeper']:+.0f} mm along the approach"
+                     + (f", turned {np.degrees(pose['turn']):+.0f} deg" if pose["turn"] else ""))
             why = move(arm.tcp() @ transform(None, [0.0, 0.0, -back_off]))
             if why:
                 note("search", f"backing off for {where}: {why}")
                 break
-            T = T_first @ transform(None, [across, 0.0, deeper])
+            T = T_first @ transform(_about_approach(pose["turn"]), [pose["across"], 0.0, pose["deeper"]])
             why = move(T @ transform(None, [0.0, 0.0, -back_off])) or move(T)
             note("search", where + (f": {why}" if why else ""))
-            if why:
+            if why:  # that pose is skipped, the next of the same kind tried
+                k += 1
+                if not next_pose(result.outcome):
+                    break
                 continue
         result = vitac_grasp(cell, arm, cable_diameter, config, seed=seed + k, true_gap=true_gap, note=note,
                              phase=phase, blind_opening=opening)
         tries += result.tries
         gaps += result.true_gaps
-        if result.outcome != "missed":
+        k += 1
+        if not next_pose(result.outcome):
             break
     return GraspResult(result.outcome, tries, gaps)
 
