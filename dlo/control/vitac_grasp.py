@@ -135,12 +135,6 @@ def vitac_grasp(cell, arm, cable_diameter: float, config: VitacGraspConfig, *, s
     return GraspResult(outcome, tries, gaps)
 
 
-def _about_approach(angle: float) -> np.ndarray:
-    """Rotation about the TCP's z (the approach) by ``angle``, rad."""
-    c, s = np.cos(angle), np.sin(angle)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
 def searching_grasp(cell, arm, cable_diameter: float, config: VitacGraspConfig,
                     search: tuple[tuple[float, float], ...], move: Callable[[np.ndarray], str], *, seed: int,
                     true_gap: Callable[[], float] | None, note: Callable[[str, str], None],
@@ -159,7 +153,7 @@ def searching_grasp(cell, arm, cable_diameter: float, config: VitacGraspConfig,
     ``regrasp_opening`` wider than the cable), and before backing off from a cable on the fingers'
     blind part (``vitac_grasp``'s ``blind_opening``). The result holds every closing's tries and
     true gaps."""
-    from dlo.geometry import transform
+    from dlo.geometry import rot_z, transform
 
     T_first = arm.tcp()
     tries: list[GraspTry] = []
@@ -188,7 +182,8 @@ def searching_grasp(cell, arm, cable_diameter: float, config: VitacGraspConfig,
             if why:
                 note("search", f"backing off for {where}: {why}")
                 break
-            T = T_first @ transform(_about_approach(pose["turn"]), [pose["across"], 0.0, pose["deeper"]])
+            T = T_first @ transform(rot_z(pose["turn"]),  # about the approach (the TCP z)
+                                    [pose["across"], 0.0, pose["deeper"]])
             why = move(T @ transform(None, [0.0, 0.0, -back_off])) or move(T)
             note("search", where + (f": {why}" if why else ""))
             if why:  # that pose is skipped, the next of the same kind tried
