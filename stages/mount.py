@@ -196,9 +196,11 @@ class MountConfig:
     join: PlanHandoverConfig = field(PlanHandoverConfig(pregrasp=0.06, keep_clear=0.05, cable_margin=0.003), "the helper's way to its co-grasp at the "
                                      "first clip: pre-grasp back-off, planner, time limit, resolution, cable margins "
                                      "(dlo/planning/cograsp.py's settings)")
-    grasp: VitacGraspConfig = field(VitacGraspConfig(max_regrasps=5, crossed_above=1.5),
+    grasp: VitacGraspConfig = field(VitacGraspConfig(max_regrasps=5, crossed_above=1.5, regrasp_cut_imprint=False),
                                     "every grasp beside a clip and its re-grasps (5: the first guess of where the "
-                                    "cable lies can be 2-3 cm off; a cable crossing the jaws told apart, ``turns_deg``)")
+                                    "cable lies can be 2-3 cm off; a cable crossing the jaws told apart, ``turns_deg``; "
+                                    "a short gap on a cut imprint stands: the jaws opening on the cable's free part "
+                                    "lost it, an experiment's seed 13 twice)")
     seed: int = field(0, "seed of the sensor noise and the planner")
 
 

@@ -80,3 +80,56 @@ def test_without_turns_a_crossed_grasp_is_not_searched_and_a_miss_still_is(monke
     assert np.isclose(moves[-1][0, 3], 0.010)
     assert sum(n.startswith("search") for n in notes) == 2
 
+
+
+class ClosingArm(FakeArm):
+    """Jaws that stop on the cable and a straight move that always succeeds."""
+
+    def __init__(self):
+        super().__init__()
+        self.spec.gripper.vitac = SimpleNamespace(sensing_area=(0.0145, 0.0186))
+        self.moves, self.name = [], "panda_b"
+
+    def hold(self, seconds):
+        pass
+
+    def opening(self):
+        return 0.006
+
+    def line_waypoints(self, T, spacing):
+        return [T]
+
+    def line_to(self, T, path):
+        self.moves.append(T.copy())
+
+
+def imprint_cut_by_the_gels_end(monkeypatch, gap=0.0065):
+    """Every closing sees the cable ``gap`` from the TCP on an imprint that reaches the gel's end."""
+    from dlo.perception import tactile
+
+    region = np.zeros((8, 8), bool)
+    region[0, :] = True  # the row at the gel's end
+    contact = SimpleNamespace(region=region)
+    monkeypatch.setattr(tactile, "find_contact", lambda *a, **k: contact)
+    monkeypatch.setattr(tactile, "grasp_centre_in_tcp", lambda c, T: np.array([0.0, 0.0, gap]))
+    monkeypatch.setattr(tactile, "axis_in_tcp", lambda c, T: np.array([1.0, 0.0, 0.0]))
+    frame = SimpleNamespace(image=None, reference=None, T_world_tcp=np.eye(4), T_tcp_gel=np.eye(4))
+    return SimpleNamespace(tactile_frame=lambda name, sensing: frame)
+
+
+def test_a_short_gap_on_a_cut_imprint_re_grasps_unless_told_not_to(monkeypatch):
+    cell = imprint_cut_by_the_gels_end(monkeypatch)
+    for regrasp, closings in ((True, 4), (False, 1)):
+        arm, notes = ClosingArm(), []
+        config = vg.VitacGraspConfig(max_regrasps=3, regrasp_cut_imprint=regrasp)
+        result = vg.vitac_grasp(cell, arm, 0.0095, config, seed=0, true_gap=None,
+                                note=lambda state, text="": notes.append(text))
+        assert result.outcome == "held"
+        assert len(result.tries) == closings and len(arm.moves) == closings - 1
+        assert all("cut by the gel's end" in n for n in notes if n.startswith("ViTac"))
+    # a long gap re-grasps whatever the imprint
+    cell = imprint_cut_by_the_gels_end(monkeypatch, gap=0.012)
+    arm = ClosingArm()
+    result = vg.vitac_grasp(cell, arm, 0.0095, vg.VitacGraspConfig(max_regrasps=2, regrasp_cut_imprint=False),
+                            seed=0, true_gap=None, note=lambda *a: None)
+    assert len(result.tries) == 3

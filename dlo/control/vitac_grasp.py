@@ -8,7 +8,7 @@ across the cable is the **gap**. With correction, while the gap exceeds ``regras
 are left, it opens a little, moves the TCP by the measured displacement (the yellow arrow of
 Fig. 2b) along a straight line and closes again. Two readings make it re-grasp below the threshold
 too: an imprint cut by the gel's end (the axis may lie beyond what is seen, so the gap reads
-short), and jaws closed on the cable with no imprint at all (the cable on the finger's blind part
+short; ``regrasp_cut_imprint``), and jaws closed on the cable with no imprint at all (the cable on the finger's blind part
 towards the palm: the hand backs off by half the gel's length). Jaws that stop much wider than
 the cable (``crossed_above``) hold it crossing the pads at an angle, pinched at their corners: no
 move along the fingers helps there, and ``searching_grasp`` turns the hand about its approach
@@ -39,6 +39,9 @@ class VitacGraspConfig:
     regrasp_above: float = field(HANDOVER_GAP, "re-grasp while the ViTac gap exceeds this, m", "Sec. IV-B")
     max_regrasps: int = field(3, "re-grasps after the first grasp", "Sec. IV-B")
     regrasp_opening: float = field(0.012, "for a re-grasp the jaws open this much wider than the cable, m")
+    regrasp_cut_imprint: bool = field(True, "re-grasp on an imprint cut by the gel's end even where its gap reads "
+                                      "under regrasp_above (off where opening the jaws loses the cable: a free "
+                                      "cable springs away, an experiment's mount join twice)")
     settle_s: float = field(0.3, "after closing, the jaws settle this long before the ViTac is read, s")
     crossed_above: float = field(0.0, "jaws stopping wider than this many of the cable's diameters hold it crossing "
                                  "the pads at an angle, on their corners (an experiment's mount joins: 16-20 mm on "
@@ -120,7 +123,7 @@ def vitac_grasp(cell, arm, cable_diameter: float, config: VitacGraspConfig, *, s
             attempt_log.contact, attempt_log.gap = True, round(gap, 6)
             attempt_log.centre_in_tcp = centre.round(6).tolist()
             note("closed", f"ViTac gap {1000 * gap:.1f} mm" + (", the imprint cut by the gel's end" if clipped else ""))
-            if last or (gap <= config.regrasp_above and not clipped):
+            if last or (gap <= config.regrasp_above and not (clipped and config.regrasp_cut_imprint)):
                 break
         attempt_log.move = move.round(6).tolist()
         arm.grip(min(gripper.stroke, reopen))
