@@ -178,6 +178,7 @@ def one_run(cfg: AssemblyExperimentConfig, i: int, out: Path | None) -> dict:
             raise DloError(mlog.failure)
         if not all(mtruth.mounted.values()):
             missing = [k for k, v in mtruth.mounted.items() if not v]
+            row["clips_left"] = left_pockets(mtruth.in_pockets, missing)
             raise DloError(f"the robots found every clip seated, the simulator not {', '.join(missing)}")
         row["success"] = True
     except DloError as e:
@@ -186,6 +187,23 @@ def one_run(cfg: AssemblyExperimentConfig, i: int, out: Path | None) -> dict:
         row["failure"] = str(e)
     row["wall_s"] = round(time.perf_counter() - t0, 1)
     return row
+
+
+def left_pockets(in_pockets: list[dict], clips: list[str]) -> dict[str, str]:
+    """For each of ``clips`` (not holding the cable at the end), from the mount's truth timeline
+    (MountTruth.in_pockets): 'never in its pocket', or 'out after <the step>' that took it out
+    the last time it was in."""
+    left = {}
+    for clip in clips:
+        was_in, out_after = False, None
+        for entry in in_pockets:
+            inside = entry["clips"].get(clip)
+            if inside:
+                was_in, out_after = True, None
+            elif inside is False and was_in and out_after is None:
+                out_after = entry["after"]
+        left[clip] = f"out after {out_after}" if out_after else "never in its pocket"
+    return left
 
 
 def classify(row: dict) -> str:
@@ -206,6 +224,12 @@ def classify(row: dict) -> str:
         if "not seated" in why:
             return "mount: a clip not seated (the push left the cable's axis short)"
         if "simulator not" in why:
+            left = list((row.get("clips_left") or {}).values())
+            if left and all(w == "never in its pocket" for w in left):
+                return "mount: the robots' check passed on a cable that never entered the clip"
+            if left:
+                step = next(w for w in left if w != "never in its pocket").removeprefix("out after ")
+                return f"mount: a seated clip lost the cable ({step})"
             return "mount: the robots' check passed, the cable not in a clip after letting go"
         if "grasp at" in why:
             return "mount: the grasp beyond a later clip missed the cable"

@@ -405,10 +405,13 @@ class MountTruth(Artifact):
     robots let go (dlo/sim/clips.py), and every contact not part of the task."""
 
     KIND = "mount_truth"
-    VERSION = (1, 0)
+    VERSION = (1, 1)
 
     log_hash: str | None = None
     mounted: dict[str, bool] = dataclasses.field(default_factory=dict)  # per clip, after letting go
+    # after each push and each hand letting go: {"after": what, "t": s, "clips": {clip: in its pocket}}
+    # for the clips pushed so far (while a hand holds the cable it is where the hand puts it)
+    in_pockets: list[dict] = dataclasses.field(default_factory=list)
     depth: dict[str, float | None] = dataclasses.field(default_factory=dict)  # axis below the lips, m
     grasp_gaps: dict[str, list[float]] = dataclasses.field(default_factory=dict)  # per clip: true gap per try
     collisions: list[dict] = dataclasses.field(default_factory=list)

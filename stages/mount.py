@@ -469,6 +469,16 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
         def axis_now() -> np.ndarray:
             return cell.cable_nodes()[built.index(cable_index)]
 
+        def pockets(after: str) -> None:
+            """The simulator's truth of which clips pushed so far hold the cable now, for the record:
+            it tells a clip that the cable never entered from one that a later step pulled it out of."""
+            if cell.simulated:
+                from dlo.sim import clips as clip_model
+
+                nodes = axis_now()
+                truth.in_pockets.append({"after": after, "t": round(now(), 4), "clips": {
+                    p.clip: bool(clip_model.seat(nodes, by_name[p.clip]).mounted) for p in log.pushes if p.pushes}})
+
         def offset_in_hand(role: _Role) -> np.ndarray:
             """The cable's axis in the TCP frame from the ViTac (zero when the gel sees nothing)."""
             seen = in_hand(cell, role.arm, config.grasp, seed=config.seed + len(log.transitions))
@@ -584,6 +594,7 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                     pass  # it stays where it backed off to: the other hand's poses are checked against it
             holding.discard(role.name)
             watch.grasping, watch.letting_go = set(holding), set()
+            pockets(what)
 
         def wide(role: _Role) -> float:
             """The jaws' opening as a hand comes down on the cable (``approach_opening``)."""
@@ -1109,6 +1120,7 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                                    f"{record.peak_force:.1f} N, end {record.end_force:.1f} N, ViTac "
                                    f"{'sees the cable' if contact is not None else 'sees nothing'}")
                     note("pushed", f"{clip.name}: {record.note}", pushers[0])
+                    pockets(f"push {record.pushes} into {clip.name}")
                     if record.seated:
                         break
                 if not record.seated:
@@ -1129,6 +1141,7 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
             holding.clear()
             watch.grasping, watch.letting_go = set(), set()
             H.arm.hold(config.hold_s)
+            pockets("the release")
             log.released = True
             log.outcome = "mounted"
             note("released", "let go and backed off")

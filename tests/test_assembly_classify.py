@@ -1,6 +1,6 @@
 """The assembly experiment's failure classes (cli/assembly_experiment.py classify)."""
 
-from cli.assembly_experiment import classify
+from cli.assembly_experiment import classify, left_pockets
 
 
 def mount_failure(why: str, tried: int, pushes: list[int]) -> dict:
@@ -17,3 +17,22 @@ def test_a_missed_grasp_at_the_first_clip_is_the_join_only_before_any_push():
     assert "join" not in after_push and "after a push" in after_push
     assert "later clip" in classify(mount_failure("the panda_b's grasp at clip3: missed (after 6 closings)", 3,
                                                   [1, 1, 0]))
+
+
+def test_a_clip_empty_at_the_end_says_whether_the_cable_ever_entered_it():
+    timeline = [{"after": "push 1 into clip1", "t": 1.0, "clips": {"clip1": True}},
+                {"after": "the panda_a letting go at clip1", "t": 2.0, "clips": {"clip1": True}},
+                {"after": "push 1 into clip2", "t": 3.0, "clips": {"clip1": False, "clip2": True}},
+                {"after": "the release", "t": 4.0, "clips": {"clip1": False, "clip2": True, "clip3": False}}]
+    assert left_pockets(timeline, ["clip1", "clip3"]) == {"clip1": "out after push 1 into clip2",
+                                                         "clip3": "never in its pocket"}
+    # back in after it left: only the last time out counts
+    again = timeline[:3] + [{"after": "push 2 into clip2", "t": 3.5, "clips": {"clip1": True}},
+                            {"after": "the release", "t": 4.0, "clips": {"clip1": False}}]
+    assert left_pockets(again, ["clip1"]) == {"clip1": "out after the release"}
+    row = mount_failure("the robots found every clip seated, the simulator not clip1", 3, [1, 1, 1])
+    assert "check passed, the cable not in a clip" in classify(row)  # a run from before the timeline
+    row["clips_left"] = {"clip1": "out after push 1 into clip2"}
+    assert classify(row) == "mount: a seated clip lost the cable (push 1 into clip2)"
+    row["clips_left"] = {"clip1": "never in its pocket"}
+    assert "never entered" in classify(row)

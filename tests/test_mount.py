@@ -66,6 +66,11 @@ def test_three_clip_mount(three_clips):
     assert all(p.seated for p in log.pushes)
     assert truth.mounted == {"clip1": True, "clip2": True, "clip3": True}
     assert truth.collisions == []
+    # the truth's timeline: each clip in its pocket from its push on, and at the release as judged
+    steps = [e["after"] for e in truth.in_pockets]
+    assert steps[0] == "push 1 into clip1" and steps[-1] == "the release"
+    assert truth.in_pockets[-1]["clips"] == truth.mounted
+    assert all(all(e["clips"].values()) for e in truth.in_pockets)
     for p in log.pushes:  # every grasp beside a clip ended with the cable near the TCP
         assert p.grasp and p.grasp[-1].gap is not None and p.grasp[-1].gap < 0.0093
 
