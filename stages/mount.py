@@ -196,11 +196,14 @@ class MountConfig:
     join: PlanHandoverConfig = field(PlanHandoverConfig(pregrasp=0.06, keep_clear=0.05, cable_margin=0.003), "the helper's way to its co-grasp at the "
                                      "first clip: pre-grasp back-off, planner, time limit, resolution, cable margins "
                                      "(dlo/planning/cograsp.py's settings)")
-    grasp: VitacGraspConfig = field(VitacGraspConfig(max_regrasps=5, crossed_above=1.5, regrasp_cut_imprint=False),
+    grasp: VitacGraspConfig = field(VitacGraspConfig(max_regrasps=5, crossed_above=1.5),
                                     "every grasp beside a clip and its re-grasps (5: the first guess of where the "
-                                    "cable lies can be 2-3 cm off; a cable crossing the jaws told apart, ``turns_deg``; "
-                                    "a short gap on a cut imprint stands: the jaws opening on the cable's free part "
-                                    "lost it, an experiment's seed 13 twice)")
+                                    "cable lies can be 2-3 cm off; a cable crossing the jaws told apart, ``turns_deg``)")
+    join_regrasp_cut_imprint: bool = field(False, "the helper's join re-grasps on an imprint cut by the gel's end "
+                                           "with a short gap, as every other grasp does (off: there the jaws hold "
+                                           "the cable's free part, and opening them lost it, an experiment's seed 13 "
+                                           "twice; the pushers' fresh grasps, the cable held beyond them, need it: "
+                                           "without, seed 10's carrier pushed at a 6.6 mm gap and stalled)")
     seed: int = field(0, "seed of the sensor noise and the planner")
 
 
@@ -621,9 +624,12 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                     return str(e)
                 return ""
 
+            grasp = config.grasp
+            if role is H and i == 0:  # the join: nothing holds the cable beyond the helper's jaws
+                grasp = dataclasses.replace(grasp, regrasp_cut_imprint=config.join_regrasp_cut_imprint)
             # a miss (nothing between the jaws): the cable left the clip behind at an angle or
             # hangs lower; feel for it around the first guess, across the row and lower
-            result = searching_grasp(cell, role.arm, cable.diameter, config.grasp, config.search, move,
+            result = searching_grasp(cell, role.arm, cable.diameter, grasp, config.search, move,
                                      seed=config.seed + 10 * i, true_gap=true_gap,
                                      note=lambda st, tx="": note(st, tx, role), phase=phase,
                                      opening=wide(role), turns=tuple(np.radians(config.turns_deg)))
