@@ -191,8 +191,9 @@ def one_run(cfg: AssemblyExperimentConfig, i: int, out: Path | None) -> dict:
 
 def left_pockets(in_pockets: list[dict], clips: list[str]) -> dict[str, str]:
     """For each of ``clips`` (not holding the cable at the end), from the mount's truth timeline
-    (MountTruth.in_pockets): 'never in its pocket', or 'out after <the step>' that took it out
-    the last time it was in."""
+    (MountTruth.in_pockets): 'never in its pocket', 'out after <the step>' that took it out the
+    last time it was in, or 'in its pocket at the last record' (a mount that failed before the
+    release)."""
     left = {}
     for clip in clips:
         was_in, out_after = False, None
@@ -202,7 +203,8 @@ def left_pockets(in_pockets: list[dict], clips: list[str]) -> dict[str, str]:
                 was_in, out_after = True, None
             elif inside is False and was_in and out_after is None:
                 out_after = entry["after"]
-        left[clip] = f"out after {out_after}" if out_after else "never in its pocket"
+        left[clip] = (f"out after {out_after}" if out_after else "in its pocket at the last record" if was_in
+                      else "never in its pocket")
     return left
 
 
@@ -227,9 +229,9 @@ def classify(row: dict) -> str:
             left = list((row.get("clips_left") or {}).values())
             if left and all(w == "never in its pocket" for w in left):
                 return "mount: the robots' check passed on a cable that never entered the clip"
-            if left:
-                step = next(w for w in left if w != "never in its pocket").removeprefix("out after ")
-                return f"mount: a seated clip lost the cable ({step})"
+            outs = [w.removeprefix("out after ") for w in left if w.startswith("out after ")]
+            if outs:
+                return f"mount: a seated clip lost the cable ({outs[0]})"
             return "mount: the robots' check passed, the cable not in a clip after letting go"
         if "grasp at" in why:
             return "mount: the grasp beyond a later clip missed the cable"

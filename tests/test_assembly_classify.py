@@ -30,6 +30,7 @@ def test_a_clip_empty_at_the_end_says_whether_the_cable_ever_entered_it():
     again = timeline[:3] + [{"after": "push 2 into clip2", "t": 3.5, "clips": {"clip1": True}},
                             {"after": "the release", "t": 4.0, "clips": {"clip1": False}}]
     assert left_pockets(again, ["clip1"]) == {"clip1": "out after the release"}
+    assert left_pockets(timeline[:2], ["clip1"]) == {"clip1": "in its pocket at the last record"}
     row = mount_failure("the robots found every clip seated, the simulator not clip1", 3, [1, 1, 1])
     assert "check passed, the cable not in a clip" in classify(row)  # a run from before the timeline
     row["clips_left"] = {"clip1": "out after push 1 into clip2"}
