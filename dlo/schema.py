@@ -409,8 +409,9 @@ class MountTruth(Artifact):
 
     log_hash: str | None = None
     mounted: dict[str, bool] = dataclasses.field(default_factory=dict)  # per clip, after letting go
-    # after each push and each hand letting go: {"after": what, "t": s, "clips": {clip: in its pocket}}
-    # for the clips pushed so far (while a hand holds the cable it is where the hand puts it)
+    # after each push, ease and hand letting go, for the clips pushed so far: {"after": what, "t": s,
+    # "clips": {clip: in its pocket}, "depth": {clip: axis below the lips, m}} (while a hand holds the
+    # cable it is where the hand puts it)
     in_pockets: list[dict] = dataclasses.field(default_factory=list)
     depth: dict[str, float | None] = dataclasses.field(default_factory=dict)  # axis below the lips, m
     grasp_gaps: dict[str, list[float]] = dataclasses.field(default_factory=dict)  # per clip: true gap per try

@@ -479,8 +479,11 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                 from dlo.sim import clips as clip_model
 
                 nodes = axis_now()
-                truth.in_pockets.append({"after": after, "t": round(now(), 4), "clips": {
-                    p.clip: bool(clip_model.seat(nodes, by_name[p.clip]).mounted) for p in log.pushes if p.pushes}})
+                seats = {p.clip: clip_model.seat(nodes, by_name[p.clip]) for p in log.pushes if p.pushes}
+                truth.in_pockets.append({"after": after, "t": round(now(), 4),
+                                         "clips": {c: bool(s.mounted) for c, s in seats.items()},
+                                         "depth": {c: None if s.depth is None else round(s.depth, 6)
+                                                   for c, s in seats.items()}})
 
         def offset_in_hand(role: _Role) -> np.ndarray:
             """The cable's axis in the TCP frame from the ViTac (zero when the gel sees nothing)."""
@@ -769,6 +772,7 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                 move_pair(targets, f"easing the push on {clip.name}", speed=config.push_speed)
             except _Failed as e:  # a hand stays pushing: the release as before the ease, not a failed mount
                 note("ease", f"not eased: {e}", movers[0])
+            pockets(f"easing {clip.name}")
 
         def tension(travel: float) -> None:
             """The helper moves out along the row in 2 mm steps until the cable pulls it back: a
