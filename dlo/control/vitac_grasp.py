@@ -8,8 +8,8 @@ across the cable is the **gap**. With correction, while the gap exceeds ``regras
 are left, it opens a little, moves the TCP by the measured displacement (the yellow arrow of
 Fig. 2b) along a straight line and closes again. Two readings make it re-grasp below the threshold
 too: an imprint cut by the gel's end (the axis may lie beyond what is seen, so the gap reads
-short; ``regrasp_cut_imprint``), and jaws closed on the cable with no imprint at all (the cable on the finger's blind part
-towards the palm: the hand backs off by half the gel's length). Jaws that stop much wider than
+short; ``regrasp_cut_imprint``), and jaws closed on the cable with no imprint at all (the cable
+on the finger's blind part towards the palm: the hand backs off by half the gel's length). Jaws that stop much wider than
 the cable (``crossed_above``) hold it crossing the pads at an angle, pinched at their corners: no
 move along the fingers helps there, and ``searching_grasp`` turns the hand about its approach
 instead.
