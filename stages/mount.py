@@ -37,7 +37,9 @@ segment into the clip; then the helper walks on from clip to clip.
    confirm the snap by itself: a seated cable pressed onto the slot's floor reads as much as one
    jammed on the lips. Seated, the pushing hands ease up until the cable's axis in them is at the
    pocket's middle height (``ease``) before any hand opens: bent over the pocket's floor edge by
-   the push, the cable sprang back out through the lips when the jaws let it go.
+   the push, the cable sprang back out through the lips when the jaws let it go. A hand rises no
+   more than from the push height to the middle: the cable slides down the fingers as it is
+   pushed, and a hand that rose by what its ViTac then showed lifted the cable out of the clip.
 5. **walk**: the carrier lets go and makes room; the helper lets go, backs off up and grasps the
    cable just beyond the next clip (it lies there on the clip's lips, cantilevered from the seated
    clip behind; ViTac re-grasps find it along the fingers), and pushes it in alone, the seated clip
@@ -167,9 +169,10 @@ class MountConfig:
     feedforward_force: float = field(10.0, "the push pauses while the pushing hand feels more than this, N",
                                      "Sec. III-C")
     ease: bool = field(True, "after a seated push the pushing hands rise until the cable's axis in them lies at the "
-                       "pocket's middle height before anything lets go: pushed to the push height the cable beside "
-                       "the clip is bent over the pocket's floor edge, and a hand opening on it flung it back out "
-                       "through the lips (an experiment's seed 5, the middle clip, the moment the jaws opened)")
+                       "pocket's middle height, at most as far as from the push height to there, before anything "
+                       "lets go: pushed to the push height the cable beside the clip is bent over the pocket's "
+                       "floor edge, and a hand opening on it flung it back out through the lips (an experiment's "
+                       "seed 5, the middle clip, the moment the jaws opened)")
     push_timeout: float = field(3.0, "a push held back by the cap this long in all is given up, s")
     reach_tolerance: float = field(0.003, "the push counts as reaching the push height within this, m (short of it "
                                    "by less than push_below, the axis is under the lips)")
@@ -305,16 +308,16 @@ class _Role:
 
 
 def axis_onto(T_tcp: np.ndarray, axis_in_tcp: np.ndarray, on_row: np.ndarray | None, across: np.ndarray, z: float,
-              at_least: float = -np.inf) -> np.ndarray:
+              at_least: float = -np.inf, at_most: float = np.inf) -> np.ndarray:
     """The TCP pose, turned as ``T_tcp``, that puts the cable's axis where the hand holds it
     (``axis_in_tcp``, from the ViTac) at height ``z`` and, given a point ``on_row``, onto the
     vertical plane through it along the row (``across`` its horizontal normal); the TCP no lower
-    than ``at_least``."""
+    than ``at_least`` and no higher than ``at_most``."""
     T = np.array(T_tcp, float)
     seen = T[:3, :3] @ np.asarray(axis_in_tcp, float)
     if on_row is not None:
         T[:3, 3] -= ((T[:3, 3] + seen - np.asarray(on_row, float)) @ across) * across
-    T[2, 3] = max(at_least, z - seen[2])
+    T[2, 3] = min(at_most, max(at_least, z - seen[2]))
     return T
 
 
@@ -764,10 +767,15 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
             if not config.ease:
                 return
             z_mid = top_of[clip.name] + clip.base_height + (clip.slot_depth - clip.lip_height) / 2
+            # a hand rises no more than from the push height to there: the cable slides in the fingers
+            # while it is pushed and ends 3-6 mm under the push height in the hand (the ViTac); rising
+            # 6-9 mm to the middle, the hands lifted it out through the lips (two worlds' clip 1)
+            rise = z_mid - push_axis_z(clip)
             targets = {}
             for role in movers:
                 T = role.arm.tcp()
-                targets[role.name] = axis_onto(T, offset_in_hand(role), None, across, z_mid, at_least=T[2, 3])
+                targets[role.name] = axis_onto(T, offset_in_hand(role), None, across, z_mid, at_least=T[2, 3],
+                                               at_most=T[2, 3] + rise)
             try:
                 move_pair(targets, f"easing the push on {clip.name}", speed=config.push_speed)
             except _Failed as e:  # a hand stays pushing: the release as before the ease, not a failed mount

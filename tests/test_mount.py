@@ -214,7 +214,8 @@ def test_the_swinging_cable_is_looked_at_until_it_keeps_still():
 def test_the_push_brings_the_cable_in_hand_onto_the_row():
     """A hand that re-grasped the cable 4 cm across the row (the jaws closing across it), the cable
     2 mm off its TCP: the push target puts the cable's axis, not the TCP, over the clip's row at the
-    push height, the hand turned as it is; the ease only ever raises the hand."""
+    push height, the hand turned as it is; the ease only ever raises the hand, and no further than
+    it is told (the cable slid down the fingers in the push: all the way, it was lifted out)."""
     along, across = np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])
     T = np.eye(4)
     T[:3, 0], T[:3, 1], T[:3, 2] = across, np.cross([0.0, 0.0, -1.0], across), [0.0, 0.0, -1.0]
@@ -229,6 +230,8 @@ def test_the_push_brings_the_cable_in_hand_onto_the_row():
     raised = axis_onto(target, in_hand, None, across, 0.04, at_least=target[2, 3])
     assert np.allclose(raised, target)
     assert (axis_onto(target, in_hand, None, across, 0.06) @ np.r_[in_hand, 1.0])[2] == pytest.approx(0.06)
+    capped = axis_onto(target, in_hand, None, across, 0.06, at_least=target[2, 3], at_most=target[2, 3] + 0.003)
+    assert capped[2, 3] == pytest.approx(target[2, 3] + 0.003) and np.allclose(capped[:3, :3], T[:3, :3])
 
 
 def test_a_view_levelled_on_the_board():
