@@ -368,8 +368,8 @@ class ClipPush:
     """One clip: the walking robot's grasp beside it, the push, and the stage's own seat check."""
 
     clip: str
-    grasp: list[GraspTry] = dataclasses.field(default_factory=list)  # the helper's grasp tries beside it
-    grasp_outcome: str = ""  # held | missed | off-gel (dlo/control/vitac_grasp.py)
+    grasp: list[GraspTry] = dataclasses.field(default_factory=list)  # every closing of a hand beside it
+    grasp_outcome: str = ""  # the last grasp's: held | missed | off-gel | crossed (dlo/control/vitac_grasp.py)
     push_depth: float | None = None  # how far the pushing hand went down, m
     reached: bool = False  # the pushing hand reached the push height
     peak_force: float | None = None  # the largest push force it felt (estimated from its joint torques), N
@@ -414,7 +414,7 @@ class MountTruth(Artifact):
     # cable it is where the hand puts it)
     in_pockets: list[dict] = dataclasses.field(default_factory=list)
     depth: dict[str, float | None] = dataclasses.field(default_factory=dict)  # axis below the lips, m
-    grasp_gaps: dict[str, list[float]] = dataclasses.field(default_factory=dict)  # per clip: true gap per try
+    grasp_gaps: dict[str, list[float]] = dataclasses.field(default_factory=dict)  # per clip: true gap per closing
     collisions: list[dict] = dataclasses.field(default_factory=list)
 
 

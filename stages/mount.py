@@ -26,7 +26,9 @@ segment into the clip; then the helper walks on from clip to clip.
    reconstructed as at the handover, corrected by the carrier's ViTac and read at that distance
    (further out the carrier's arm hides the row from it). Where neither sees the cable there, the
    droop guess from where the carrier's ViTac puts the cable. Then the plan-handover machinery (candidates, IK, OMPL;
-   dlo/planning/cograsp.py) and the ViTac grasp with re-grasps (dlo/control/vitac_grasp.py).
+   dlo/planning/cograsp.py) and the ViTac grasp with re-grasps (dlo/control/vitac_grasp.py). A first
+   closing on nothing (the free part moved on after the look) sends the helper back over the join
+   to look again (``sight.relook``); only a miss after that feels around (``search``).
 3. **push**: both TCPs go down together to the push height — the cable's axis (where the ViTac puts
    it in each hand) over the row, ``push_below`` under the lips' underside — quasi-statically in 1 mm legs, a
    feedforward push: the descent pauses while the pushing hand feels more than
@@ -90,6 +92,10 @@ class SightConfig:
                        "two looks agree (beside one clip, 6 cm from the carrier's jaws, it keeps still: once)")
     look_interval: float = field(1.0, "... this long apart, s")
     steady: float = field(0.01, "... within this, m")
+    relook: bool = field(True, "after the join's first closing on nothing the helper backs off over the join and "
+                         "looks again before it feels around (the free part moves on: in an experiment's seeds 5 "
+                         "and 7 it was 2.6 and 11 cm from where the look had put it when the jaws closed, then lay "
+                         "still there)")
     tip_clearance: float = field(0.003, "the fingertips grasping where it is seen stay this far above the board, m")
     above_board: float = field(0.012, "the cable is looked for no lower than this above the board (the view levelled "
                                "on it), m (the cable's top lies a diameter above it where it lies on it)")
@@ -609,7 +615,7 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
             """The jaws' opening as a hand comes down on the cable (``approach_opening``)."""
             return min(role.arm.spec.gripper.stroke, cable.diameter + config.approach_opening)
 
-        def grasp_here(role: _Role, i: int, record: ClipPush) -> None:
+        def grasp_here(role: _Role, i: int, record: ClipPush, search: tuple | None = None) -> None:
             clip = fixtures[i]
 
             def distance_to_axis() -> float:
@@ -635,22 +641,26 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                 grasp = dataclasses.replace(grasp, regrasp_cut_imprint=config.join_regrasp_cut_imprint)
             # a miss (nothing between the jaws): the cable left the clip behind at an angle or
             # hangs lower; feel for it around the first guess, across the row and lower
-            result = searching_grasp(cell, role.arm, cable.diameter, grasp, config.search, move,
+            result = searching_grasp(cell, role.arm, cable.diameter, grasp,
+                                     config.search if search is None else search, move,
                                      seed=config.seed + 10 * i, true_gap=true_gap,
                                      note=lambda st, tx="": note(st, tx, role), phase=phase,
                                      opening=wide(role), turns=tuple(np.radians(config.turns_deg)))
             tries, gaps = result.tries, result.true_gaps
-            record.grasp, record.grasp_outcome = tries, result.outcome
-            truth.grasp_gaps[clip.name] = gaps
+            # every closing at this clip, the pushers' fresh grasps and a join's second approach included
+            record.grasp += tries
+            record.grasp_outcome = result.outcome
+            truth.grasp_gaps.setdefault(clip.name, []).extend(gaps)
             if result.outcome != "held":
                 holding.discard(role.name)
                 raise _Failed(f"the {role.name}'s grasp at {clip.name}: {result.outcome} (after "
                               f"{len(tries)} closings)")
 
         def approach(role: _Role, i: int, T_push: np.ndarray, q_push: np.ndarray, cable_at: np.ndarray,
-                     record: ClipPush) -> None:
+                     record: ClipPush, search: tuple | None = None) -> None:
             """A hand's grasp beside clip i: OMPL to a pre-grasp backed off along its approach above
-            where the cable should lie, straight in (the TCP ``grasp_bias`` lower), ViTac grasp."""
+            where the cable should lie, straight in (the TCP ``grasp_bias`` lower), ViTac grasp
+            (after a miss, feeling at ``search``'s offsets: by default ``config.search``)."""
             from dlo.planning import motion
 
             clip = fixtures[i]
@@ -687,7 +697,7 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
             # the last, straight stretch: the open fingers may brush the cable they go round
             watch.grasping = set(holding) | {role.name}
             role.arm.follow([r_g.q], speed=0.25)
-            grasp_here(role, i, record)
+            grasp_here(role, i, record, search)
 
         def push(clip, record: ClipPush, movers: list[_Role], giver: _Role | None = None) -> None:
             """The movers' TCPs down to the push height under the feedforward force; the first mover
@@ -801,16 +811,21 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                 moved += 0.002
             note("taut", f"the cable did not pull back within {1000 * moved:.0f} mm: left as it is")
 
-        def free_ik(role: _Role, T: np.ndarray) -> np.ndarray | None:
+        def free_ik(role: _Role, T: np.ndarray) -> tuple[np.ndarray | None, str]:
             """IK of a pose that is free of collision: from the arm's present configuration, then from
-            seeded random ones (the Panda's elbow can swing out of the other arm's way)."""
+            seeded random ones (the Panda's elbow can swing out of the other arm's way). Returns (its
+            configuration, '') or (None, why: out of reach, or the first contact of a solution)."""
             kin = kins[role.name]
             starts = [role.arm.q()] + [rng_ik.uniform(kin.lower, kin.upper) for _ in range(config.free_ik_starts)]
+            why = "out of reach"
             for q0 in starts:
                 res = kin.ik(T, q0, restarts=0)
-                if res.q is not None and not role.scene.collides(res.q):
-                    return res.q
-            return None
+                if res.q is None:
+                    continue
+                if not role.scene.collides(res.q):
+                    return res.q, ""
+                why = role.scene.first_contact(res.q) or "in collision"
+            return None, why
 
         def cable_scene(role: _Role, cable_at: np.ndarray):
             """The cell for a hand about to grasp at cable_at: the held cable an obstacle, from the
@@ -952,25 +967,29 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
             def free(q) -> bool:
                 return not role.scene.collides(q) and (with_cable is None or not with_cable.collides(q))
 
+            whys = set()
             for lean in (0.0,) + tuple(config.leans_deg):
                 best = None
                 for sg in (1.0, -1.0):
                     for pitch in ((0.0,) if lean == 0 else (np.radians(lean), -np.radians(lean))):
                         T = top_down(p, sg) @ _pitch(pitch)
-                        res = free_ik(role, T)
+                        res, why = free_ik(role, T)
                         if res is None or not free(res):
+                            whys.add(why or "meets the held cable")
                             continue
                         pre = T.copy()  # ... and its pre-grasp, backed off along the approach
                         pre[:3, 3] -= config.join.pregrasp * T[:3, 2]
                         r_pre = kins[role.name].ik(pre, res, restarts=0)
                         if r_pre.q is None or not free(r_pre.q):
+                            whys.add("its pre-grasp " + ("out of reach" if r_pre.q is None else "in collision"))
                             continue
                         cost = float(np.linalg.norm(res - role.arm.q()))
                         if best is None or cost < best[0]:
                             best = (cost, T, res)
                 if best is not None:
                     return best[1], best[2]
-            raise _Failed(f"no pose of the {role.name} at {np.round(p, 3).tolist()} is free of the {o.name}")
+            raise _Failed(f"no pose of the {role.name} at {np.round(p, 3).tolist()} is free of the {o.name} "
+                          f"({'; '.join(sorted(whys))})")
 
         if config.longer_side == "weight":
             # the handover's shape sees the cable in part and its sides came out 2-7 cm too long: it
@@ -1054,10 +1073,11 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                     def droop_guess(x: float) -> np.ndarray:
                         return held_at + x * along - [0.0, 0.0, config.droop * x ** 2]
 
-                    cable_at = droop_guess(reach_out)
-                    if config.sight.enabled:
+                    def sight_join(guess: np.ndarray) -> np.ndarray:
+                        """The helper waits over the join (``wait_over``), out of the camera's way, and the
+                        camera looks for the free cable there: where it is seen, else ``guess``."""
                         if any(config.wait_over):
-                            wait_near(far, cable_at)
+                            wait_near(far, guess)
 
                         def look() -> tuple[np.ndarray | None, str]:
                             looks = []
@@ -1073,14 +1093,33 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                         seen_at, how = look_until_still(look, lambda: C.arm.hold(config.sight.look_interval),
                                                         config.sight.looks if last else 1, config.sight.steady)
                         if seen_at is not None:
-                            off = 1000 * (seen_at - cable_at)
+                            off = 1000 * (seen_at - guess)
                             how += f"; {off @ across:+.0f} mm across the row, {off[2]:+.0f} mm up from the droop guess"
-                            cable_at = seen_at
                         note("sight", how, C)
+                        return guess if seen_at is None else seen_at
+
+                    guess = droop_guess(reach_out)
+                    cable_at = sight_join(guess) if config.sight.enabled else guess
+                    relook = config.sight.enabled and config.sight.relook
                     # the pose checked where the hand will close, not over the row: an experiment's seed 5 saw the
                     # free part 14 mm across the row, and the pre-grasp there met the carrier's wrist
                     T_h, q_h = lean_pose(H, cable_at - [0.0, 0.0, config.grasp_bias], C.arm.q(), cable_at=cable_at)
-                    approach(H, 0, T_h, q_h, cable_at, record)
+                    try:
+                        approach(H, 0, T_h, q_h, cable_at, record, search=() if relook else None)
+                    except _Failed:
+                        if not relook or record.grasp_outcome != "missed":
+                            raise
+                        # the free part moved since the look: up out of the camera's view, and look again
+                        T_back = H.arm.tcp()
+                        T_back[:3, 3] -= config.join.pregrasp * T_back[:3, 2]
+                        try:
+                            move_one(H, T_back, "backing off to look again")
+                        except _Failed:
+                            pass  # waiting over the join plans its own way up
+                        cable_at = sight_join(guess)
+                        T_h, q_h = lean_pose(H, cable_at - [0.0, 0.0, config.grasp_bias], C.arm.q(),
+                                             cable_at=cable_at)
+                        approach(H, 0, T_h, q_h, cable_at, record)
                     if last:
                         # 3. both hands down onto the row, the helper's xy brought onto it; then the
                         # helper draws the cable taut

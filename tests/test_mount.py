@@ -75,6 +75,26 @@ def test_three_clip_mount(three_clips):
         assert p.grasp and p.grasp[-1].gap is not None and p.grasp[-1].gap < 0.0093
 
 
+def test_a_join_that_closes_on_nothing_looks_again():
+    # An assembly experiment's seed 7 (fixtures/mounts/moving-free-part: its world after the handover
+    # and the held shape): the board's camera saw the free part 11 cm beside the row, and it swung
+    # back onto the row before the helper's jaws closed there. Feeling around the first guess (4 cm
+    # across at most) missed it five times; looking again finds it where it came to rest.
+    from dlo.schema import HeldShape
+
+    folder = SCENES.parent / "mounts" / "moving-free-part"
+    world, shape = artifacts.load(World, folder / "handed_over"), artifacts.load(HeldShape, folder / "shape")
+    _, log, truth = mount(world, shape, MountConfig())
+    states = [t.state for t in log.transitions]
+    first_closing = next(t for t in log.transitions if t.state == "closed")
+    assert "nothing between them" in first_closing.note
+    sights = [k for k, s in enumerate(states) if s == "sight"]
+    assert len(sights) == 2 and sights[1] == states.index("closed") + 2, states  # closed, wait, sight
+    assert truth.grasp_gaps["clip1"][0] > 0.05  # the first closing: the cable 11 cm away
+    assert log.outcome == "mounted", log.failure
+    assert truth.mounted == {"clip1": True, "clip2": True, "clip3": True}
+
+
 def test_the_cable_seen_out_along_the_row():
     """The helper's target from the seen shape: interpolated on the observed stretch beyond the
     jaws, followed straight a little past it, refused farther; the shape may run either way."""
