@@ -130,6 +130,11 @@ class MountConfig:
     lean_beside: float = field(0.035, "... the helper's leaning hand at the first clip this far, m (leaning, its "
                                "fingertips come nearer the clip)")
     approach_height: float = field(0.06, "hands come down from this far above the push height, m")
+    join_room: tuple[float, ...] = field(
+        (0.09, -0.09), "the carrier's pose before the first clip, where it has one that allows it, leaves the helper "
+        "a pose at the join this far beside the row too, low over the board, m: the free part may lie there (25 cm out "
+        "it hung up to 9 cm beside the row; an experiment's seed 11 saw it 9.6 cm out on the carrier's side, where "
+        "the carrier's forearm left the helper's none)")
     max_level_deg: float = field(40.0, "the carrier pitches its hand by at most this to level the cable, deg")
     droop: float = field(0.8, "the helper looks for the carrier's free cable droop * x^2 below the carrier's jaws "
                          "x out, 1/m (a cantilever's sag grows with the square of the distance: the 9.5 mm cable "
@@ -1031,6 +1036,16 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                     far = beside(last, 1, config.anchor_beyond if last else config.lean_beside)
                     far_z = z_push + config.approach_height
                     pair, why = None, f"the {carrier} cannot hold the cable before {clip.name}"
+                    fallback = None  # a pose leaving the helper room over the row only
+                    low = board_top + H.arm.spec.gripper.tcp_above_tips + config.sight.tip_clearance
+
+                    def room_beside(q_c: np.ndarray) -> bool:
+                        for a in config.join_room:
+                            try:
+                                lean_pose(H, far * [1, 1, 0] + a * across + [0, 0, low], q_c)
+                            except _Failed:
+                                return False
+                        return True
                     kin_c = kins[carrier]
                     starts = [C.arm.q()] + [rng_ik.uniform(kin_c.lower, kin_c.upper) for _ in range(config.free_ik_starts)]
                     # the side the shape or the weight puts ahead; without a shape the other side is tried too
@@ -1047,10 +1062,13 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                             except _Failed as e:
                                 why = str(e)
                                 continue
-                            pair = (T_c, q_c)
-                            break
+                            fallback = fallback or (T_c, q_c)
+                            if room_beside(q_c):
+                                pair = (T_c, q_c)
+                                break
                         if pair is not None:
                             break
+                    pair = pair or fallback
                     if pair is None:
                         raise _Failed(why)
                     T_c, q_c = pair
