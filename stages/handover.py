@@ -124,8 +124,12 @@ def handover(world: World, plan: HandoverPlan, config: HandoverConfig, holder: s
             return ""
 
         search = config.search if config.grasp.correction else ()
+        # after a miss the jaws come in again as wide open as on the approach: opened a re-grasp's
+        # width, the fingers met a cable lying beyond their tips on the way in and pushed it ahead
+        # of them (an experiment's seed 18 missed at every offset of the search)
         result = searching_grasp(cell, panda, cable.diameter, config.grasp, search, straight,
-                                 seed=config.seed, true_gap=true_gap, note=note, phase=phase)
+                                 seed=config.seed, true_gap=true_gap, note=note, phase=phase,
+                                 opening=spec.gripper.stroke)
         outcome, tries, true_gaps = result.outcome, result.tries, result.true_gaps
         released = False
         if outcome == "held" and config.release:

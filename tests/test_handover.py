@@ -147,3 +147,23 @@ def test_bad_input(held, tmp_path):
     assert r.returncode == 0, r.stderr
     assert "handover: held" in r.stderr and "0 collision(s)" in r.stderr
     assert (tmp_path / "ok" / "world.json").exists() and (tmp_path / "vitac.png").stat().st_size > 1000
+
+
+
+def test_a_cable_beyond_the_fingertips_is_found_by_the_search():
+    # An assembly experiment's seed 18 (fixtures/handovers/beyond-the-fingertips: the world after the
+    # UR's carry and the plan): the uncorrected shape put the cable 8 mm short of where it hung, and
+    # swinging it came to lie 16 mm beyond the TCP, past the fingertips (12 mm), 8 mm across. The jaws
+    # close on nothing; the search comes in again as wide open as on the approach. (Opened a
+    # re-grasp's 21.5 mm, a finger met the cable on the way in and pushed it ahead: missed at every
+    # offset of the search, the cable 24-47 mm from the TCP.)
+    from dlo import artifacts
+    from dlo.schema import HandoverPlan, World
+    from tests.conftest import SCENES
+
+    folder = SCENES.parent / "handovers" / "beyond-the-fingertips"
+    world, plan = artifacts.load(World, folder / "carried"), artifacts.load(HandoverPlan, folder / "plan")
+    _, log, truth = handover(world, plan, HandoverConfig())
+    assert not log.tries[0].contact and truth.gaps[0] > 0.015
+    assert "search" in [t.state for t in log.transitions]
+    assert log.outcome == "held" and truth.held and truth.gaps[-1] < 0.01
