@@ -650,7 +650,8 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                                      config.search if search is None else search, move,
                                      seed=config.seed + 10 * i, true_gap=true_gap,
                                      note=lambda st, tx="": note(st, tx, role), phase=phase,
-                                     opening=wide(role), turns=tuple(np.radians(config.turns_deg)))
+                                     opening=wide(role), blind_opening=wide(role),
+                                     turns=tuple(np.radians(config.turns_deg)))
             tries, gaps = result.tries, result.true_gaps
             # every closing at this clip, the pushers' fresh grasps and a join's second approach included
             record.grasp += tries

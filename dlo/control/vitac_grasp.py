@@ -142,7 +142,8 @@ def searching_grasp(cell, arm, cable_diameter: float, config: VitacGraspConfig,
                     search: tuple[tuple[float, float], ...], move: Callable[[np.ndarray], str], *, seed: int,
                     true_gap: Callable[[], float] | None, note: Callable[[str, str], None],
                     phase: Callable[[str], None] = lambda name: None, back_off: float = 0.03,
-                    opening: float | None = None, turns: tuple[float, ...] = ()) -> GraspResult:
+                    opening: float | None = None, blind_opening: float | None = None,
+                    turns: tuple[float, ...] = ()) -> GraspResult:
     """``vitac_grasp`` where the arm stands; after a miss (nothing between the jaws: the cable is not
     where the shape put it) the hand feels for it at each of ``search``'s offsets from that first
     pose in turn, until one closes on something. An offset is (across the jaws, further along the
@@ -153,9 +154,9 @@ def searching_grasp(cell, arm, cable_diameter: float, config: VitacGraspConfig,
     kept), until the jaws close across the cable. ``move(T)`` takes the TCP to T by the caller's
     means and returns '' or why it could not (that pose is skipped; a back-off refused ends the
     search). ``opening``: how far the jaws open for each new pose (default: the re-grasp's
-    ``regrasp_opening`` wider than the cable), and before backing off from a cable on the fingers'
-    blind part (``vitac_grasp``'s ``blind_opening``). The result holds every closing's tries and
-    true gaps."""
+    ``regrasp_opening`` wider than the cable); ``blind_opening``: before backing off from a cable on
+    the fingers' blind part (``vitac_grasp``'s). The result holds every closing's tries and true
+    gaps."""
     from dlo.geometry import rot_z, transform
 
     T_first = arm.tcp()
@@ -195,7 +196,7 @@ def searching_grasp(cell, arm, cable_diameter: float, config: VitacGraspConfig,
                     break
                 continue
         result = vitac_grasp(cell, arm, cable_diameter, config, seed=seed + k, true_gap=true_gap, note=note,
-                             phase=phase, blind_opening=opening)
+                             phase=phase, blind_opening=blind_opening)
         tries += result.tries
         gaps += result.true_gaps
         k += 1
