@@ -149,7 +149,6 @@ def test_bad_input(held, tmp_path):
     assert (tmp_path / "ok" / "world.json").exists() and (tmp_path / "vitac.png").stat().st_size > 1000
 
 
-
 def test_a_cable_beyond_the_fingertips_is_found_by_the_search():
     # An assembly experiment's seed 18 (fixtures/handovers/beyond-the-fingertips: the world after the
     # UR's carry and the plan): the uncorrected shape put the cable 8 mm short of where it hung, and
