@@ -6,6 +6,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 
 from dlo.config import field
@@ -28,9 +29,14 @@ class SegmentConfig:
         "image size A_threshold is counted in (the rc_visard 65c's); other sizes scale it by their pixel count",
     )
     min_mask_area: int = field(
-        2000, "raw masks smaller than this (px, counted like A_threshold) are dropped before Algorithm 1: "
-        "fragments, and pieces too short to grasp (500 px at 640x480 ~ 14 cm of an 11 mm cable)"
+        800, "raw masks smaller than this (px, counted like A_threshold) are dropped before Algorithm 1: "
+        "fragments of a walk that could not get going (200 px at 640x480 ~ 6 cm of an 11 mm cable; 2000 "
+        "dropped the short cables at the edges of Ariadne's photos and kept the same masks in the bins)"
     )
+    min_prompt_path: int = field(
+        120, "a skeleton path (a cable between junctions or ends) at least this long (px, counted at "
+        "a_threshold_resolution) that none of the N prompts fell on gets one at its middle: spaced over "
+        "a photo of 9 cables, N = 20 left 20 of 396 cables of Ariadne's simple set without a prompt")
     min_score: float = field(
         0.5, "raw masks scored below this are dropped before Algorithm 1 (embedded with depth: the share of the "
         "whole cable seen; sam2: its predicted IoU)")
@@ -49,6 +55,11 @@ class SegmentConfig:
         """An area given at ``a_threshold_resolution``, in pixels of a width x height image."""
         ref_w, ref_h = self.a_threshold_resolution
         return max(1, int(round(area * width * height / (ref_w * ref_h))))
+
+    def scaled_length(self, length: float, width: int, height: int) -> float:
+        """A length given at ``a_threshold_resolution``, in pixels of a width x height image."""
+        ref_w, ref_h = self.a_threshold_resolution
+        return length * math.sqrt(width * height / (ref_w * ref_h))
 
     def a_threshold_px(self, width: int, height: int) -> int:
         return self.scaled_px(self.a_threshold, width, height)

@@ -84,7 +84,8 @@ def segment(rgb: np.ndarray, depth: np.ndarray | None, intrinsics: Intrinsics, c
         if not fg.any():
             raise InputError("the foreground mask is empty")
         top, threshold = (fg & roi if roi is not None else fg), None
-    layer = prompts.prompts_from_mask(top, config.n_prompts, threshold)
+    min_path = config.scaled_length(config.min_prompt_path, full_hw[1], full_hw[0])
+    layer = prompts.prompts_from_mask(top, config.n_prompts, threshold, min_path)
     masks, scores = segmenter.masks_for_prompts(rgb, depth, intrinsics, fg, layer.prompts, config, sam)
     small = config.scaled_px(config.min_mask_area, full_hw[1], full_hw[0])
     result = _merge(masks, scores, layer, threshold, a_px, small, config, W, H)

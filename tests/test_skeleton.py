@@ -53,3 +53,14 @@ def test_prompts_are_equidistant_and_never_bridge_two_paths():
     np.testing.assert_allclose(prompts[on_a, 0], [12.5, 37.5, 62.5, 87.5])
     np.testing.assert_allclose(prompts[~on_a, 1], [212.5, 237.5])
     assert sample_equidistant([], 5).shape == (0, 2)
+
+
+def test_a_short_path_that_the_equidistant_prompts_skip_gets_one_at_its_middle():
+    long = np.column_stack([np.arange(0, 501), np.zeros(501)]).astype(float)
+    short = np.column_stack([np.zeros(61), 100 + np.arange(0, 61)]).astype(float)
+    spur = np.column_stack([np.full(21, 300.0), 100 + np.arange(0, 21)]).astype(float)
+    assert not (sample_equidistant([long, short, spur], 2)[:, 1] > 0).any()  # 2 over 580 px: both on the long
+    prompts = sample_equidistant([long, short, spur], 2, min_path=50)
+    assert len(prompts) == 3
+    np.testing.assert_allclose(prompts[2], [0, 130])  # the short path's middle; the spur (20 px) gets none
+    assert len(sample_equidistant([long, short], 8, min_path=50)) == 8  # one fell on it already

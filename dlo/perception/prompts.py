@@ -4,6 +4,8 @@ With depth: a threshold search from the nearest surface down — the threshold g
 contiguous region of pixels nearer than it reaches ``A_threshold`` pixels — gives the binary top
 layer, whose skeleton paths carry N equidistant prompts. The largest contiguous area only grows
 as the threshold grows, so the search is a bisection (about 14 connected-component passes).
+Beyond the paper, a path at least ``min_prompt_path`` long that none of the N fell on gets one
+more at its middle: spread over a photo of nine cables, twenty prompts can miss a short one.
 
 Without depth (a photo, a dataset): the top layer is a foreground mask, given (``mask:PATH``) or
 found automatically (``auto``): on a plain (possibly shaded) background, the colour distance
@@ -126,10 +128,13 @@ def remove_small(mask: np.ndarray, min_area: int) -> np.ndarray:
     return keep[labels]
 
 
-def prompts_from_mask(mask: np.ndarray, n: int, threshold: float | None = None) -> TopLayer:
+def prompts_from_mask(mask: np.ndarray, n: int, threshold: float | None = None,
+                      min_path: float = np.inf) -> TopLayer:
+    """N equidistant prompts on the skeleton paths of ``mask``, and one on each path at least
+    ``min_path`` px long that none of them fell on."""
     mask = remove_small(mask, 30)
     paths = skeleton_paths(skeletonize(mask))
-    prompts = sample_equidistant(paths, n)
+    prompts = sample_equidistant(paths, n, min_path)
     if len(prompts) == 0:
         raise InputError("the top layer has no skeleton to place prompts on")
     return TopLayer(mask, threshold, paths, prompts)

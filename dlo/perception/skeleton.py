@@ -158,8 +158,11 @@ def path_length(xy: np.ndarray) -> float:
     return float(np.linalg.norm(np.diff(xy, axis=0), axis=1).sum()) if len(xy) > 1 else 0.0
 
 
-def sample_equidistant(paths: list[np.ndarray], n: int) -> np.ndarray:
-    """``n`` points spaced equally along the concatenated paths (never across a gap between paths)."""
+def sample_equidistant(paths: list[np.ndarray], n: int, min_path: float = np.inf) -> np.ndarray:
+    """``n`` points spaced equally along the concatenated paths (never across a gap between paths).
+
+    A path at least ``min_path`` long that none of the ``n`` fell on gets one more, at its middle:
+    spaced over several cables, the ``n`` can skip a short one entirely."""
     if n <= 0 or not paths:
         return np.zeros((0, 2))
     # arc length along each path, once (not once per point)
@@ -171,7 +174,10 @@ def sample_equidistant(paths: list[np.ndarray], n: int) -> np.ndarray:
     targets = (np.arange(n) + 0.5) * total / n
     starts = np.concatenate([[0.0], np.cumsum(lengths)[:-1]])
     which = np.searchsorted(starts, targets, side="right") - 1
-    out = np.zeros((n, 2))
+    missed = np.setdiff1d(np.flatnonzero(lengths >= min_path), which)
+    targets = np.concatenate([targets, starts[missed] + 0.5 * lengths[missed]])
+    which = np.concatenate([which, missed])
+    out = np.zeros((len(targets), 2))
     for k in np.unique(which).tolist():
         sel = which == k
         local = targets[sel] - starts[k]
