@@ -51,36 +51,47 @@ def segment_on_bins(bins: int, cables: int, seed: int, out: Path | None, segment
         (out / "segment_experiment.json").write_text(json.dumps({"summary": total, "scenes": scenes}, indent=1))
 
 
-def segment_on_dataset(folder: Path, segment_config, limit: int | None,
-                       progress: Callable[[str], None]) -> Iterator[str]:
-    """RGB-only segmentation of a dataset with per-cable masks (NNNNN.jpg + NNNNN_mask_K.png),
-    scored by Hungarian-matched IoU per true cable."""
+def dataset_scenes(folder: Path, limit: int | None) -> Iterator[tuple[Path, np.ndarray, np.ndarray]]:
+    """The scenes of a dataset with per-cable masks (NNNNN.jpg + NNNNN_mask_K.png, K = 0, 1, ...;
+    NNNNN_mask_all.png is their union and is skipped): image path, RGB and the K x H x W labels."""
     import re
 
     import cv2
 
-    from dlo.errors import DloError, InputError
-    from dlo.geometry import Intrinsics
-    from dlo.perception.evaluate import hungarian_iou
-    from stages.segment import segment
+    from dlo.errors import InputError
 
     images = sorted(p for p in folder.glob("*.jpg") if re.fullmatch(r"\d+", p.stem))
     if not images:
         raise InputError(f"{folder}: no NNNNN.jpg images")
-    images = images[:limit] if limit else images
-    per_cable, times = [], []
-    yield "scene   cables  masks  matched_iou(mean)  segment_s"
-    for k, path in enumerate(images):
+    for path in images[:limit] if limit else images:
         bgr = cv2.imread(str(path))
         if bgr is None:
             raise InputError(f"{path}: cannot read the image")
-        rgb = np.ascontiguousarray(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB))
         truth = []
         for m in sorted(folder.glob(f"{path.stem}_mask_*.png")):
             if m.stem.endswith("_all"):
                 continue
             t = cv2.imread(str(m), cv2.IMREAD_GRAYSCALE)
+            if t is None or t.shape != bgr.shape[:2]:
+                raise InputError(f"{m}: not a mask of {path.name}'s size")
             truth.append(t > 127)
+        yield path, np.ascontiguousarray(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)), np.array(truth, bool).reshape(
+            len(truth), *bgr.shape[:2])
+
+
+def segment_on_dataset(folder: Path, segment_config, limit: int | None,
+                       progress: Callable[[str], None]) -> Iterator[str]:
+    """RGB-only segmentation of a dataset with per-cable masks (``dataset_scenes``), scored by
+    Hungarian-matched IoU per true cable."""
+    from dlo.errors import DloError
+    from dlo.geometry import Intrinsics
+    from dlo.perception.evaluate import hungarian_iou
+    from stages.segment import segment
+
+    per_cable, times, scenes = [], [], 0
+    yield "scene   cables  masks  matched_iou(mean)  segment_s"
+    for path, rgb, truth in dataset_scenes(folder, limit):
+        scenes += 1
         t0 = time.perf_counter()
         try:
             seg = segment(rgb, None, Intrinsics.centred(rgb.shape[1], rgb.shape[0]), segment_config)
@@ -89,11 +100,37 @@ def segment_on_dataset(folder: Path, segment_config, limit: int | None,
             progress(f"{path.name}: {e}")
             masks = np.zeros((0, *rgb.shape[:2]), bool)
         times.append(time.perf_counter() - t0)
-        ious, mean = hungarian_iou(masks, np.array(truth))
+        ious, mean = hungarian_iou(masks, truth)
         per_cable.extend(ious.tolist())
         yield f"{path.stem}  {len(truth):6d}  {len(masks):5d}  {mean:17.2f}  {times[-1]:9.3f}"
-    yield (f"all     {len(images)} scenes, {len(per_cable)} cables: mean matched IoU per cable "
+    yield (f"all     {scenes} scenes, {len(per_cable)} cables: mean matched IoU per cable "
            f"{np.mean(per_cable):.3f}, {np.mean(times):.3f} s/frame")
+
+
+def labels_on_dataset(folder: Path, limit: int | None) -> Iterator[str]:
+    """How far a dataset's labels lie from the cables they label, measured on its bright cables
+    (``label_offset``), and what a segmentation exact to the image would score against them."""
+    from dlo.perception.evaluate import label_offset, moved_label_iou
+
+    offsets, ceiling, cables = [], [], 0
+    yield "scene   cable  dx(px)  dy(px)  iou_label_moved_onto_image"
+    for path, rgb, truth in dataset_scenes(folder, limit):
+        for k, label in enumerate(truth):
+            cables += 1
+            off = label_offset(rgb, label)
+            if off is None:
+                continue
+            offsets.append(off)
+            ceiling.append(moved_label_iou(label, off))
+            yield f"{path.stem}  {k:5d}  {off[0]:6.2f}  {off[1]:6.2f}  {ceiling[-1]:26.3f}"
+    if not offsets:
+        yield f"all     {cables} cables, none bright enough to measure"
+        return
+    o = np.array(offsets)
+    yield (f"all     {len(o)} of {cables} cables bright enough to measure: moving a label onto its cable takes "
+           f"dx {np.median(o[:, 0]):.2f}, dy {np.median(o[:, 1]):.2f} px "
+           f"(medians; |d| {np.median(np.hypot(*o.T)):.2f}); "
+           f"a mask exact to the image would score a mean IoU of {np.mean(ceiling):.3f} against these labels")
 
 
 def bench_segment(scenes_dir: Path, repeats: int, with_sam2: bool) -> Iterator[str]:

@@ -459,6 +459,28 @@ def pick_cmd(
         + (f", {result.sim_steps} steps" if real is None else "") + f" ({time.perf_counter() - t0:.1f} s) -> {path}, log {log}")
 
 
+@eval_app.command("labels")
+def eval_labels_cmd(
+    dataset: Path = typer.Option(..., "--dataset", help="A folder of NNNNN.jpg + NNNNN_mask_K.png."),
+    limit: int = typer.Option(None, "--limit", help="Only the first LIMIT scenes."),
+    out: Path = typer.Option(None, "--out", help="Also write the table as JSON."),
+) -> None:
+    """How far a dataset's labels lie from its cables, and so what an exact segmentation scores there."""
+    import json
+
+    from cli.experiments import labels_on_dataset
+    from dlo import artifacts
+
+    if not dataset.is_dir():
+        raise InputError(f"{dataset}: no such folder")
+    lines = []
+    for line in labels_on_dataset(dataset, limit):
+        print(line, flush=True)
+        lines.append(line)
+    if out is not None:
+        artifacts.write_bytes_atomic(out, json.dumps({"table": lines}, indent=1).encode())
+
+
 @eval_app.command("select-grasp")
 def eval_select_grasp_cmd(
     grasp: Path = typer.Option(..., "--grasp", help="Grasp artifact."),

@@ -102,6 +102,48 @@ def test_rgb_only_on_a_plain_background(tmp_path):
         assert best > 0.6
 
 
+def _cable_photo(shift=(0, 0), cable_value=240):
+    """A grey background, one cable with its shadow beside it (lit from the upper left), and its
+    label drawn ``shift`` px off the cable (numbers in 1/16 px: cv2's sub-pixel shift)."""
+    img = np.full((200, 260, 3), 130, np.uint8)
+    x = np.linspace(30, 230, 50)
+    line = np.column_stack([x, 100 + 40 * np.sin(x / 45)])
+    fixed = lambda p: np.round(p * 16).astype(np.int32)  # noqa: E731
+    cv2.polylines(img, [fixed(line + 4)], False, (70, 70, 70), 7, cv2.LINE_AA, 4)  # the shadow
+    cv2.polylines(img, [fixed(line)], False, (cable_value,) * 3, 8, cv2.LINE_AA, 4)
+    label = np.zeros(img.shape[:2], np.uint8)
+    cv2.polylines(label, [fixed(line + np.array(shift))], False, 255, 8, cv2.LINE_8, 4)
+    return img, label > 0
+
+
+def test_a_label_off_its_cable_is_measured_and_its_shadow_does_not_pull_it():
+    from dlo.perception.evaluate import label_offset, moved_label_iou
+
+    img, on = _cable_photo()
+    assert np.allclose(label_offset(img, on), (0, 0), atol=0.25)
+    img, off = _cable_photo(shift=(-1, -1))  # drawn a pixel left of and above the cable
+    dx, dy = label_offset(img, off)
+    assert abs(dx - 1) <= 0.25 and abs(dy - 1) <= 0.25
+    assert 0.6 < moved_label_iou(off, (dx, dy)) < 0.85  # what an exact mask scores against it
+    img, dark = _cable_photo(cable_value=60)  # a dark cable cannot be told from its shadow
+    assert label_offset(img, dark) is None
+
+
+def test_eval_labels_measures_a_dataset_and_refuses_a_broken_one(tmp_path):
+    img, label = _cable_photo(shift=(-1, -1))
+    cv2.imwrite(str(tmp_path / "00000.png"), img)  # lossless: the offset is exact
+    (tmp_path / "00000.png").rename(tmp_path / "00000.jpg")
+    cv2.imwrite(str(tmp_path / "00000_mask_0.png"), label.astype(np.uint8) * 255)
+    cv2.imwrite(str(tmp_path / "00000_mask_all.png"), label.astype(np.uint8) * 255)
+    r = run_dlo("eval", "labels", "--dataset", tmp_path, "--out", tmp_path / "labels.json")
+    assert r.returncode == 0, r.stderr
+    assert "1 of 1 cables" in r.stdout and "dx 1.00, dy 1.00" in r.stdout, r.stdout
+    cv2.imwrite(str(tmp_path / "00000_mask_1.png"), np.zeros((10, 10), np.uint8))
+    _one_line(run_dlo("eval", "labels", "--dataset", tmp_path, "--out", tmp_path / "again.json"), 2,
+              "not a mask of 00000.jpg's size")
+    assert not (tmp_path / "again.json").exists()
+
+
 def _one_line(r, code, needle):
     assert r.returncode == code, (r.returncode, r.stderr)
     lines = [x for x in r.stderr.splitlines() if x.strip()]
@@ -136,4 +178,4 @@ def test_rgb_only_on_real_photos_of_cables():
 
     lines = list(segment_on_dataset(Path(ARIADNE / "cable_dataset_simple"), SegmentConfig(), 5, print))
     mean = float(lines[-1].split("mean matched IoU per cable ")[1].split(",")[0])
-    assert mean >= 0.55, lines  # regression floor at today's 0.63 over these 5 scenes (0.56 over all); issue 3 asks 0.7
+    assert mean >= 0.55, lines  # floor under today's 0.63 on these 5 scenes (0.575 on all 60); issue 3 asks 0.7

@@ -56,6 +56,59 @@ def hungarian_iou(masks: np.ndarray, truth_masks: np.ndarray) -> tuple[np.ndarra
     return per_cable, float(per_cable.mean())
 
 
+def label_offset(rgb: np.ndarray, label: np.ndarray, min_contrast: float = 50.0, search: float = 3.0,
+                 step: float = 0.25) -> tuple[float, float] | None:
+    """How far a cable's label lies from the cable in the image: the shift (dx, dy), px, that
+    moves the label onto it; None for a cable too little brighter than its surroundings.
+
+    Only a bright cable can be measured without a segmenter's bias: its pixels are those brighter
+    than half its contrast (CIELAB L, median inside the label against a ring around it, at least
+    ``min_contrast``) near the label, and its shadow, being darker, never counts. The shift is the
+    one on a ``step`` grid within +-``search`` whose (bilinearly) shifted label overlaps those
+    pixels best."""
+    import cv2
+
+    label = np.asarray(label, bool)
+    pad = int(np.ceil(search)) + 14
+    ys, xs = np.nonzero(label)
+    if len(xs) == 0:
+        return None
+    y0, y1 = max(ys.min() - pad, 0), min(ys.max() + pad + 1, label.shape[0])
+    x0, x1 = max(xs.min() - pad, 0), min(xs.max() + pad + 1, label.shape[1])
+    L = cv2.cvtColor(np.ascontiguousarray(rgb[y0:y1, x0:x1]), cv2.COLOR_RGB2LAB)[..., 0].astype(np.float32)
+    t = label[y0:y1, x0:x1].astype(np.uint8)
+    inner = cv2.erode(t, np.ones((3, 3), np.uint8)) > 0
+    ring = (cv2.dilate(t, np.ones((25, 25), np.uint8)) > 0) & ~(cv2.dilate(t, np.ones((11, 11), np.uint8)) > 0)
+    if inner.sum() < 50 or ring.sum() < 50:
+        return None
+    background = float(np.median(L[ring]))
+    contrast = float(np.median(L[inner])) - background
+    if contrast < min_contrast:
+        return None
+    near = cv2.dilate(t, np.ones((9, 9), np.uint8)) > 0
+    bright = (near & (L > background + 0.5 * contrast)).astype(np.float32)
+    tf = t.astype(np.float32)
+    best, best_iou = None, -1.0
+    for dx in np.arange(-search, search + 1e-9, step):
+        for dy in np.arange(-search, search + 1e-9, step):
+            moved = cv2.warpAffine(tf, np.float32([[1, 0, dx], [0, 1, dy]]), (x1 - x0, y1 - y0))
+            iou = np.minimum(moved, bright).sum() / max(np.maximum(moved, bright).sum(), 1e-9)
+            if iou > best_iou:
+                best, best_iou = (float(dx), float(dy)), iou
+    return best
+
+
+def moved_label_iou(label: np.ndarray, offset: tuple[float, float]) -> float:
+    """IoU of a label with itself moved by ``offset``: what a mask exact to the image scores
+    against a label that far off."""
+    import cv2
+
+    t = np.asarray(label, np.float32)
+    moved = cv2.warpAffine(t, np.float32([[1, 0, offset[0]], [0, 1, offset[1]]]), (t.shape[1], t.shape[0])) > 0.5
+    lab = t > 0.5
+    return float((moved & lab).sum() / max((moved | lab).sum(), 1))
+
+
 def score_grasp(grasp, truth, pixels_cable: np.ndarray | None = None) -> dict:
     """A grasp against the simulator's truth: the intended cable (the one under most of the
     chosen skeleton's pixels), p_g's distance to its true axis, whether it is a top-layer cable,
