@@ -40,6 +40,14 @@ def transform(R: np.ndarray | None = None, p: np.ndarray | None = None) -> np.nd
     return T
 
 
+def backed_off(T: np.ndarray, distance: float) -> np.ndarray:
+    """The pose ``T`` moved ``distance`` back along its own z axis: for a TCP, back out along its
+    approach (a pre-grasp, a retreat)."""
+    out = np.array(T, dtype=float)
+    out[:3, 3] -= distance * out[:3, 2]
+    return out
+
+
 def apply(T: np.ndarray, points: np.ndarray) -> np.ndarray:
     """Apply a 4x4 transform to N x 3 points."""
     points = np.asarray(points, dtype=float)

@@ -61,7 +61,7 @@ def handover(world: World, plan: HandoverPlan, config: HandoverConfig, holder: s
              world_hash: str | None = None, plan_hash: str | None = None, cell=None,
              ) -> tuple[World, HandoverLog, HandoverTruth | None]:
     from dlo.control.vitac_grasp import searching_grasp
-    from dlo.geometry import transform
+    from dlo.geometry import backed_off
     from dlo.holding import holders
     from dlo.planning.kinematics import Arm
     from dlo.sim.cell import SimCell
@@ -140,7 +140,7 @@ def handover(world: World, plan: HandoverPlan, config: HandoverConfig, holder: s
             # the fingers instead of meeting the gripper's body (seen with the jaws opened fully)
             holding.grip(min(stroke, cable.diameter + config.release_opening))
             T_ur = holding.tcp()
-            back = T_ur @ transform(None, [0.0, 0.0, -config.retreat])
+            back = backed_off(T_ur, config.retreat)
             path = holding.line_waypoints(back, spacing=0.005)
             if path is not None:
                 holding.line_to(back, path)

@@ -64,7 +64,7 @@ import numpy as np
 
 from dlo.config import field
 from dlo.errors import ActionError, InputError
-from dlo.geometry import arc_length, distance_to_polyline
+from dlo.geometry import arc_length, backed_off, distance_to_polyline
 from dlo.holding import EMPTY_FRACTION
 from dlo.params import CorrectConfig, ReconstructConfig
 from dlo.planning.cograsp import PlanHandoverConfig
@@ -673,8 +673,7 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
             jc = config.join
             T_g = T_push.copy()
             T_g[:3, 3] = cable_at - [0.0, 0.0, config.grasp_bias]
-            pre = T_g.copy()
-            pre[:3, 3] -= jc.pregrasp * T_g[:3, 2]
+            pre = backed_off(T_g, jc.pregrasp)
             scene = cable_scene(role, cable_at)
             q_now = role.arm.q()
             r_pre = kins[role.name].ik(pre, q_push, restarts=jc.ik_restarts, seed=config.seed)
@@ -939,8 +938,8 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
             out, up = config.wait_over
             try:
                 T_g, q_g = lean_pose(H, far * [1, 1, 0] + [0, 0, cable_at[2]], C.arm.q(), cable_at=cable_at)
-                T_w = T_g.copy()
-                T_w[:3, 3] += -config.join.pregrasp * T_g[:3, 2] + out * along + [0.0, 0.0, up]
+                T_w = backed_off(T_g, config.join.pregrasp)
+                T_w[:3, 3] += out * along + [0.0, 0.0, up]
                 watch.phase = "waiting over the join"
                 plan_to(H, T_w, "waiting over the join", q_hint=q_g)
                 note("wait", f"over the join, {100 * out:.0f} cm out and {100 * up:.0f} cm up from its pre-grasp")
@@ -983,8 +982,7 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                         if res is None or not free(res):
                             whys.add(why or "meets the held cable")
                             continue
-                        pre = T.copy()  # ... and its pre-grasp, backed off along the approach
-                        pre[:3, 3] -= config.join.pregrasp * T[:3, 2]
+                        pre = backed_off(T, config.join.pregrasp)  # ... and its pre-grasp
                         r_pre = kins[role.name].ik(pre, res, restarts=0)
                         if r_pre.q is None or not free(r_pre.q):
                             whys.add("its pre-grasp " + ("out of reach" if r_pre.q is None else "in collision"))
@@ -1129,8 +1127,7 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                         if not relook or record.grasp_outcome != "missed":
                             raise
                         # the free part moved since the look: up out of the camera's view, and look again
-                        T_back = H.arm.tcp()
-                        T_back[:3, 3] -= config.join.pregrasp * T_back[:3, 2]
+                        T_back = backed_off(H.arm.tcp(), config.join.pregrasp)
                         try:
                             move_one(H, T_back, "backing off to look again")
                         except _Failed:

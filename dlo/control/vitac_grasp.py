@@ -157,7 +157,7 @@ def searching_grasp(cell, arm, cable_diameter: float, config: VitacGraspConfig,
     ``regrasp_opening`` wider than the cable); ``blind_opening``: before backing off from a cable on
     the fingers' blind part (``vitac_grasp``'s). The result holds every closing's tries and true
     gaps."""
-    from dlo.geometry import rot_z, transform
+    from dlo.geometry import backed_off, rot_z, transform
 
     T_first = arm.tcp()
     tries: list[GraspTry] = []
@@ -182,13 +182,13 @@ def searching_grasp(cell, arm, cable_diameter: float, config: VitacGraspConfig,
             arm.grip(min(arm.spec.gripper.stroke, opening or cable_diameter + config.regrasp_opening))
             where = (f"{1000 * pose['across']:+.0f} mm across, {1000 * pose['deeper']:+.0f} mm along the approach"
                      + (f", turned {np.degrees(pose['turn']):+.0f} deg" if pose["turn"] else ""))
-            why = move(arm.tcp() @ transform(None, [0.0, 0.0, -back_off]))
+            why = move(backed_off(arm.tcp(), back_off))
             if why:
                 note("search", f"backing off for {where}: {why}")
                 break
             T = T_first @ transform(rot_z(pose["turn"]),  # about the approach (the TCP z)
                                     [pose["across"], 0.0, pose["deeper"]])
-            why = move(T @ transform(None, [0.0, 0.0, -back_off])) or move(T)
+            why = move(backed_off(T, back_off)) or move(T)
             note("search", where + (f": {why}" if why else ""))
             if why:  # that pose is skipped, the next of the same kind tried
                 k += 1

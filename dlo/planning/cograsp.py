@@ -19,6 +19,7 @@ import numpy as np
 
 from dlo.config import field
 from dlo.errors import ActionError
+from dlo.geometry import backed_off
 from dlo.schema import GraspCandidate, World
 
 
@@ -64,8 +65,7 @@ def plan_cograsp(world: World, points: np.ndarray, diameter: float, k: int, conf
     closing = assets.closing_axis(spec)
     for i, (T_eq3, roll, sign) in enumerate(handover.candidate_poses(shape_points, k, rolls)):
         T = handover.tcp_pose(T_eq3, closing)
-        pre = T.copy()
-        pre[:3, 3] -= config.pregrasp * T[:3, 2]
+        pre = backed_off(T, config.pregrasp)
         r_pre = kin.ik(pre, q_start, restarts=config.ik_restarts, seed=config.seed + i)
         cand = GraspCandidate(roll=round(roll, 4), tangent_sign=sign, ik="", ik_iterations=r_pre.iterations)
         candidates.append(cand)
