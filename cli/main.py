@@ -268,12 +268,7 @@ def eval_segment_cmd(
 
         if not dataset.is_dir():
             raise InputError(f"{dataset}: no such folder")
-        lines = []
-        for line in segment_on_dataset(dataset, config_for(SegmentConfig, config, set_), limit, say):
-            print(line, flush=True)
-            lines.append(line)
-        if out is not None:
-            artifacts.write_bytes_atomic(out, json.dumps({"table": lines}, indent=1).encode())
+        _print_table(segment_on_dataset(dataset, config_for(SegmentConfig, config, set_), limit, say), out)
         return
     if seg is None or truth is None:
         raise InputError("give --seg and --truth, or --dataset")
@@ -466,19 +461,26 @@ def eval_labels_cmd(
     out: Path = typer.Option(None, "--out", help="Also write the table as JSON."),
 ) -> None:
     """How far a dataset's labels lie from its cables, and so what an exact segmentation scores there."""
-    import json
-
     from cli.experiments import labels_on_dataset
-    from dlo import artifacts
 
     if not dataset.is_dir():
         raise InputError(f"{dataset}: no such folder")
-    lines = []
-    for line in labels_on_dataset(dataset, limit):
+    _print_table(labels_on_dataset(dataset, limit), out)
+
+
+def _print_table(lines, out: Path | None) -> None:
+    """Print each line as it comes; with ``out``, then write them all as JSON (``{"table": [...]}``),
+    so that a failure half-way leaves no file."""
+    import json
+
+    from dlo import artifacts
+
+    table = []
+    for line in lines:
         print(line, flush=True)
-        lines.append(line)
+        table.append(line)
     if out is not None:
-        artifacts.write_bytes_atomic(out, json.dumps({"table": lines}, indent=1).encode())
+        artifacts.write_bytes_atomic(out, json.dumps({"table": table}, indent=1).encode())
 
 
 @eval_app.command("select-grasp")
