@@ -53,6 +53,8 @@ from dlo.world import BIN_CABLE_DIAMETER
 
 @dataclass
 class EmbeddedConfig:
+    graph: bool = field(False, "without depth: segment by the crossing-aware cable graph (dlo/perception/cablegraph.py); "
+                        "false: walk the cable from each prompt (the previous implementation)")
     cable_diameter: float = field(BIN_CABLE_DIAMETER, "diameter of the cables in the bin, m (sets the mask width)")
     cable_length: float = field(0.50, "length of the cables in the bin, m (with depth, a walk's score is the share of "
                                 "it seen; 0: the share of the walk seen)")
