@@ -56,27 +56,24 @@ def dataset_scenes(folder: Path, limit: int | None) -> Iterator[tuple[Path, np.n
     NNNNN_mask_all.png is their union and is skipped): image path, RGB and the K x H x W labels."""
     import re
 
-    import cv2
-
     from dlo.errors import InputError
+    from dlo.images import read_grey, read_rgb, size_note
 
     images = sorted(p for p in folder.glob("*.jpg") if re.fullmatch(r"\d+", p.stem))
     if not images:
         raise InputError(f"{folder}: no NNNNN.jpg images")
     for path in images[:limit] if limit else images:
-        bgr = cv2.imread(str(path))
-        if bgr is None:
-            raise InputError(f"{path}: cannot read the image")
+        rgb = read_rgb(path)
         truth = []
         for m in sorted(folder.glob(f"{path.stem}_mask_*.png")):
             if m.stem.endswith("_all"):
                 continue
-            t = cv2.imread(str(m), cv2.IMREAD_GRAYSCALE)
-            if t is None or t.shape != bgr.shape[:2]:
-                raise InputError(f"{m}: not a mask of {path.name}'s size")
+            t = read_grey(m)
+            if t.shape != rgb.shape[:2]:
+                raise InputError(f"{m}: not a mask of {path.name}'s size ({size_note(m, t.shape)}, the image "
+                                 f"{size_note(path, rgb.shape)})")
             truth.append(t > 127)
-        yield path, np.ascontiguousarray(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)), np.array(truth, bool).reshape(
-            len(truth), *bgr.shape[:2])
+        yield path, rgb, np.array(truth, bool).reshape(len(truth), *rgb.shape[:2])
 
 
 def segment_on_dataset(folder: Path, segment_config, limit: int | None,

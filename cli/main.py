@@ -134,15 +134,6 @@ handover.register(app, sim_app, eval_app)
 mount.register(app)
 
 
-def _read_image(path: Path):
-    import cv2
-
-    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-    if img is None:
-        raise InputError(f"{path}: cannot read the image")
-    return img
-
-
 def _read_depth(path: Path, scale: float, encoding: str = "distance", camera_height: float | None = None):
     """Depth in metres along the optical axis, NaN = no data, from .npy (m) or an image.
 
@@ -152,12 +143,14 @@ def _read_depth(path: Path, scale: float, encoding: str = "distance", camera_hei
     65535: a saturated pixel, or a frame drawn around a crop) are no data."""
     import numpy as np
 
+    from dlo.images import read_image
+
     if path.suffix == ".npy":
         try:
             return np.load(path, allow_pickle=False).astype(np.float32)
         except (OSError, ValueError) as e:
             raise InputError(f"{path}: cannot read depth ({e})") from None
-    raw = _read_image(path)
+    raw = read_image(path)
     if raw.ndim == 3:  # a grey image saved with colour channels
         if not all(np.array_equal(raw[..., 0], raw[..., c]) for c in range(1, min(3, raw.shape[2]))):
             raise InputError(f"{path}: a depth image must be single-channel (or grey), this one has colour")
@@ -174,6 +167,19 @@ def _read_depth(path: Path, scale: float, encoding: str = "distance", camera_hei
     saturated = np.iinfo(raw.dtype).max if np.issubdtype(raw.dtype, np.integer) else np.inf
     dep[(raw == 0) | (raw == saturated)] = np.nan
     return dep
+
+
+def _read_foreground(path: Path, image_path: Path, image_shape: tuple[int, ...]):
+    """A --foreground mask, upright like the image, refused where its size is not the image's."""
+    from dlo.images import read_image, size_note
+
+    fg = read_image(path)
+    if fg.shape[:2] != tuple(image_shape[:2]):
+        # both sizes as shown, and how each file was turned: a photo taken sideways and a mask
+        # saved without its tag differ by exactly that
+        raise InputError(f"--foreground {path} is {size_note(path, fg.shape)}, the image {image_path} "
+                         f"{size_note(image_path, image_shape)}: the mask must cover the image as shown")
+    return (fg if fg.ndim == 2 else fg[..., 0]) > 0
 
 
 @app.command("segment")
@@ -218,20 +224,16 @@ def segment_cmd(
         image, dep = f.rgb, f.depth
         inputs["frame"] = frame
     else:
-        import cv2
+        from dlo.images import read_rgb
 
-        bgr = _read_image(rgb)
-        if bgr.ndim != 3:
-            raise InputError(f"{rgb}: not a colour image")
-        image = np.ascontiguousarray(cv2.cvtColor(bgr[..., :3], cv2.COLOR_BGR2RGB))
+        image = read_rgb(rgb)
         dep = None if depth is None else _read_depth(depth, depth_scale)
         intrinsics = Intrinsics.centred(image.shape[1], image.shape[0], fx)
         workspace = []
         if dep is None and foreground != "auto":
             if not foreground.startswith("mask:"):
                 raise InputError(f"--foreground {foreground!r}: expected auto or mask:PATH")
-            fg = _read_image(Path(foreground[5:]))
-            fg = (fg if fg.ndim == 2 else fg[..., 0]) > 0
+            fg = _read_foreground(Path(foreground[5:]), rgb, image.shape)
     result = segment_frame(f, cfg) if f is not None else segment(image, dep, intrinsics, cfg, workspace, fg)
     if frame is not None:
         result = dataclasses.replace(result, frame_hash=artifacts.content_hash(frame))
@@ -343,12 +345,9 @@ def frame_import_cmd(
     dep = None if depth is None else _read_depth(depth, depth_scale, depth_encoding, camera_height)
     image = None
     if rgb is not None:
-        import cv2
+        from dlo.images import read_rgb
 
-        bgr = _read_image(rgb)
-        if bgr.ndim != 3:
-            raise InputError(f"{rgb}: not a colour image")
-        image = np.ascontiguousarray(cv2.cvtColor(bgr[..., :3], cv2.COLOR_BGR2RGB))
+        image = read_rgb(rgb)
     frame = frame_from_images(image, dep, fx, camera_height, camera)
     W, H = frame.intrinsics.width, frame.intrinsics.height
     inputs = {k: v for k, v in (("depth", depth), ("rgb", rgb)) if v is not None}

@@ -23,6 +23,7 @@ import time
 import numpy as np
 
 from dlo.errors import ActionError, InputError
+from dlo.images import read_image
 from dlo.real.config import CellConfig
 from dlo.real.safety import Gate
 from dlo.schema import Frame, TactileFrame, World
@@ -154,9 +155,10 @@ class RealCell:
         if not path:
             raise InputError(f"robot {robot!r}: its [[gelsight]] has no reference image; record one with the jaws "
                              f"open: dlo cell tactile-reference --robot {robot}")
-        bgr = cv2.imread(path, cv2.IMREAD_COLOR)
-        if bgr is None:
-            raise InputError(f"{path}: cannot read the ViTac reference image of the {robot}")
+        try:
+            bgr = read_image(path, cv2.IMREAD_COLOR)
+        except InputError:
+            raise InputError(f"{path}: cannot read the ViTac reference image of the {robot}") from None
         reference = np.ascontiguousarray(bgr[:, :, ::-1])
         width, height = sensor.resolution
         if reference.shape[:2] != (height, width):

@@ -1,0 +1,123 @@
+"""Image files as arrays, upright: every image that comes in from a file is read here.
+
+A camera that is held sideways stores its pixels as the sensor read them and says in the EXIF
+orientation tag how to turn them for display; every viewer applies it, so a user's photo and the
+mask drawn over it in an editor are both upright. OpenCV applies the tag for some flags and
+versions and not others (5.1: ``IMREAD_COLOR`` and ``IMREAD_GRAYSCALE`` do, ``IMREAD_UNCHANGED``,
+the only flag that keeps 16-bit depth and colour as stored, does not). So OpenCV decodes with
+the tag ignored, and the tag, read with Pillow, is applied here: the same result for every flag,
+format and OpenCV version, and the decoded pixels of an untagged image stay what they were.
+"""
+
+from __future__ import annotations
+
+import struct
+from pathlib import Path
+
+import numpy as np
+
+from dlo.errors import InputError
+
+ORIENTATION_TAG = 0x0112  # EXIF/TIFF "Orientation", 1..8
+
+# What each orientation asks of the stored pixels to show them upright (EXIF 2.3, 4.6.4 A):
+# 2 mirrored, 3 upside down, 4 mirrored upside down, 5 transposed, 6 turned a quarter
+# clockwise, 7 transposed the other way, 8 a quarter anticlockwise.
+_UPRIGHT = {
+    1: lambda a: a,
+    2: lambda a: a[:, ::-1],
+    3: lambda a: a[::-1, ::-1],
+    4: lambda a: a[::-1],
+    5: lambda a: a.swapaxes(0, 1),
+    6: lambda a: np.rot90(a, -1),
+    7: lambda a: np.rot90(a, 2).swapaxes(0, 1),
+    8: lambda a: np.rot90(a, 1),
+}
+
+
+def exif_orientation(path: Path | str) -> int:
+    """The image's EXIF orientation (1..8; 1, upright as stored, where it has none or an
+    unknown value, or where Pillow cannot open the file)."""
+    from PIL import Image, UnidentifiedImageError
+
+    path = Path(path)
+    try:
+        with Image.open(path) as im:
+            if im.format == "PNG":
+                # Pillow decodes a whole PNG to find an eXIf chunk after the pixels: scan instead
+                blob = _png_exif(path)
+                exif = Image.Exif()
+                if blob:
+                    exif.load(blob)
+            else:
+                exif = im.getexif()
+            value = exif.get(ORIENTATION_TAG, 1)
+    except (OSError, UnidentifiedImageError, ValueError, SyntaxError, struct.error):
+        return 1
+    return int(value) if value in _UPRIGHT else 1
+
+
+def upright(array: np.ndarray, orientation: int) -> np.ndarray:
+    """``array`` (H x W or H x W x C, as stored) turned as ``orientation`` asks (contiguous)."""
+    return np.ascontiguousarray(_UPRIGHT.get(orientation, _UPRIGHT[1])(array))
+
+
+def read_image(path: Path | str, flags: int | None = None) -> np.ndarray:
+    """The image in ``path`` as OpenCV decodes it with ``flags`` (default ``IMREAD_UNCHANGED``:
+    grey H x W or BGR(A) H x W x C, 8 or 16 bit as stored), upright. InputError where it cannot
+    be read."""
+    import cv2
+
+    flags = cv2.IMREAD_UNCHANGED if flags is None else flags
+    if flags != cv2.IMREAD_UNCHANGED:  # UNCHANGED always ignores it; any other flag must be told
+        flags |= cv2.IMREAD_IGNORE_ORIENTATION
+    img = cv2.imread(str(path), flags)
+    if img is None:
+        raise InputError(f"{path}: cannot read the image")
+    return upright(img, exif_orientation(path))
+
+
+def read_rgb(path: Path | str) -> np.ndarray:
+    """A colour image file as RGB, H x W x 3 (alpha dropped; depth as stored), upright."""
+    import cv2
+
+    bgr = read_image(path)
+    if bgr.ndim != 3:
+        raise InputError(f"{path}: not a colour image")
+    return np.ascontiguousarray(cv2.cvtColor(bgr[..., :3], cv2.COLOR_BGR2RGB))
+
+
+def read_grey(path: Path | str) -> np.ndarray:
+    """An image file as one channel, H x W (a colour one converted to grey), upright."""
+    import cv2
+
+    return read_image(path, cv2.IMREAD_GRAYSCALE)
+
+
+def size_note(path: Path | str, shape: tuple[int, ...]) -> str:
+    """``WxH`` of an image read upright from ``path``, and where its EXIF orientation turned it,
+    the stored size and the tag: what a user needs to see when two images do not fit."""
+    H, W = shape[:2]
+    o = exif_orientation(path)
+    if o in (5, 6, 7, 8):
+        return f"{W}x{H} (stored {H}x{W}, EXIF orientation {o}: shown turned)"
+    if o != 1:
+        return f"{W}x{H} (EXIF orientation {o})"
+    return f"{W}x{H}"
+
+
+def _png_exif(path: Path) -> bytes | None:
+    """The payload of a PNG's eXIf chunk, found by skipping from chunk header to chunk header."""
+    with open(path, "rb") as f:
+        if f.read(8) != b"\x89PNG\r\n\x1a\n":
+            return None
+        while True:
+            head = f.read(8)
+            if len(head) < 8:
+                return None
+            length, kind = struct.unpack(">I4s", head)
+            if kind == b"eXIf":
+                return f.read(length)
+            if kind == b"IEND":
+                return None
+            f.seek(length + 4, 1)  # the data and its CRC
