@@ -202,8 +202,6 @@ def segment_cmd(
     """Segment the cables of the top layer: prompts, one mask per prompt, Algorithm 1."""
     import dataclasses
 
-    import numpy as np
-
     from dlo import artifacts
     from dlo.geometry import Intrinsics
     from dlo.params import SegmentConfig
@@ -336,8 +334,6 @@ def frame_import_cmd(
 
     Without calibration the camera looks straight down from --camera-height (default 1 m) over the
     world origin, principal point at the image centre, square pixels."""
-    import numpy as np
-
     from dlo import artifacts
     from stages.frame_import import frame_from_images
 
