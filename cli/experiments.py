@@ -76,19 +76,23 @@ def dataset_scenes(folder: Path, limit: int | None) -> Iterator[tuple[Path, np.n
         yield path, rgb, np.array(truth, bool).reshape(len(truth), *rgb.shape[:2])
 
 
-def segment_on_dataset(folder: Path, segment_config, limit: int | None,
-                       progress: Callable[[str], None]) -> Iterator[str]:
-    """RGB-only segmentation of a dataset with per-cable masks (``dataset_scenes``), scored by
-    Hungarian-matched IoU per true cable."""
+def segment_on_dataset(folder: Path, segment_config, limit: int | None, progress: Callable[[str], None],
+                       record: dict | None = None) -> Iterator[str]:
+    """RGB-only segmentation of a dataset with per-cable masks (``dataset_scenes``), scored per
+    true cable with its mask matched by the Hungarian method on IoU (``matched_scores``): IoU,
+    DICE and boundary F-score at 2 px (0 for a cable without a mask), and per scene the IoU of
+    the masks' union with the cables' union (foreground). The set's figures: per-cable means over
+    all its cables, the foreground IoU's mean over its scenes. ``record``, where given, receives
+    them as ``summary`` and ``scenes`` (per scene: the per-cable lists and the scene's means)."""
     from dlo.errors import DloError
     from dlo.geometry import Intrinsics
-    from dlo.perception.evaluate import hungarian_iou
+    from dlo.perception.evaluate import matched_scores
     from stages.segment import segment
 
-    per_cable, times, scenes = [], [], 0
-    yield "scene   cables  masks  matched_iou(mean)  segment_s"
+    cables = {"iou": [], "dice": [], "boundary_f": []}
+    rows, times = [], []
+    yield "scene   cables  masks  matched_iou  dice  fg_iou  boundary_f(2px)  segment_s"
     for path, rgb, truth in dataset_scenes(folder, limit):
-        scenes += 1
         t0 = time.perf_counter()
         try:
             seg = segment(rgb, None, Intrinsics.centred(rgb.shape[1], rgb.shape[0]), segment_config)
@@ -97,11 +101,25 @@ def segment_on_dataset(folder: Path, segment_config, limit: int | None,
             progress(f"{path.name}: {e}")
             masks = np.zeros((0, *rgb.shape[:2]), bool)
         times.append(time.perf_counter() - t0)
-        ious, mean = hungarian_iou(masks, truth)
-        per_cable.extend(ious.tolist())
-        yield f"{path.stem}  {len(truth):6d}  {len(masks):5d}  {mean:17.2f}  {times[-1]:9.3f}"
-    yield (f"all     {scenes} scenes, {len(per_cable)} cables: mean matched IoU per cable "
-           f"{np.mean(per_cable):.3f}, {np.mean(times):.3f} s/frame")
+        sc = matched_scores(masks, truth, tolerance=2.0)
+        for k in cables:
+            cables[k].extend(sc[k].tolist())
+        means = {k: float(sc[k].mean()) if len(truth) else 0.0 for k in cables}
+        rows.append({"scene": path.name, "cables": len(truth), "masks": len(masks), **means,
+                     "foreground_iou": sc["foreground_iou"], "segment_s": times[-1],
+                     "per_cable": {"mask": sc["mask"].tolist(), **{k: sc[k].tolist() for k in cables}}})
+        yield (f"{path.stem}  {len(truth):6d}  {len(masks):5d}  {means['iou']:11.3f}  {means['dice']:4.3f}  "
+               f"{sc['foreground_iou']:6.3f}  {means['boundary_f']:15.3f}  {times[-1]:9.3f}")
+    total = {"set": folder.name, "scenes": len(rows), "cables": len(cables["iou"]),
+             **{f"mean_{k}": float(np.mean(v)) if v else 0.0 for k, v in cables.items()},
+             "mean_foreground_iou": float(np.mean([r["foreground_iou"] for r in rows])) if rows else 0.0,
+             "boundary_tolerance_px": 2.0, "segment_s": float(np.mean(times)) if times else 0.0}
+    if record is not None:
+        record.update(summary=total, scenes=rows)
+    yield (f"all     {folder.name}: {total['scenes']} scenes, {total['cables']} cables: mean matched IoU per cable "
+           f"{total['mean_iou']:.3f}, DICE {total['mean_dice']:.3f}, foreground IoU "
+           f"{total['mean_foreground_iou']:.3f}, boundary F (2 px) {total['mean_boundary_f']:.3f}, "
+           f"{total['segment_s']:.3f} s/frame")
 
 
 def labels_on_dataset(folder: Path, limit: int | None) -> Iterator[str]:

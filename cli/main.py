@@ -248,9 +248,11 @@ def segment_cmd(
 def eval_segment_cmd(
     seg: Path = typer.Option(None, "--seg", help="Segmentation artifact."),
     truth: Path = typer.Option(None, "--truth", help="Frame truth artifact (simulation)."),
-    dataset: Path = typer.Option(None, "--dataset", help="Or: a folder of NNNNN.jpg + NNNNN_mask_K.png "
-                                 "(segmented RGB-only, Hungarian-matched IoU per cable)."),
-    limit: int = typer.Option(None, "--limit", help="With --dataset: only the first LIMIT scenes."),
+    dataset: list[Path] = typer.Option(None, "--dataset", help="Or: a folder of NNNNN.jpg + NNNNN_mask_K.png, "
+                                       "segmented RGB-only; per set (give --dataset again for more), with "
+                                       "masks matched to cables by the Hungarian method on IoU: mean IoU, DICE "
+                                       "and boundary F-score at 2 px per cable, foreground IoU per scene."),
+    limit: int = typer.Option(None, "--limit", help="With --dataset: only the first LIMIT scenes of each set."),
     out: Path = typer.Option(None, "--out", help="Also write the scores as JSON."),
     config: Path = ConfigOpt,
     set_: list[str] = SetOpt,
@@ -262,13 +264,22 @@ def eval_segment_cmd(
     from dlo.perception.evaluate import score_against_labels, summary
     from dlo.schema import FrameTruth, Segmentation
 
-    if dataset is not None:
+    if dataset:
         from cli.experiments import segment_on_dataset
         from dlo.params import SegmentConfig
 
-        if not dataset.is_dir():
-            raise InputError(f"{dataset}: no such folder")
-        _print_table(segment_on_dataset(dataset, config_for(SegmentConfig, config, set_), limit, say), out)
+        for d in dataset:
+            if not d.is_dir():
+                raise InputError(f"{d}: no such folder")
+        cfg = config_for(SegmentConfig, config, set_)
+        sets, table = [], []
+        for d in dataset:
+            sets.append({"folder": str(d)})
+            for line in segment_on_dataset(d, cfg, limit, say, sets[-1]):
+                print(line, flush=True)
+                table.append(line)
+        if out is not None:  # at the end: a set that fails half-way leaves no file
+            artifacts.write_bytes_atomic(out, json.dumps({"sets": sets, "table": table}, indent=1).encode())
         return
     if seg is None or truth is None:
         raise InputError("give --seg and --truth, or --dataset")

@@ -41,19 +41,110 @@ def summary(rows: list[dict], purity_min: float = 0.9) -> dict:
 
 def hungarian_iou(masks: np.ndarray, truth_masks: np.ndarray) -> tuple[np.ndarray, float]:
     """Matched IoU per true cable (0 where unmatched) and their mean, by the Hungarian method."""
-    from scipy.optimize import linear_sum_assignment
-
     if len(truth_masks) == 0:
         return np.zeros(0), 0.0
-    iou = np.zeros((len(truth_masks), max(len(masks), 1)))
-    for i, t in enumerate(truth_masks):
-        for j, m in enumerate(masks):
-            union = (t | m).sum()
-            iou[i, j] = (t & m).sum() / union if union else 0.0
-    rows, cols = linear_sum_assignment(-iou)
-    per_cable = np.zeros(len(truth_masks))
-    per_cable[rows] = iou[rows, cols]
+    match, iou = match_cables(masks, truth_masks)
+    per_cable = np.zeros(len(match))
+    hit = match >= 0
+    per_cable[hit] = iou[hit, match[hit]]
     return per_cable, float(per_cable.mean())
+
+
+def iou_matrix(truth_masks: np.ndarray, masks: np.ndarray) -> np.ndarray:
+    """IoU of every true cable (rows) with every mask (columns); 0 where both are empty."""
+    t = np.asarray(truth_masks, bool).reshape(len(truth_masks), -1)
+    m = np.asarray(masks, bool).reshape(len(masks), t.shape[1])
+    # pixel counts as float32 products are exact (below 2**24 px), and one product is every pair
+    inter = t.astype(np.float32) @ m.T.astype(np.float32)
+    union = t.sum(1)[:, None] + m.sum(1)[None, :] - inter.astype(np.int64)
+    return np.divide(inter, union, out=np.zeros(inter.shape), where=union > 0)
+
+
+def match_cables(masks: np.ndarray, truth_masks: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each true cable's mask by the Hungarian method on IoU (the pairing with the largest IoU
+    sum): per true cable the mask's index, -1 where it has none (fewer masks than cables, or a
+    mask it does not overlap); and the IoU matrix (``iou_matrix``)."""
+    from scipy.optimize import linear_sum_assignment
+
+    iou = iou_matrix(truth_masks, masks)
+    match = np.full(len(truth_masks), -1)
+    if iou.size:
+        rows, cols = linear_sum_assignment(-iou)
+        keep = iou[rows, cols] > 0
+        match[rows[keep]] = cols[keep]
+    return match, iou
+
+
+def boundary(mask: np.ndarray) -> np.ndarray:
+    """The mask's pixels with a 4-neighbour outside it. Beyond the image counts as inside: an
+    image edge cuts a cable and its label alike, and neither has a boundary to find there."""
+    import cv2
+
+    m = np.asarray(mask, np.uint8)
+    cross = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
+    inner = cv2.erode(m, cross, borderType=cv2.BORDER_CONSTANT, borderValue=1)
+    return (m > 0) & (inner == 0)
+
+
+def boundary_f(mask: np.ndarray, truth: np.ndarray, tolerance: float = 2.0) -> float:
+    """Boundary F-score of a mask against its true cable, ``tolerance`` px.
+
+    With B_m and B_t the ``boundary`` pixels of mask and truth and d(p, B) the Euclidean distance
+    from pixel p to the nearest pixel of B (pixel centres): precision P = share of B_m with
+    d(p, B_t) <= tolerance, recall R = share of B_t with d(p, B_m) <= tolerance, F = 2PR / (P + R)
+    (0 where P + R = 0; 1 where both boundaries are empty, 0 where one of them is). A boundary
+    within the tolerance of the truth's scores 1 however the mask's area differs: it forgives
+    labels drawn a pixel or two off their cables, which IoU does not."""
+    import cv2
+
+    mask, truth = np.asarray(mask, bool), np.asarray(truth, bool)
+    ys, xs = np.nonzero(mask | truth)
+    if len(ys):  # every boundary pixel lies in the pair's box: the same score on a crop of it
+        H, W = mask.shape
+        box = np.s_[max(ys.min() - 1, 0):min(ys.max() + 2, H), max(xs.min() - 1, 0):min(xs.max() + 2, W)]
+        mask, truth = mask[box], truth[box]
+    bm, bt = boundary(mask), boundary(truth)
+    if not bm.any() or not bt.any():
+        return float(not bm.any() and not bt.any())
+
+    def near(b, other):  # share of b within the tolerance of other
+        d = cv2.distanceTransform((~other).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+        return float((d[b] <= tolerance + 1e-4).mean())
+
+    p, r = near(bm, bt), near(bt, bm)
+    return 2 * p * r / (p + r) if p + r > 0 else 0.0
+
+
+def foreground_iou(masks: np.ndarray, truth_masks: np.ndarray, shape: tuple[int, int]) -> float:
+    """IoU of the union of the masks with the union of the true cables (``shape``: H x W, for
+    when either is empty); 1 where both are empty."""
+    m = np.asarray(masks, bool).reshape(-1, *shape).any(0)
+    t = np.asarray(truth_masks, bool).reshape(-1, *shape).any(0)
+    union = (m | t).sum()
+    return float((m & t).sum() / union) if union else 1.0
+
+
+def matched_scores(masks: np.ndarray, truth_masks: np.ndarray, tolerance: float = 2.0) -> dict:
+    """A segmentation against per-cable truth (K x H x W): per true cable, with its mask matched
+    by ``match_cables``, the IoU, the DICE (2 |M n T| / (|M| + |T|)) and the ``boundary_f`` at
+    ``tolerance`` px, each 0 for a cable without a mask; and the scene's ``foreground_iou``.
+    Arrays of length K under ``iou``, ``dice``, ``boundary_f``, ``mask`` (the matched mask's
+    index, -1: none); floats under ``foreground_iou``."""
+    truth_masks = np.asarray(truth_masks, bool)
+    shape = truth_masks.shape[1:]
+    masks = np.asarray(masks, bool).reshape(-1, *shape)
+    match, iou = match_cables(masks, truth_masks)
+    K = len(truth_masks)
+    out = {"mask": match, "iou": np.zeros(K), "dice": np.zeros(K), "boundary_f": np.zeros(K),
+           "foreground_iou": foreground_iou(masks, truth_masks, shape)}
+    for i, j in enumerate(match):
+        if j < 0:
+            continue
+        m, t = masks[j], truth_masks[i]
+        out["iou"][i] = iou[i, j]
+        out["dice"][i] = 2 * (m & t).sum() / (m.sum() + t.sum())
+        out["boundary_f"][i] = boundary_f(m, t, tolerance)
+    return out
 
 
 def label_offset(rgb: np.ndarray, label: np.ndarray, min_contrast: float = 50.0, search: float = 3.0,
