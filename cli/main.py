@@ -78,6 +78,25 @@ def sim_new_bin(
     )
 
 
+@sim_app.command("new-photos")
+def sim_new_photos(
+    count: int = typer.Option(..., "--count", help="Number of images."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the first image; image k has seed S + k."),
+    out: Path = typer.Option(..., "--out", help="New or empty folder for NNNNN.jpg, NNNNN_mask_K.png, "
+                             "NNNNN_mask_all.png and NNNNN.txt (the layout `eval segment --dataset` reads)."),
+    config: Path = ConfigOpt,
+    set_: list[str] = SetOpt,
+) -> None:
+    """Render photo-like top views of 1-4 cables on a dark cloth, with each cable's mask and centreline."""
+    from cli.common import progress_bar
+    from dlo.sim.photos import PhotoConfig, write_dataset
+
+    cfg = config_for(PhotoConfig, config, set_)
+    r = write_dataset(out, count, seed, cfg, progress=progress_bar)
+    say(f"new-photos: {r.images} images, {r.cables} cables, {r.crossings} crossings, "
+        f"{r.seconds_per_image:.2f} s per image -> {out}")
+
+
 @app.command("capture")
 def capture_cmd(
     world: Path = typer.Option(..., "--world", help="World artifact."),
