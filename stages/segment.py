@@ -85,8 +85,16 @@ def segment(rgb: np.ndarray, depth: np.ndarray | None, intrinsics: Intrinsics, c
             raise InputError("the foreground mask is empty")
         top, threshold = (fg & roi if roi is not None else fg), None
     min_path = config.scaled_length(config.min_prompt_path, full_hw[1], full_hw[0])
-    layer = prompts.prompts_from_mask(top, config.n_prompts, threshold, min_path)
-    masks, scores = segmenter.masks_for_prompts(rgb, depth, intrinsics, fg, layer.prompts, config, sam)
+    if depth is None and sam is None and config.embedded.graph:
+        from dlo.perception import cablegraph
+
+        graph = cablegraph.trace(rgb, top, config.embedded.cable_graph)
+        paths = [c.points for c in graph.cables]
+        layer = prompts.prompts_on_paths(graph.foreground, paths, config.n_prompts, min_path)
+        masks, scores = cablegraph.masks_for_prompts(graph, layer.prompts)
+    else:
+        layer = prompts.prompts_from_mask(top, config.n_prompts, threshold, min_path)
+        masks, scores = segmenter.masks_for_prompts(rgb, depth, intrinsics, fg, layer.prompts, config, sam)
     small = config.scaled_px(config.min_mask_area, full_hw[1], full_hw[0])
     result = _merge(masks, scores, layer, threshold, a_px, small, config, W, H)
     return _uncrop(result, (x0, y0), full_hw)

@@ -47,14 +47,16 @@ import numpy as np
 
 from dlo.config import field
 from dlo.geometry import Intrinsics
+from dlo.perception.cablegraph import GraphConfig
 from dlo.perception.prompts import FAR
 from dlo.world import BIN_CABLE_DIAMETER
 
 
 @dataclass
 class EmbeddedConfig:
-    graph: bool = field(False, "without depth: segment by the crossing-aware cable graph (dlo/perception/cablegraph.py); "
+    graph: bool = field(True, "without depth: segment by the crossing-aware cable graph (dlo/perception/cablegraph.py); "
                         "false: walk the cable from each prompt (the previous implementation)")
+    cable_graph: GraphConfig = field(GraphConfig(), "the cable graph (dlo/perception/cablegraph.py)")
     cable_diameter: float = field(BIN_CABLE_DIAMETER, "diameter of the cables in the bin, m (sets the mask width)")
     cable_length: float = field(0.50, "length of the cables in the bin, m (with depth, a walk's score is the share of "
                                 "it seen; 0: the share of the walk seen)")

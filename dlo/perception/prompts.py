@@ -83,40 +83,89 @@ def top_layer_from_depth(depth: np.ndarray, a_threshold: int, roi: np.ndarray | 
 
 
 def foreground_auto(rgb: np.ndarray, max_width: int = 21, min_contrast: float = 12.0,
-                    darker_weight: float = 0.3) -> np.ndarray:
+                    darker_weight: float = 0.3, half_contrast: float = 0.35, thick_widths: float = 2.5) -> np.ndarray:
     """Cable pixels of an RGB image on a plain background (see the module docstring).
 
     The background is plain but may be shaded or made of a few panels, so its colour is taken
-    locally: a median over a window much wider than a cable (cables are thin and cover little of
-    any such window). Pixels far from their local background (CIELAB distance above Otsu's
-    threshold, and at least ``min_contrast``) are foreground. A shadow darkens the background
-    without changing its hue, so lightness below the background's counts ``darker_weight`` of
-    itself: a cable's shadow falls under the threshold, a black cable (100+ units darker) does
-    not. Cables are thin: anything that survives a morphological opening with a disk of
-    ``max_width`` pixels (a table edge, a wooden border, a box) is no cable and is removed.
+    locally. A first estimate is a median over a window much wider than a cable; where cables
+    cross or lie close, they fill most of such a window and the median takes their colour, which
+    left holes in the foreground at crossings. So the pixels found on that first estimate are
+    left out and the background is estimated again from the rest alone (a normalised
+    convolution: the mean of the background pixels around each pixel). Pixels far from their
+    local background (CIELAB distance above Otsu's threshold, and at least ``min_contrast``) are
+    cable; a shadow darkens the background without changing its hue, so lightness below the
+    background's counts ``darker_weight`` of itself. A cable's edge is where its contrast falls to
+    ``half_contrast`` of the cable's own (the local maximum across it): the edge of the blurred
+    image of a cable, wherever its contrast. Anything that survives a morphological opening
+    with a disk of ``max_width`` pixels (a table edge, a wooden border, a box) is no cable.
     """
     import cv2
 
     H, W = rgb.shape[:2]
     lab8 = cv2.cvtColor(rgb, cv2.COLOR_RGB2LAB)
-    small = cv2.resize(lab8, (max(1, W // 4), max(1, H // 4)), interpolation=cv2.INTER_AREA)
-    background = cv2.resize(cv2.medianBlur(small, 11), (W, H), interpolation=cv2.INTER_LINEAR)
-    diff = lab8.astype(np.float32) - background.astype(np.float32)
-    diff[..., 0] = np.where(diff[..., 0] < 0, darker_weight * diff[..., 0], diff[..., 0])
-    dist = np.linalg.norm(diff, axis=2)
-    dist = cv2.GaussianBlur(dist, (3, 3), 0)
-    scaled = np.clip(dist * (255.0 / max(float(dist.max()), 1e-6)), 0, 255).astype(np.uint8)
-    thr, _ = cv2.threshold(scaled, 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
-    level = max(thr * float(dist.max()) / 255.0, min_contrast)
-    fg = ((dist > level) * 255).astype(np.uint8)
-    fg = cv2.morphologyEx(fg, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
-    disk = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (max_width, max_width))
-    thick = cv2.dilate(cv2.morphologyEx(fg, cv2.MORPH_OPEN, disk), np.ones((5, 5), np.uint8))
+    sw, sh = max(1, W // 4), max(1, H // 4)
+    small = cv2.resize(lab8, (sw, sh), interpolation=cv2.INTER_AREA)
+    first = cv2.medianBlur(small, 11)
+    dist_small = _colour_distance(small, first, darker_weight)
+    level_small = max(_otsu_level(dist_small), min_contrast)
+    # the background alone: pixels near the first foreground left out, the gaps filled from around
+    keep = (cv2.dilate((dist_small > 0.5 * level_small).astype(np.uint8), np.ones((3, 3), np.uint8)) == 0)
+    keep = keep.astype(np.float32)
+    sigma = 4.0
+    weight = cv2.GaussianBlur(keep, (0, 0), sigma)
+    summed = cv2.GaussianBlur(small.astype(np.float32) * keep[..., None], (0, 0), sigma)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        again = summed / weight[..., None]
+    sparse = weight < 0.05
+    again[sparse] = first[sparse]
+    background = cv2.resize(again, (W, H), interpolation=cv2.INTER_LINEAR)
+    dist = cv2.GaussianBlur(_colour_distance(lab8, background, darker_weight), (3, 3), 0)
+    peak = float(dist.max())
+    if peak < min_contrast:
+        raise InputError("no foreground found in the image (is the background plain?)")
+    level = max(_otsu_level(dist), min_contrast)
+    core = dist > level
+    # the edge at half the cable's own contrast: the local maximum across a cable is its contrast
+    across = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (max_width, max_width))
+    local = cv2.dilate(dist, across)
+    fg = core | ((dist > half_contrast * local) & (dist > min_contrast)
+                 & (cv2.dilate(core.astype(np.uint8), np.ones((5, 5), np.uint8)) > 0))
+    fg = cv2.morphologyEx(fg.astype(np.uint8) * 255, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
+    # Thick blobs, at half resolution (an opening costs a quarter there). Thick is relative to the
+    # cables seen: where two cables cross, the foreground is wider than either, so the disk is
+    # ``max_width`` or, for wider cables, ``thick_widths`` cable widths across.
+    half = (cv2.resize(fg, (max(1, W // 2), max(1, H // 2)), interpolation=cv2.INTER_AREA) > 127).astype(np.uint8)
+    dt = cv2.distanceTransform(half, cv2.DIST_L2, 3)
+    ridge = (dt > 0) & (dt >= cv2.dilate(dt, np.ones((3, 3), np.uint8)))
+    cable = 2.0 * float(np.median(dt[ridge])) if ridge.any() else 0.0  # px at half resolution
+    side = int(max(max_width / 2, thick_widths * cable)) | 1
+    disk = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (side, side))
+    thick = cv2.morphologyEx(half, cv2.MORPH_OPEN, disk)
+    thick = cv2.resize(cv2.dilate(thick, np.ones((3, 3), np.uint8)), (W, H), interpolation=cv2.INTER_NEAREST)
     mask = (fg > 0) & (thick == 0)
     mask = remove_small(mask, 40)
-    if mask.mean() < 0.002 or float(dist.max()) < min_contrast:
+    if mask.mean() < 0.002:
         raise InputError("no foreground found in the image (is the background plain?)")
     return mask
+
+
+def _colour_distance(lab8: np.ndarray, background: np.ndarray, darker_weight: float) -> np.ndarray:
+    """CIELAB distance of each pixel to its background, darkening counted ``darker_weight``."""
+    import cv2
+
+    diff = cv2.subtract(lab8.astype(np.float32), background.astype(np.float32))
+    L, A, B = cv2.split(diff)
+    L = np.maximum(L, darker_weight * L)
+    return cv2.sqrt(L * L + A * A + B * B)
+
+
+def _otsu_level(dist: np.ndarray) -> float:
+    import cv2
+
+    top = max(float(dist.max()), 1e-6)
+    scaled = np.clip(dist * (255.0 / top), 0, 255).astype(np.uint8)
+    thr, _ = cv2.threshold(scaled, 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
+    return thr * top / 255.0
 
 
 def remove_small(mask: np.ndarray, min_area: int) -> np.ndarray:
@@ -126,6 +175,14 @@ def remove_small(mask: np.ndarray, min_area: int) -> np.ndarray:
     keep = np.zeros(n, bool)
     keep[1:] = stats[1:, cv2.CC_STAT_AREA] >= min_area
     return keep[labels]
+
+
+def prompts_on_paths(mask: np.ndarray, paths: list[np.ndarray], n: int, min_path: float = np.inf) -> TopLayer:
+    """``prompts_from_mask`` on paths already traced (the cable graph's centre lines)."""
+    prompts = sample_equidistant(paths, n, min_path)
+    if len(prompts) == 0:
+        raise InputError("the top layer has no skeleton to place prompts on")
+    return TopLayer(mask, None, paths, prompts)
 
 
 def prompts_from_mask(mask: np.ndarray, n: int, threshold: float | None = None,

@@ -1,0 +1,120 @@
+"""The cable graph (dlo/perception/cablegraph.py) on drawn photos: cables of one colour on a dark
+cloth, crossing each other and themselves, segmented from the RGB image alone."""
+
+import numpy as np
+import pytest
+
+from dlo.geometry import Intrinsics
+from dlo.params import SegmentConfig
+from dlo.perception import cablegraph, prompts
+from dlo.perception.evaluate import hungarian_iou
+from stages.segment import segment
+
+W, H = 640, 480
+
+
+def _photo(curves, width=11, seed=0):
+    """Cables drawn in order (each later one on top), lit from above (brighter along the middle),
+    blurred like a lens and with sensor noise; the visible region of each as its truth."""
+    import cv2
+
+    rng = np.random.default_rng(seed)
+    img = np.full((H, W, 3), (38, 30, 28), np.float32) + rng.normal(0, 3, (H, W, 3)).astype(np.float32)
+    visible = []
+    for pts in curves:
+        body = np.zeros((H, W), np.uint8)
+        cv2.polylines(body, [np.round(pts).astype(np.int32)], False, 255, width, cv2.LINE_8)
+        inner = cv2.distanceTransform((body > 0).astype(np.uint8), cv2.DIST_L2, 5)
+        shade = np.clip(inner / (width / 2), 0, 1) ** 0.5
+        colour = np.array((40, 150, 230), np.float32)  # one colour for every cable
+        on = body > 0
+        img[on] = (0.45 + 0.55 * shade[on, None]) * colour
+        for v in visible:
+            v &= ~on
+        visible.append(on.copy())
+    img = cv2.GaussianBlur(img, (3, 3), 0.8)
+    return np.clip(img, 0, 255).astype(np.uint8), np.array(visible)
+
+
+def _line(a, b, n=200):
+    t = np.linspace(0, 1, n)[:, None]
+    return np.asarray(a, float) * (1 - t) + np.asarray(b, float) * t
+
+
+def _loop(centre, r, start, end, n=400):
+    """A cable that comes in along a straight line, loops once round ``centre`` and leaves: it
+    crosses itself once."""
+    t = np.linspace(0, 1, n)
+    x = start[0] + (end[0] - start[0]) * t + r * np.sin(2 * np.pi * t) * 2.2
+    y = centre[1] + r * (1 - np.cos(2 * np.pi * t)) - 0.0 * t
+    return np.column_stack([x, y])
+
+
+def _segment(rgb):
+    return segment(rgb, None, Intrinsics.centred(W, H), SegmentConfig())
+
+
+def test_two_cables_that_cross_come_back_as_two_whole_masks():
+    rgb, truth = _photo([_line((40, 60), (600, 420)), _line((40, 420), (600, 60))])
+    seg = _segment(rgb)
+    ious, mean = hungarian_iou(seg.masks, truth)
+    assert len(seg.masks) == 2
+    assert ious.min() >= 0.9, ious
+
+
+def test_cables_crossing_at_a_shallow_angle_are_told_apart():
+    # 20 degrees apart: the two share a stretch of skeleton, which the graph merges into one crossing
+    rgb, truth = _photo([_line((20, 200), (620, 200)), _line((20, 305), (620, 95))])
+    seg = _segment(rgb)
+    ious, _ = hungarian_iou(seg.masks, truth)
+    assert ious.min() >= 0.85, ious
+
+
+def test_a_cable_that_loops_over_itself_is_one_mask():
+    curve = _loop((320, 240), 70, (60, 170), (580, 170))
+    rgb, truth = _photo([curve])
+    seg = _segment(rgb)
+    ious, _ = hungarian_iou(seg.masks, truth)
+    assert ious[0] >= 0.9, ious
+    assert len(seg.masks) == 1
+
+
+def test_three_cables_through_one_point_each_continue_straight():
+    rgb, truth = _photo([_line((320, 20), (320, 460)), _line((40, 240), (600, 240)), _line((80, 40), (560, 440))])
+    seg = _segment(rgb)
+    ious, _ = hungarian_iou(seg.masks, truth)
+    assert ious.min() >= 0.85, ious
+
+
+def test_a_whole_cable_scores_above_a_piece_between_crossings():
+    # the vertical cable ends against the horizontal one: one free end, one at a crossing
+    rgb, _ = _photo([_line((320, 240), (320, 460)), _line((40, 240), (600, 240))])
+    graph = cablegraph.trace(rgb, prompts.foreground_auto(rgb))
+    scores = sorted(c.score for c in graph.cables)
+    assert scores == [0.75, 1.0]
+
+
+def test_the_mask_is_as_wide_as_the_cable():
+    # the issue this closes: masks a pixel narrower than the cable on each side
+    for width in (7, 15):
+        rgb, truth = _photo([_line((40, 100), (600, 380))], width=width)
+        seg = _segment(rgb)
+        assert abs(int(seg.masks[0].sum()) - int(truth[0].sum())) <= 0.08 * truth[0].sum()
+
+
+def test_the_automatic_foreground_has_no_hole_where_thick_cables_cross():
+    rgb, truth = _photo([_line((40, 60), (600, 420)), _line((40, 420), (600, 60))], width=23)
+    fg = prompts.foreground_auto(rgb)
+    union = truth.any(0)
+    assert fg[240, 320]
+    assert (fg & union).sum() / (fg | union).sum() >= 0.9
+
+
+@pytest.mark.parametrize("graph", [True, False])
+def test_both_implementations_stay_selectable(graph):
+    rgb, truth = _photo([_line((40, 60), (600, 420))])
+    cfg = SegmentConfig()
+    cfg.embedded.graph = graph
+    seg = segment(rgb, None, Intrinsics.centred(W, H), cfg)
+    ious, _ = hungarian_iou(seg.masks, truth)
+    assert ious[0] >= 0.7
