@@ -117,16 +117,18 @@ def trace(rgb: np.ndarray, foreground: np.ndarray, cfg: GraphConfig | None = Non
 
     cfg = cfg or GraphConfig()
     fg = np.asarray(foreground, bool)
-    dt = cv2.distanceTransform(fg.astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
-    skel = skeletonize(fg)
-    width = 2.0 * float(np.median(dt[skel])) if skel.any() else 2.0
+    # the width before the holes are filled: twice the distance transform on its ridges (a
+    # skeleton's worth of pixels, without thinning twice)
+    dt = cv2.distanceTransform(fg.astype(np.uint8), cv2.DIST_L2, 3)
+    ridge = (dt > 0) & (dt >= cv2.dilate(dt, np.ones((3, 3), np.uint8)))
+    width = 2.0 * float(np.median(dt[ridge])) if ridge.any() else 2.0
     fg = fill_holes(fg, cfg.hole * width * width)
     dt = cv2.distanceTransform(fg.astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
     skel = skeletonize(fg)
     if not skel.any():
         return Graph([], fg, np.full(fg.shape, -1, np.int32))
     width = max(2.0, 2.0 * float(np.median(dt[skel])))
-    lab = cv2.cvtColor(rgb, cv2.COLOR_RGB2LAB).astype(np.float32)
+    lab = _LazyLab(rgb)
     g = _SkeletonGraph(skel, dt, lab, width, cfg)
     g.clean()
     links = g.pair()
@@ -134,6 +136,25 @@ def trace(rgb: np.ndarray, foreground: np.ndarray, cfg: GraphConfig | None = Non
     _order_crossings(cables, lab)
     owner = _owners(cables, fg, dt.shape, cfg.reach)
     return Graph(cables, fg, owner)
+
+
+class _LazyLab:
+    """CIELAB of the pixels asked for only: pairing and over/under read a few thousand pixels,
+    converting the whole image cost more than the rest of the pairing."""
+
+    def __init__(self, rgb: np.ndarray):
+        self.rgb = rgb
+
+    def __getitem__(self, index) -> np.ndarray:
+        import cv2
+
+        ys, xs = index
+        px = np.ascontiguousarray(self.rgb[ys, xs].reshape(-1, 1, 3))
+        return cv2.cvtColor(px, cv2.COLOR_RGB2LAB).reshape(-1, 3).astype(np.float32)
+
+    @property
+    def shape(self):
+        return self.rgb.shape
 
 
 class _SkeletonGraph:
