@@ -194,6 +194,120 @@ def bench_segment(scenes_dir: Path, repeats: int, with_sam2: bool) -> Iterator[s
             yield f"{name:22s}  {label:28s}  {timed(frame, c):8.3f}"
 
 
+def bench_segment_photos(folder: Path, count: int, repeats: int) -> Iterator[str]:
+    """The process's import time (``segment_import_time``), then the time per real photo of
+    ``segment`` (RGB only, foreground auto, the default N = 20), the cable graph
+    (``embedded.graph=true``) and the walk it replaces (``false``) side by side: ``count`` photos
+    spread over ``folder``, each at 896 x 672 (resized) and at 640 x 480, best of ``repeats`` per
+    photo and implementation, the two alternating so that a machine's drift falls on both."""
+    import sys
+
+    before = set(sys.modules)
+    import dataclasses
+
+    import cv2
+
+    from dlo.errors import DloError
+    from dlo.geometry import Intrinsics
+    from dlo.images import read_rgb
+    from dlo.params import SegmentConfig
+    from stages.segment import segment
+
+    base = SegmentConfig()
+    impls = [(name, dataclasses.replace(base, embedded=dataclasses.replace(base.embedded, graph=g)))
+             for name, g in (("graph", True), ("walk", False))]
+
+    def once(rgb, cfg) -> float:
+        t0 = time.perf_counter()
+        try:
+            segment(rgb, None, Intrinsics.centred(rgb.shape[1], rgb.shape[0]), cfg)
+        except DloError:
+            return np.nan  # a photo one implementation cannot segment: no figure, the other's stands
+        return time.perf_counter() - t0
+
+    # what a segment call imports, found by making one (on a drawn photo: the same with or
+    # without the dataset), and its first call's caches no one's time
+    warm = np.full((480, 640, 3), 30, np.uint8)
+    x = np.linspace(20, 620, 80)
+    for y in (240 + 120 * np.sin(x / 90), 60 + 0.6 * x):
+        cv2.polylines(warm, [np.column_stack([x, y]).astype(np.int32)], False, (220, 190, 60), 8)
+    for _, cfg in impls:
+        once(warm, cfg)
+    yield segment_import_time([m for m in sys.modules if m not in before])
+    photos = sorted(p for p in folder.glob("*.jpg") if "_" not in p.stem) if folder.is_dir() else []
+    if not photos:
+        yield f"photos: no NNNNN.jpg in {folder}: the real-image timing is skipped"
+        return
+    photos = [photos[int(i)] for i in np.unique(np.linspace(0, len(photos) - 1, min(count, len(photos))).round())]
+    images = [read_rgb(p) for p in photos]
+    yield (f"photos: {len(photos)} of {folder.name}, segment RGB only (--foreground auto), N = {base.n_prompts}, "
+           f"s per image, best of {repeats}; graph: embedded.graph=true, walk: embedded.graph=false")
+    yield "size     image       graph     walk"
+    for W, H in ((896, 672), (640, 480)):
+        best = np.full((len(photos), len(impls)), np.inf)
+        for i, (path, rgb) in enumerate(zip(photos, images)):
+            if rgb.shape[:2] != (H, W):
+                rgb = cv2.resize(rgb, (W, H), interpolation=cv2.INTER_AREA if rgb.shape[1] > W else cv2.INTER_LINEAR)
+            for _ in range(repeats):
+                for k, (_, cfg) in enumerate(impls):
+                    best[i, k] = np.fmin(best[i, k], once(rgb, cfg))
+            yield f"{W}x{H}  {path.name:10s}  " + "  ".join(_secs(b) for b in best[i])
+        yield f"{W}x{H}  {'mean':10s}  " + "  ".join(_secs(b[np.isfinite(b)].mean() if np.isfinite(b).any() else np.nan)
+                                                     for b in best.T)
+
+
+def _secs(t: float) -> str:
+    return "  fails" if not np.isfinite(t) else f"{t:7.4f}"
+
+
+_IMPORT_PROBE = """
+import importlib, json, sys, time
+t0 = time.perf_counter()
+groups = {}
+for name in sys.argv[1:]:
+    t = time.perf_counter()
+    try:
+        importlib.import_module(name)
+    except Exception:
+        pass
+    top = name.split(".")[0]
+    groups[top] = groups.get(top, 0.0) + time.perf_counter() - t
+print(json.dumps({"imports": time.perf_counter() - t0, "groups": groups}))
+"""
+
+
+def segment_import_time(modules: list[str], repeats: int = 3) -> str:
+    """The time from a fresh process's start until ``modules`` (what a segment call imports, in
+    the order it imported them) are imported, best of ``repeats``, with each package's share:
+    what every `dlo segment` pays before its first pixel. A package's share includes what it
+    imports that nothing before it did (skimage's includes the scipy it pulls in)."""
+    import json
+    import subprocess
+    import sys
+
+    root = Path(__file__).resolve().parents[1]
+    # numpy and cv2 first: the CLI had them before any segment call, and each costs its own
+    names = ["numpy", "cv2"] + [m for m in modules if m not in ("numpy", "cv2") and not m.startswith("_")]
+    best = None
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        r = subprocess.run([sys.executable, "-c", _IMPORT_PROBE, *names], capture_output=True, text=True, cwd=root)
+        wall = time.perf_counter() - t0
+        if r.returncode != 0:
+            return f"import: could not be measured ({r.stderr.strip().splitlines()[-1:]})"
+        if best is None or wall < best[0]:
+            best = (wall, json.loads(r.stdout))
+    wall, got = best
+    share = dict.fromkeys(("interpreter", "numpy", "cv2", "scipy", "skimage", "dlo", "other"), 0.0)
+    share["interpreter"] = wall - got["imports"]
+    for k, v in got["groups"].items():
+        k = "dlo" if k in ("dlo", "stages", "cli") else k if k in ("numpy", "cv2", "scipy", "skimage") else "other"
+        share[k] = share.get(k, 0.0) + v
+    parts = [f"{k} {v:.2f}" for k, v in share.items() if v >= 0.005]
+    return (f"import: {wall:.2f} s from process start to the segmenter's modules imported, best of {repeats} "
+            f"fresh processes ({', '.join(parts)} s)")
+
+
 def select_grasp_on_bins(bins: int, cables: int, seed: int, frames: Path | None, out: Path | None,
                          grasp_config, progress: Callable[[str], None]) -> Iterator[str]:
     """Issue 4's acceptance run: segment + select-grasp on seeded bins, scored against the truth."""

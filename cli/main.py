@@ -729,14 +729,35 @@ def bench_sim(
         print(line, flush=True)
 
 
+_PHOTOS = Path(__file__).resolve().parents[2] / "shared" / "datasets" / "ariadne-cables" / "cable_dataset_simple"
+
+
 @bench_app.command("segment")
 def bench_segment_cmd(
-    repeats: int = typer.Option(3, "--repeats"),
+    repeats: int = typer.Option(3, "--repeats", help="Best of this many runs per case."),
     sam2: bool = typer.Option(True, "--sam2/--no-sam2", help="Also time SAM2 (random weights: same compute)."),
+    photos: bool = typer.Option(True, "--photos/--no-photos", help="Time segment on real photos (RGB only): "
+                                "the cable graph and the walk, at 896x672 and 640x480."),
+    fixtures: bool = typer.Option(True, "--fixtures/--no-fixtures", help="Time each backend on the simulated "
+                                  "fixture bins (RGB-D), by image size, prompt count and cable count."),
+    folder: Path = typer.Option(_PHOTOS, "--folder", help="The photos (NNNNN.jpg); where absent, skipped."),
+    count: int = typer.Option(5, "--count", help="How many photos, spread over the folder."),
 ) -> None:
-    """Segmentation time per frame for each backend, by image size, prompt count and cable count."""
-    from cli.experiments import bench_segment
+    """Segmentation time per image on one core: run it as `taskset -c 0 dlo bench segment`.
 
+    Prints a fresh process's import time, then the photos (graph beside walk), then the fixture bins."""
+    from cli.experiments import bench_segment, bench_segment_photos
+
+    if repeats < 1 or count < 1:
+        raise InputError("--repeats and --count must be at least 1")
+    if len(os.sched_getaffinity(0)) > 1:
+        say(f"bench segment: {len(os.sched_getaffinity(0))} cores allowed; for the one-core figures run it under "
+            f"taskset -c 0")
+    if photos:
+        for line in bench_segment_photos(folder, count, repeats):
+            print(line, flush=True)
+    if not fixtures:
+        return
     scenes = Path(__file__).resolve().parents[1] / "fixtures" / "scenes"
     if sam2:
         try:

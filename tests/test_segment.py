@@ -179,3 +179,21 @@ def test_rgb_only_on_real_photos_of_cables():
     lines = list(segment_on_dataset(Path(ARIADNE / "cable_dataset_simple"), SegmentConfig(), 5, print))
     mean = float(lines[-1].split("mean matched IoU per cable ")[1].split(",")[0])
     assert mean >= 0.55, lines  # floor under today's 0.63 on these 5 scenes (0.575 on all 60); issue 3 asks 0.7
+
+
+def test_bench_segment_times_both_implementations_on_photos_and_says_when_there_are_none(tmp_path):
+    img = np.full((240, 320, 3), 25, np.uint8)
+    x = np.linspace(20, 300, 60)
+    cv2.polylines(img, [np.column_stack([x, 120 + 60 * np.sin(x / 50)]).astype(np.int32)], False, (230, 200, 60), 9)
+    cv2.imwrite(str(tmp_path / "00000.jpg"), img)
+    r = run_dlo("bench", "segment", "--no-fixtures", "--repeats", "1", "--folder", tmp_path)
+    assert r.returncode == 0, r.stderr
+    lines = r.stdout.splitlines()
+    assert lines[0].startswith("import: ") and "from process start" in lines[0] and lines[1].startswith("photos: 1 of")
+    for size in ("896x672", "640x480"):
+        (row,) = [line for line in lines if line.startswith(f"{size}  00000.jpg")]
+        graph, walk = map(float, row.split()[2:])
+        assert 0 < graph < 10 and 0 < walk < 10
+    assert "size     image       graph     walk" in lines
+    r = run_dlo("bench", "segment", "--no-fixtures", "--folder", tmp_path / "none")
+    assert r.returncode == 0 and "the real-image timing is skipped" in r.stdout.splitlines()[1], r.stdout
