@@ -64,3 +64,27 @@ def test_a_short_path_that_the_equidistant_prompts_skip_gets_one_at_its_middle()
     assert len(prompts) == 3
     np.testing.assert_allclose(prompts[2], [0, 130])  # the short path's middle; the spur (20 px) gets none
     assert len(sample_equidistant([long, short], 8, min_path=50)) == 8  # one fell on it already
+
+
+def test_the_thinning_gives_scikit_images_skeleton_pixel_for_pixel():
+    import cv2
+    import pytest
+
+    reference = pytest.importorskip("skimage.morphology", reason="scikit-image (the dev extra) is absent").skeletonize
+
+    from dlo import artifacts
+    from dlo.schema import Frame
+    from tests.conftest import SCENES
+
+    rng = np.random.default_rng(3)
+    masks = [np.zeros((7, 9), bool), np.ones((7, 9), bool), np.ones((1, 12), bool)]
+    for i in range(400):  # noise, opened and dilated: every neighbourhood code in both sub-iterations
+        m = rng.random((24, 31)) < rng.uniform(0.2, 0.95)
+        if i % 3:
+            m = (cv2.dilate if i % 3 == 1 else cv2.erode)(m.astype(np.uint8), np.ones((2, 2), np.uint8)) > 0
+        masks.append(m)
+    frame = artifacts.load(Frame, SCENES / "paper" / "top")
+    near = np.isfinite(frame.depth) & (frame.depth < np.nanpercentile(frame.depth, 30))
+    masks += [near, cv2.dilate(near.astype(np.uint8), np.ones((9, 9), np.uint8)) > 0]  # wide blobs, the image edge
+    for m in masks:
+        assert np.array_equal(skeletonize(m), reference(m))

@@ -8,10 +8,77 @@ import numpy as np
 _STEP_ORDER = [(-1, 0), (0, -1), (0, 1), (1, 0), (-1, -1), (-1, 1), (1, -1), (1, 1)]
 
 
-def skeletonize(mask: np.ndarray) -> np.ndarray:
-    from skimage.morphology import skeletonize as sk
+# scikit-image 0.26's table for its Zhang-Suen thinning (skimage.morphology.skeletonize, 2D), by
+# the code of a pixel's 8 neighbours (bits NW N NE E SE S SW W = 1 2 4 ... 128): 1 removable in
+# the first sub-iteration, 2 in the second, 3 in both. Not the textbook conditions: 25 entries
+# differ from them, so this table is what makes the skeletons skimage's.
+_ZS_TABLE = np.array([
+    0, 0, 0, 1, 0, 0, 1, 3, 0, 0, 3, 1, 1, 0, 1, 3, 0, 0, 0, 0, 0, 0, 0, 0, 2, 0, 2, 0, 3, 0, 3, 3,
+    0, 0, 0, 0, 0, 0, 0, 0, 3, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 2, 0, 0, 0, 3, 0, 2, 2,
+    0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0,
+    2, 0, 0, 0, 0, 0, 0, 0, 2, 0, 0, 0, 2, 0, 0, 0, 3, 0, 0, 0, 0, 0, 0, 0, 3, 0, 0, 0, 3, 0, 2, 0,
+    0, 0, 3, 1, 0, 0, 1, 3, 0, 0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 1,
+    3, 1, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 2, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0,
+    2, 3, 1, 3, 0, 0, 1, 3, 0, 0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0,
+    2, 3, 0, 1, 0, 0, 0, 1, 0, 0, 0, 0, 0, 0, 0, 0, 3, 3, 0, 1, 0, 0, 0, 0, 2, 2, 0, 0, 2, 0, 0, 0,
+], np.uint8)
+_REMOVABLE = ((_ZS_TABLE & 1) > 0, (_ZS_TABLE & 2) > 0)  # per sub-iteration
+_CODE_KERNEL = np.array([[1, 2, 4], [128, 0, 8], [64, 32, 16]], np.float32)
+# a pixel's bit in the code of its neighbour in each direction NW N NE E SE S SW W: the opposite one
+_BIT_SEEN_FROM = np.array([16, 32, 64, 128, 1, 2, 4, 8], np.uint8)
 
-    return sk(np.asarray(mask, bool))
+
+def skeletonize(mask: np.ndarray) -> np.ndarray:
+    """The skeleton of a binary mask: the same pixels as scikit-image's ``skeletonize`` (tested).
+
+    Zhang and Suen's thinning as scikit-image runs it: sub-iterations alternate between the two
+    tables; in each, every pixel is judged on its neighbours as they were at its start, and the
+    removable ones go together; it ends after a pair of sub-iterations that removed nothing.
+    Here, a sub-iteration judges only the pixels whose neighbours changed since that table last
+    judged them (at first, every pixel beside the background), their codes kept up to date as
+    pixels go: as fast as scikit-image's compiled loop, which scans the whole image each time,
+    without importing scikit-image and the scipy it pulls in (0.3-0.85 s of every command)."""
+    import cv2
+
+    mask = np.asarray(mask, bool)
+    H, W = mask.shape
+    padded = np.zeros((H + 2, W + 2), np.uint8)  # beyond the image is background
+    padded[1:-1, 1:-1] = mask
+    step = W + 2
+    offsets = np.array([-step - 1, -step, -step + 1, 1, step + 1, step, step - 1, -1], np.intp)
+    on = padded.ravel()
+    code = cv2.filter2D(padded, -1, _CODE_KERNEL, borderType=cv2.BORDER_CONSTANT).ravel()
+    edge = np.flatnonzero((on > 0) & (code != 255))  # an inner pixel (code 255) is never removable
+    pending = [edge, edge]
+    queued = [np.zeros(on.shape, bool), np.zeros(on.shape, bool)]
+    for q in queued:
+        q[edge] = True
+    owner = np.empty(on.shape, np.intp)
+    removed = True
+    while removed:
+        removed = False
+        for k in (0, 1):
+            judge = pending[k]
+            queued[k][judge] = False
+            pending[k] = judge[:0]
+            judge = judge[on[judge] > 0]
+            gone = judge[_REMOVABLE[k][code[judge]]]
+            if not len(gone):
+                continue
+            removed = True
+            on[gone] = 0
+            for off, bit in zip(offsets, _BIT_SEEN_FROM):
+                code[gone + off] -= bit  # distinct pixels per direction: no index repeats
+            near = (gone[:, None] + offsets).ravel()
+            near = near[on[near] > 0]
+            first = np.arange(len(near))
+            owner[near] = first
+            near = near[owner[near] == first]  # each pixel once
+            for j in (0, 1):
+                new = near[~queued[j][near]]
+                queued[j][new] = True
+                pending[j] = np.concatenate([pending[j], new])
+    return padded[1:-1, 1:-1] > 0
 
 
 def neighbour_count(skel: np.ndarray) -> np.ndarray:
