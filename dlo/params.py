@@ -38,8 +38,9 @@ class SegmentConfig:
         "a_threshold_resolution) that none of the N prompts fell on gets one at its middle: spaced over "
         "a photo of 9 cables, N = 20 left 20 of 396 cables of Ariadne's simple set without a prompt")
     min_score: float = field(
-        0.5, "raw masks scored below this are dropped before Algorithm 1 (embedded with depth: the share of the "
-        "whole cable seen; sam2: its predicted IoU)")
+        0.5, "raw masks scored below this are dropped before Algorithm 1 (embedded with depth: whether each end of "
+        "the walk is where the cable ends, times the height agreement, dlo/perception/embedded.py: a walk "
+        "open at one end scores under 0.3; sam2: its predicted IoU)")
     crop_margin: int = field(40, "px around the workspace polygon that segmentation still looks at")
     floor_band: float = field(
         0.004, "where the frame knows the bin's floor: a surface less than this above it is floor, never top "

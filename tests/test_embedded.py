@@ -109,3 +109,38 @@ def test_rgb_only_walks_straight_through_a_crossing(same_colour):
         mask, _, _ = E.segment_prompt(prepared, prompt, cfg)
         assert (mask & truth).sum() / mask.sum() >= 0.95
         assert (mask & truth).sum() / (mask | truth).sum() >= 0.7  # both arms of the cross
+
+
+def _finite_cable(box_over_right_end: bool):
+    """One cable on the floor, 200 px long with free ends; optionally a box across its right end,
+    nearer and wider than max_gap, under which it goes on out of the image."""
+    rgb, depth, _ = render([((160, 120), 0.0, R)])
+    u = np.arange(depth.shape[1])
+    off = (u < 60) | (u > 260)
+    depth[:, off] = FLOOR
+    rgb[:, off] = BLUE
+    if box_over_right_end:
+        depth[90:150, 200:] = FLOOR - 3 * D
+    return rgb, depth
+
+
+def _score(rgb, depth, **cfg):
+    cfg = E.EmbeddedConfig(cable_diameter=D, **cfg)
+    img = E.prepare(rgb, depth, Intrinsics.centred(depth.shape[1], depth.shape[0], F), np.isfinite(depth), cfg)
+    return E.walk(img, (120, 120), cfg).score
+
+
+def test_a_whole_cable_outscores_a_piece_of_it_without_its_length():
+    whole, piece = (_score(*_finite_cable(box), connector_length=0.0) for box in (False, True))
+    assert whole >= 0.8  # both ends free: the cable ends there
+    assert piece <= 0.3  # hidden under the box at one end: a piece, whatever its length
+    # a length, where given, refines the score and lowers it by at most a quarter
+    longer = _score(*_finite_cable(False), connector_length=0.0, cable_length=5.0)
+    assert 0.75 * whole <= longer < whole
+
+
+def test_where_cables_carry_connectors_a_free_end_without_one_is_open_unless_colour_cannot_show_it():
+    rgb, depth = _finite_cable(False)
+    assert _score(rgb, depth, connector_length=0.032) <= 0.1  # it dives into the pile or bends away there
+    grey = np.full_like(rgb, 128)  # a depth image imported without colour: falling away is all an end shows
+    assert _score(grey, depth, connector_length=0.032) >= 0.8

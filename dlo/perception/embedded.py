@@ -30,13 +30,22 @@ Colour cannot do it; geometry can. The segmenter walks along the cable from the 
   The cables are 6-7 px wide in the top camera, so a mask a pixel too wide on one side is 15 %
   impure: the placement is worth the care.
 
-Score: with depth, the share of the whole cable (``cable_length``, a property of the product, like
-its diameter) that the walk saw, times how well the surface heights agreed (1 = every step on a
-clean ridge): a confidence like SAM's predicted IoU. A walk that saw a cable between two that lie
-across it covers a piece of its visible region (on 10 bins the score's area-based counterpart
-correlated 0.96 with the mask's IoU, the visible fraction of the walk 0.62). Algorithm 1 keeps
-the clean, whole top-layer cables first, and the segment stage drops masks below its
-``min_score``. Without depth: the visible fraction of the walked length times the agreement.
+Score: with depth, how each side of the walk ended, times how well the surface heights agreed (1 =
+every step on a clean ridge): a confidence that the mask is a whole cable, not a piece of one. A
+side is *closed* where the cable really ends — at its connector (another colour at about its
+height just beyond the end), or, where no connector could be seen there, where the surface falls
+away to something lower — and *open* where the cable goes on out of sight: hidden under something
+nearer, or out of the image (weight 0.3 each, ``END_WEIGHT``); an end against a surface at the
+cable's own height or a depth hole tells neither (0.7). Where the image shows colour and the cables
+carry connectors (``connector_length`` > 0; 0 for plain cables), an end that falls away without one
+is open too: the cable dives into the pile or bends away there (on the 10 bins of issue 3, 22 of 27
+walks ending so on one side and at a connector on the other covered less than three quarters of
+their cable's visible region). A walk open at one end thus scores under 0.3, one closed at both
+about its agreement (0.75-0.95 in the bins). A cable length, where given (``cable_length``, unknown
+by default), refines the score by the share of it seen, lowering it by at most a quarter: no length
+decides whether a mask survives. Algorithm 1 keeps the clean, whole top-layer cables first, and the
+segment stage drops masks below its ``min_score``. Without depth: the visible fraction of the
+walked length times the agreement.
 """
 
 from __future__ import annotations
@@ -58,8 +67,9 @@ class EmbeddedConfig:
                         "false: walk the cable from each prompt (the previous implementation)")
     cable_graph: GraphConfig = field(GraphConfig(), "the cable graph (dlo/perception/cablegraph.py)")
     cable_diameter: float = field(BIN_CABLE_DIAMETER, "diameter of the cables in the bin, m (sets the mask width)")
-    cable_length: float = field(0.50, "length of the cables in the bin, m (with depth, a walk's score is the share of "
-                                "it seen; 0: the share of the walk seen)")
+    cable_length: float = field(0.0, "length of the cables, m, where known (0: unknown, the default). With depth it "
+                                "refines a walk's score by the share of it seen, lowering it by at most a quarter; "
+                                "whether a mask survives rests on how its walk ended, never on this")
     step: float = field(3.0, "walking step, px")
     max_shift: float = field(1.5, "largest sideways correction per step, px (bounds the turn per step)")
     dz_step: float = field(0.003, "largest deviation of the cable's top surface from its predicted height per step, m")
@@ -544,14 +554,94 @@ def walk(img: Image, prompt, cfg: EmbeddedConfig) -> Walk | None:
     res = bwd[3] + fwd[3]
     vis_arr = np.array(vis)
     agreement = 1 - 0.5 * (np.mean(res) if res else 1.0)
-    if img.depth is not None and cfg.cable_length > 0 and np.isfinite(z) and z > 0:
-        # the share of the whole cable that was seen: its length in the image at the walk's range
-        whole_px = cfg.cable_length * w.focal / z
-        score = float(min(1.0, vis_arr.sum() * cfg.step / whole_px) * agreement)
+    if img.depth is not None:
+        score = agreement
+        for at_start, stop in ((True, stop_bwd), (False, stop_fwd)):
+            kind, colour_seen = _end_kind(w, pts, zs, vis_arr, at_start, stop, colour)
+            score *= END_WEIGHT["falls-no-connector" if kind == "falls" and colour_seen else kind]
+        if cfg.cable_length > 0 and np.isfinite(z) and z > 0:
+            # the share of the whole cable that was seen (its length in the image at the walk's
+            # range) refines the score by at most LENGTH_WEIGHT
+            seen = min(1.0, vis_arr.sum() * cfg.step / (cfg.cable_length * w.focal / z))
+            score *= 1 - LENGTH_WEIGHT * (1 - seen)
+        score = float(score)
     else:
         score = float(vis_arr.mean() * agreement)
     return Walk(_smooth_runs(np.array(pts), vis_arr, cfg.smooth_steps), vis_arr, np.array(zs, float), score,
                 (stop_bwd, stop_fwd))
+
+
+# What each way a walk can end says about its being the whole cable (the Score paragraph above):
+# closed where the cable ends, open where it goes on out of sight, unknown where nothing tells.
+END_WEIGHT = {
+    "connector": 1.0,  # the cable's own connector: its end
+    "falls": 1.0,  # the surface falls away to something lower, and no connector could be seen there
+    "falls-no-connector": 0.3,  # ... where the image could have shown the cable's connector and did not
+    "hidden": 0.3,  # under something nearer: it goes on beneath
+    "edge": 0.3,  # out of the image
+    "level": 0.7,  # something at the cable's own height the walk did not take (a branch, a neighbour)
+    "hole": 0.7,  # no depth beyond the end
+    "short": 0.3,  # too few points to tell a direction
+}
+# A given length reorders walks closed at both ends (a whole cable before a stretch between two
+# connectors lying on it) and keeps them above the default min_score where their heights agree.
+LENGTH_WEIGHT = 0.25
+
+
+def _end_kind(w: _Walker, pts, zs, visible: np.ndarray, at_start: bool, stop: str, colour) -> tuple[str, bool]:
+    """How one side of a walk ended (a key of END_WEIGHT), and whether the image's colour could
+    have shown a connector there.
+
+    Beyond the last seen point, along the walk's direction there: the cable's connector is
+    another colour at about its height starting at the end (the walker stops just short of it,
+    its section being too wide); otherwise the first surface off the cable's height within two
+    widths decides: nearer (hidden), lower (falls), past the image (edge); all at its height
+    (level) or without depth (hole). Where the image is uniform (a depth image imported without
+    colour) or the cables have no connectors, a surface falling away is all an end can show.
+    """
+    img, cfg = w.img, w.cfg
+    if stop == "connector":
+        return "connector", True
+    idx = np.flatnonzero(visible)
+    if len(idx) < 2:
+        return "short", False
+    if at_start:
+        idx = idx[::-1]
+    end, inner = idx[-1], idx[max(0, len(idx) - 5)]
+    e = np.asarray(pts[end], float)
+    u = e - np.asarray(pts[inner], float)
+    z = zs[end]
+    if np.hypot(*u) < 1e-6 or not np.isfinite(z) or z <= 0:
+        return "short", False
+    u /= np.hypot(*u)
+    D = cfg.cable_diameter
+    px_per_m = w.focal_at(e[0], e[1]) / z
+    H, W = w.H, w.W
+    colour_seen = False
+    if colour is not None and cfg.connector_length > 0:
+        t = np.arange(1.0, max(2.0, 0.5 * cfg.connector_length * px_per_m) + 1)
+        q = np.rint(e + t[:, None] * u).astype(int)
+        q = q[(q[:, 0] >= 0) & (q[:, 0] < W) & (q[:, 1] >= 0) & (q[:, 1] < H)]
+        if len(q):
+            delta = np.linalg.norm(img.lab[q[:, 1], q[:, 0]] - colour, axis=1)
+            colour_seen = bool((delta > 1.0).any())
+            d = img.depth[q[:, 1], q[:, 0]]
+            if ((delta > cfg.max_colour_delta) & (d >= z - 0.8 * D) & (d <= z + D)).mean() >= 0.5:
+                return "connector", True
+    seen_depth = False
+    for t in range(1, int(np.ceil(2 * D * px_per_m)) + 2):
+        x, y = int(round(e[0] + t * u[0])), int(round(e[1] + t * u[1]))
+        if not (0 <= x < W and 0 <= y < H):
+            return "edge", colour_seen
+        d = img.depth[y, x]
+        if d >= FAR / 2:
+            continue
+        seen_depth = True
+        if d < z - 0.5 * D:
+            return "hidden", colour_seen
+        if d > z + 0.5 * D:
+            return "falls", colour_seen
+    return ("level" if seen_depth else "hole"), colour_seen
 
 
 def _smooth_runs(pts: np.ndarray, visible: np.ndarray, half_window: int) -> np.ndarray:
