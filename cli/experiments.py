@@ -385,7 +385,12 @@ def bench_select_grasp(scenes_dir: Path, repeats: int) -> Iterator[str]:
 def select_grasp_on_depth_images(folder: Path, out: Path, import_options: dict, segment_config, grasp_config,
                                  read_depth: Callable, progress: Callable[[str], None]) -> Iterator[str]:
     """Every depth image of a folder: import -> segment -> select-grasp, with the overlays side by
-    side (segmentation | grasp) in OUT/NAME.png for a person to judge; nothing to score against."""
+    side (segmentation | grasp) in OUT/NAME.png for a person to judge, and with no labels to score
+    against, one automatic check per grasp (``grasp_on_top``): the seen surface at p_g lies within
+    one cable diameter of the highest surface within a jaw length of p_g. The jaw length is the
+    gripper's finger length (GripperSpec.finger_length, the 2F-85's 45 mm): as far as the fingers
+    reach down past the target, whatever stands higher within it is what they would meet first.
+    The rows and the counts also go to OUT/depth_folder.json."""
     from dlo import artifacts
     from dlo.artifacts import Provenance
     from dlo.errors import DloError, InputError
@@ -401,14 +406,18 @@ def select_grasp_on_depth_images(folder: Path, out: Path, import_options: dict, 
         raise InputError(f"{folder}: no .png or .npy depth images")
     out.mkdir(parents=True, exist_ok=True)
     h = import_options["camera_height"]
-    yield "image         size      masks  chosen  visible_m  p_g (x y z) m            o_gz_deg  seg_s  grasp_s"
-    done = 0
+    jaw = grasp_config.gripper.finger_length
+    yield ("image         size      masks  chosen  visible_m  p_g (x y z) m            o_gz_deg  seg_s  grasp_s"
+           "  below_top_mm  top")
+    done = passed = 0
+    rows = []
     for path in images:
         dep = read_depth(path, import_options["depth_scale"], import_options["depth_encoding"], h)
         H, W = dep.shape
         try:
             f = frame_from_images(None, dep, import_options["fx"], h)
         except InputError as e:
+            rows.append({"image": path.name, "grasp": False, "error": str(e)})
             yield f"{path.name:12s}  {W}x{H}  failed: {e}"
             continue
         t0 = time.perf_counter()
@@ -418,9 +427,14 @@ def select_grasp_on_depth_images(folder: Path, out: Path, import_options: dict, 
             g = select_grasp(seg, f, grasp_config)
             t2 = time.perf_counter()
         except DloError as e:
+            rows.append({"image": path.name, "grasp": False, "error": str(e)})
             yield f"{path.name:12s}  {W}x{H}  failed: {e}"
             continue
         done += 1
+        below = grasp_on_top(f, np.asarray(g.chosen.position, float), jaw, grasp_config.cable_diameter)
+        # 8-bit images give heights in whole millimetres: a tie at one diameter passes, however it rounds
+        ok = below is not None and below <= grasp_config.cable_diameter + 1e-9
+        passed += ok
         gs = grasp_config.gripper
         rects = finger_rectangles(np.asarray(g.chosen.position), g.chosen.yaw, grasp_config.jaw_opening,
                                   gs.finger_width, gs.finger_thickness)
@@ -431,9 +445,39 @@ def select_grasp_on_depth_images(folder: Path, out: Path, import_options: dict, 
         prov = Provenance(stage="experiment depth-folder", config={"import": import_options})
         artifacts.save(g, out / f"{path.stem}.grasp", prov)
         p = g.chosen.position
+        rows.append({"image": path.name, "grasp": True, "masks": len(seg.masks), "chosen": g.chosen.mask,
+                     "visible_m": g.length, "p_g": [float(x) for x in p], "o_gz_deg": float(np.degrees(g.chosen.yaw)),
+                     "below_top_m": below, "on_top": bool(ok), "segment_s": t1 - t0, "grasp_s": t2 - t1})
+        below_mm = "  no depth" if below is None else f"{1000 * below:12.1f}"
         yield (f"{path.name:12s}  {W}x{H}  {len(seg.masks):5d}  {g.chosen.mask:6d}  {g.length:9.2f}  "
-               f"({p[0]:6.3f} {p[1]:6.3f} {p[2]:5.3f})    {np.degrees(g.chosen.yaw):8.1f}  {t1 - t0:5.2f}  {t2 - t1:7.3f}")
-    yield f"all  {done}/{len(images)} images with a grasp; overlays in {out}"
+               f"({p[0]:6.3f} {p[1]:6.3f} {p[2]:5.3f})    {np.degrees(g.chosen.yaw):8.1f}  {t1 - t0:5.2f}  {t2 - t1:7.3f}"
+               f"  {below_mm}  {'yes' if ok else 'NO'}")
+    summary = {"images": len(images), "grasps": done, "on_top": passed, "jaw_length_m": jaw,
+               "cable_diameter_m": grasp_config.cable_diameter}
+    (out / "depth_folder.json").write_text(json.dumps({"summary": summary, "rows": rows}, indent=1))
+    yield (f"all  {done}/{len(images)} images with a grasp, {passed}/{len(images)} on top (the surface at p_g "
+           f"within {1000 * grasp_config.cable_diameter:.0f} mm of the highest within {1000 * jaw:.0f} mm); "
+           f"overlays in {out}")
+
+
+def grasp_on_top(frame, position: np.ndarray, radius: float, diameter: float) -> float | None:
+    """How far (m) the top of what lies at a grasp position is below the highest seen surface
+    within ``radius`` of it in the world's XY plane; None where nothing is seen at the position.
+
+    The top at the position is the highest seen surface within one cable radius of it (the
+    skeleton may lie a pixel or two off the cable's top, or over a depth hole); the highest
+    surface around it is the 99th percentile of the heights there, so that a stray pixel does
+    not decide. A check on sight alone: a grasp under a cable crossing the position reads that
+    cable's top (select-grasp's own tests refuse such grasps)."""
+    from dlo.geometry import pixel_points
+
+    pts = pixel_points(frame.depth, frame.intrinsics, np.asarray(frame.T_world_camera, float))
+    dxy = np.hypot(pts[..., 0] - position[0], pts[..., 1] - position[1])
+    seen = np.isfinite(pts[..., 2])
+    at, around = pts[..., 2][seen & (dxy <= diameter / 2)], pts[..., 2][seen & (dxy <= radius)]
+    if not len(at):
+        return None
+    return float(max(0.0, np.percentile(around, 99) - at.max()))
 
 
 PAPER_TABLE_I = [  # bin, DLOs, successful picks, errors, entanglements detected, success rate % (Table I)

@@ -667,7 +667,9 @@ def experiment_depth_folder(
     set_: list[str] = SetOpt,
 ) -> None:
     """Segment + select-grasp on recorded depth images without labels (e.g. the wire-harness bins):
-    the overlays are for a person to judge. --config/--set apply to select-grasp."""
+    the overlays are for a person to judge, and each grasp is checked to lie on top (the surface at
+    p_g within one cable diameter of the highest within the fingers' length); rows and counts also
+    in OUT/depth_folder.json. --config/--set apply to select-grasp."""
     from cli.experiments import select_grasp_on_depth_images
     from dlo.params import SegmentConfig, SelectGraspConfig
 
