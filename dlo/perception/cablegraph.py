@@ -65,6 +65,12 @@ class GraphConfig:
         "pair with less bending (cables crossing at a shallow angle share a long stretch of skeleton)")
     tangent: float = field(2.0, "a branch's direction at a node is measured over this many widths")
     end_bend: float = field(75.0, "a branch left unpaired at a node costs as much as a bend of this many degrees")
+    doubled: float = field(1.5, "a branch between two nodes whose half-width is this many of a cable's holds two "
+                           "cables side by side")
+    near: float = field(0.75, "branch ends closer than this many widths are paired by their directions alone, "
+                        "farther ones by the turns onto and off the chord between them")
+    off_foreground: float = field(20.0, "pairing cost per share of the chord between two branch ends that lies "
+                                  "outside the foreground")
     width_weight: float = field(1.0, "pairing cost per relative difference of width between two branches")
     colour_weight: float = field(0.02, "pairing cost per CIELAB unit between two branches' colours")
     max_gap: float = field(3.0, "two free ends facing each other closer than this many widths are one cable ...")
@@ -80,6 +86,7 @@ class Cable:
     ends: tuple[str, str]  # "free", "border" or "crossing" at each end; ("loop", "loop") when closed
     crossings: list[np.ndarray] = dc_field(default_factory=list)  # chords (2 x 2) where it passes a node
     under: list[np.ndarray] = dc_field(default_factory=list)  # those chords where another cable lies on top
+    gaps: list[np.ndarray] = dc_field(default_factory=list)  # chords across a gap in the foreground
 
     @property
     def score(self) -> float:
@@ -177,6 +184,10 @@ class _SkeletonGraph:
         self.end_node: dict[int, list[int]] = {}
         self.at: dict[int, set[tuple[int, int]]] = {k: set() for k in self.node_xy}  # node -> its branch ends
         self._length: dict[int, float] = {}
+        self._next_id = 0
+        self.attached: set[tuple[int, int]] = set()  # free ends joined to a crossing across a gap
+        self.gap_links: set[tuple[int, int]] = set()  # ends linked across a gap in the foreground
+        self.strands: set[int] = set()  # the two halves of a branch where two cables lie side by side
         for i, p in enumerate(paths):
             ends = [self._node_at(pad, p[0]), self._node_at(pad, p[-1])]
             if len(p) > 2 and ends == [0, 0] and np.abs(p[0] - p[-1]).max() <= 1:
@@ -191,7 +202,8 @@ class _SkeletonGraph:
         return int(ids[0]) if len(ids) else 0  # 0: a free end
 
     def _add(self, p: np.ndarray, ends: list[int]) -> int:
-        b = max(self.branches, default=-1) + 1
+        b = self._next_id  # never reused: ``strands`` names branches by id
+        self._next_id += 1
         self.branches[b], self.end_node[b], self._length[b] = p, list(ends), path_length(p) + 1.0
         for s in (0, 1):
             if ends[s] > 0:
@@ -216,13 +228,17 @@ class _SkeletonGraph:
         """Spurs pruned, two-branch nodes dissolved, split crossings merged, until nothing changes.
         Each pass works on the whole graph: a textured background can make a skeleton of
         thousands of branches, and one change per pass would be quadratic in them."""
-        for _ in range(20):
-            changed = self._prune_spurs()
-            changed |= self._dissolve_nodes()
-            changed |= self._merge_split_crossings()
-            changed |= self._dissolve_nodes()
-            if not changed:
-                break
+        for shallow in (False, True):
+            for _ in range(20):
+                changed = self._prune_spurs()
+                changed |= self._dissolve_nodes()
+                changed |= self._merge_split_crossings(shallow)
+                changed |= self._dissolve_nodes()
+                if not changed:
+                    break
+            if not shallow:
+                # before the long merges: a stretch where two cables lie side by side is no crossing
+                self._split_doubled()
 
     def _prune_spurs(self) -> bool:
         limit = self.cfg.spur * self.w
@@ -250,7 +266,7 @@ class _SkeletonGraph:
         pairs = _best_matching(cost, end_cost)
         return float(sum(cost[i, j] for i, j in pairs) + end_cost * (len(ends) - 2 * len(pairs)))
 
-    def _merge_split_crossings(self) -> bool:
+    def _merge_split_crossings(self, shallow: bool) -> bool:
         changed = False
         for b in list(self.branches):
             if b not in self.branches:
@@ -259,7 +275,7 @@ class _SkeletonGraph:
             if a <= 0 or z <= 0:
                 continue
             if self.length(b) >= self.cfg.merge * self.w:
-                if a == z or self.length(b) >= self.cfg.crossing_span * self.w:
+                if not shallow or a == z or b in self.strands or self.length(b) >= self.cfg.crossing_span * self.w:
                     continue
                 # Two cables crossing at a shallow angle share a stretch of skeleton as long as
                 # several widths: one crossing if, as one, its branches pair with less bending.
@@ -279,6 +295,28 @@ class _SkeletonGraph:
                 del self.node_xy[z]
             changed = True
         return changed
+
+    def _split_doubled(self) -> None:
+        """A branch between two nodes as wide as two cables holds two, lying side by side: it
+        becomes two strands, each half its width off the skeleton on either side, so that each
+        cable that enters it can leave it on its own side."""
+        for b in list(self.branches):
+            a, z = self.end_node[b]
+            p = self.branches[b]
+            if a <= 0 or z <= 0 or a == z or len(p) < 3:
+                continue
+            r = float(np.median(self.dt[p[:, 1].astype(int), p[:, 0].astype(int)]))
+            if r < self.cfg.doubled * 0.5 * self.w:
+                continue
+            t = np.gradient(p, axis=0)
+            t = np.apply_along_axis(lambda v: np.convolve(v, np.ones(5) / 5, mode="same"), 0, t)
+            n = np.column_stack([-t[:, 1], t[:, 0]]) / np.maximum(np.linalg.norm(t, axis=1), 1e-9)[:, None]
+            self._remove(b)
+            for side in (0.5, -0.5):
+                q = p + side * r * n
+                q[:, 0] = np.clip(q[:, 0], 0, self.W - 1)
+                q[:, 1] = np.clip(q[:, 1], 0, self.H - 1)
+                self.strands.add(self._add(q, [a, z]))
 
     def _dissolve_nodes(self) -> bool:
         changed = False
@@ -334,16 +372,22 @@ class _SkeletonGraph:
         colour = np.median(self.lab[ys, xs], axis=0)
         return p[0], u, radius, colour
 
-    def _pair_cost(self, ei, ej) -> float:
+    def _pair_cost(self, ei, ej, across_gap: bool = False) -> float:
         pi, ui, ri, ci = ei
         pj, uj, rj, cj = ej
         d = pj - pi
         nd = np.linalg.norm(d)
-        if nd < 1.5:
+        # ends closer than a cable's width: the chord between them says nothing of the direction
+        if nd < self.cfg.near * self.w:
             bend = _angle(-ui, uj) ** 2
         else:
             d = d / nd
             bend = _angle(-ui, d) ** 2 + _angle(d, uj) ** 2
+            # inside a crossing a cable runs through the foreground: a chord across background
+            # joins two cables that only meet at the crossing's far sides
+            if not across_gap:
+                seg = np.round(_segment(pi, pj)).astype(int)
+                bend += self.cfg.off_foreground * float((self.dt[seg[:, 1], seg[:, 0]] <= 0).mean())
         return (bend + self.cfg.width_weight * abs(ri - rj) / max(ri, rj, 1e-6)
                 + self.cfg.colour_weight * float(np.linalg.norm(ci - cj)))
 
@@ -351,13 +395,15 @@ class _SkeletonGraph:
         # A branch that leaves a node and comes back to it is a loop of a cable crossing (or
         # touching) itself: its two ends are never paired with each other, which would make a
         # ring of it. Cables are open curves; the loop belongs to the cable that passes the node.
-        return np.array([[self._pair_cost(props[i], props[j]) if ends[i][0] != ends[j][0] else np.inf
-                          for j in range(len(ends))] for i in range(len(ends))])
+        gap = [e in self.attached for e in ends]
+        return np.array([[self._pair_cost(props[i], props[j], gap[i] or gap[j]) if ends[i][0] != ends[j][0]
+                          else np.inf for j in range(len(ends))] for i in range(len(ends))])
 
     def pair(self) -> dict[tuple[int, int], tuple[int, int]]:
         """Which branch end continues into which (both directions)."""
         links: dict[tuple[int, int], tuple[int, int]] = {}
         end_cost = np.radians(self.cfg.end_bend) ** 2
+        self._attach_ends()
         for n in list(self.node_xy):
             ends = self.ends_at(n)
             if len(ends) < 2:
@@ -367,8 +413,35 @@ class _SkeletonGraph:
             for i, j in _best_matching(cost, end_cost):
                 links[ends[i]] = ends[j]
                 links[ends[j]] = ends[i]
+                if ends[i] in self.attached or ends[j] in self.attached:
+                    self.gap_links |= {ends[i], ends[j]}
         self._bridge_gaps(links)
         return links
+
+    def _attach_ends(self) -> None:
+        """A free end that points at a crossing close ahead is cut from it by a gap in the
+        foreground (the shadow an upper cable casts on the lower one beside it): it joins that
+        crossing's pairing."""
+        radius = self.cfg.max_gap * self.w
+        limit = np.radians(self.cfg.gap_bend)
+        nodes = list(self.node_xy)
+        if not nodes:
+            return
+        centres = np.array([self.node_xy[n] for n in nodes])
+        for b, ns in list(self.end_node.items()):
+            for s in (0, 1):
+                if ns[s] != 0 or self._at_border(self.branches[b][0 if s == 0 else -1]):
+                    continue
+                p, u, *_ = self._end_props(b, s)
+                v = centres - p
+                d = np.linalg.norm(v, axis=1)
+                ahead = np.arccos(np.clip(-(v @ u) / np.maximum(d, 1e-9), -1, 1))
+                ok = (d < radius) & (d > 0.5 * self.w) & (ahead < limit) & (np.array(nodes) != ns[1 - s])
+                if ok.any():
+                    n = nodes[int(np.argmin(np.where(ok, d, np.inf)))]
+                    ns[s] = n
+                    self.at[n].add((b, s))
+                    self.attached.add((b, s))
 
     def _bridge_gaps(self, links) -> None:
         free = [(b, s) for b, ns in self.end_node.items() for s in (0, 1) if ns[s] == 0
@@ -398,6 +471,7 @@ class _SkeletonGraph:
             e1, e2 = free[i[k]], free[j[k]]
             if e1 not in links and e2 not in links:
                 links[e1], links[e2] = e2, e1
+                self.gap_links |= {e1, e2}
 
     def _at_border(self, xy) -> bool:
         m = max(2.0, 0.5 * self.w)
@@ -417,7 +491,7 @@ class _SkeletonGraph:
         return out
 
     def _follow(self, start, links, done) -> Cable:
-        pieces, chords, radii = [], [], []
+        pieces, chords, radii, gaps = [], [], [], []
         b, s = start
         first_end = self._end_kind(b, s, links)
         last_end = "loop"
@@ -435,6 +509,8 @@ class _SkeletonGraph:
             q = self.branches[nb] if ns == 0 else self.branches[nb][::-1]
             chord = np.array([p[-1], q[0]])
             chords.append(chord)
+            if other in self.gap_links:
+                gaps.append(chord)
             pieces.append(_segment(p[-1], q[0])[1:-1])
             if nb in done:  # back at the start: a closed loop through crossings
                 first_end = last_end = "loop"
@@ -445,7 +521,7 @@ class _SkeletonGraph:
         pts = np.concatenate([x for x in pieces if len(x)])
         r = np.concatenate(radii)
         # the half-width is measured away from crossings, where the distance transform sees the other cable
-        return Cable(pts, float(np.median(r)) if len(r) else 0.5 * self.w, (first_end, last_end), chords)
+        return Cable(pts, float(np.median(r)) if len(r) else 0.5 * self.w, (first_end, last_end), chords, gaps=gaps)
 
     def _end_kind(self, b, s, links) -> str:
         if self.end_node[b][s] > 0:
@@ -520,6 +596,14 @@ def _owners(cables: list[Cable], fg: np.ndarray, shape, reach: float) -> np.ndar
     radius = np.array([c.radius for c in cables]) * reach + 1.0
     ok = fg & (dist <= radius[who])
     owner[ok] = who[ok]
+    # where a link crosses a gap in the foreground the cable is there, only darker (in a shadow)
+    for k, c in enumerate(cables):
+        for chord in c.gaps:
+            band = np.zeros((H, W), np.uint8)
+            a, b = np.round(chord).astype(int)
+            cv2.line(band, (int(a[0]), int(a[1])), (int(b[0]), int(b[1])), 1, max(1, int(round(2 * c.radius))))
+            fill = (band > 0) & (owner < 0) & ~fg
+            owner[fill] = k
     return owner
 
 
