@@ -260,11 +260,26 @@ class _SkeletonGraph:
 
     def _match_cost(self, ends: list[tuple[int, int]]) -> float:
         """The least bending with which ``ends`` pair at one node (see ``pair``)."""
+        return self._matching(ends)[0]
+
+    def _matching(self, ends: list[tuple[int, int]]):
         props = [self._end_props(b, s) for b, s in ends]
         cost = self._cost_matrix(ends, props)
         end_cost = np.radians(self.cfg.end_bend) ** 2
         pairs = _best_matching(cost, end_cost)
-        return float(sum(cost[i, j] for i, j in pairs) + end_cost * (len(ends) - 2 * len(pairs)))
+        return float(sum(cost[i, j] for i, j in pairs) + end_cost * (len(ends) - 2 * len(pairs))), pairs, props
+
+    def _overlap_fits(self, length: float, pairs, props) -> bool:
+        """Whether two cables crossing at the angle their pairs make would overlap as long as
+        ``length``: at an angle t, two cables of width w lie on each other over w / tan(t / 2)."""
+        if len(pairs) != 2:
+            return False
+        (i1, j1), (i2, j2) = pairs
+        d1 = props[j1][0] - props[i1][0]
+        d2 = props[j2][0] - props[i2][0]
+        t = _angle(d1, d2)
+        t = min(t, np.pi - t)
+        return length <= 1.5 * self.w / max(np.tan(t / 2), 1e-3) + self.w
 
     def _merge_split_crossings(self, shallow: bool) -> bool:
         changed = False
@@ -281,8 +296,11 @@ class _SkeletonGraph:
                 # several widths: one crossing if, as one, its branches pair with less bending.
                 inner = {(b, 0), (b, 1)}
                 outer = [e for e in self.ends_at(a) + self.ends_at(z) if e not in inner]
-                if len(outer) > 8 or self._match_cost(outer) >= (self._match_cost(self.ends_at(a))
-                                                                 + self._match_cost(self.ends_at(z))):
+                if len(outer) > 8:
+                    continue
+                merged, pairs, props = self._matching(outer)
+                if (merged >= self._match_cost(self.ends_at(a)) + self._match_cost(self.ends_at(z))
+                        or not self._overlap_fits(self.length(b), pairs, props)):
                     continue
             # a short branch from a node back to itself is a hole inside a crossing
             self._remove(b)
