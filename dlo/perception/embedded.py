@@ -31,18 +31,19 @@ Colour cannot do it; geometry can. The segmenter walks along the cable from the 
   impure: the placement is worth the care.
 
 Score: with depth, how each side of the walk ended, times how well the surface heights agreed (1 =
-every step on a clean ridge): a confidence that the mask is a whole cable, not a piece of one. A
-side is *closed* where the cable really ends — at its connector (another colour at about its
-height just beyond the end), or, where no connector could be seen there, where the surface falls
-away to something lower — and *open* where the cable goes on out of sight: hidden under something
-nearer, or out of the image (weight 0.3 each, ``END_WEIGHT``); an end against a surface at the
-cable's own height or a depth hole tells neither (0.7). Where the image shows colour and the cables
-carry connectors (``connector_length`` > 0; 0 for plain cables), an end that falls away without one
-is open too: the cable dives into the pile or bends away there (on the 10 bins of issue 3, 22 of 27
+every step on a clean ridge): a confidence that the mask is a whole cable, not a piece of one
+(``END_WEIGHT``). A side is *closed* (1) where the cable really ends: at its connector (another
+colour at about its height just beyond the end, or where the cable slopes on down into one), or,
+where no connector could show, where the surface falls away to something lower. It is *open*
+(0.3) where the cable goes on out of sight: hidden under something nearer, or out of the image.
+An end where the cable visibly goes on down more steeply than the walk follows, against a surface
+at its own height, or at a depth hole tells neither (0.7). Where the image shows colour and the
+cables carry connectors (``connector_length`` > 0; 0 for plain cables), a fall without a connector
+is open too: the cable dives into the pile or bends away there (on the 10 bins of issue 3, 23 of 26
 walks ending so on one side and at a connector on the other covered less than three quarters of
-their cable's visible region). A walk open at one end thus scores under 0.3, one closed at both
-about its agreement (0.75-0.95 in the bins). A cable length, where given (``cable_length``, unknown
-by default), refines the score by the share of it seen, lowering it by at most a quarter: no length
+their cable's visible region). So a walk open at one end scores under 0.3, one closed at both about
+its agreement (0.75-0.95 in the bins). A cable length, where given (``cable_length``; unknown by
+default), refines the score by the share of it seen, lowering it by at most a quarter: no length
 decides whether a mask survives. Algorithm 1 keeps the clean, whole top-layer cables first, and the
 segment stage drops masks below its ``min_score``. Without depth: the visible fraction of the
 walked length times the agreement.
@@ -557,8 +558,7 @@ def walk(img: Image, prompt, cfg: EmbeddedConfig) -> Walk | None:
     if img.depth is not None:
         score = agreement
         for at_start, stop in ((True, stop_bwd), (False, stop_fwd)):
-            kind, colour_seen = _end_kind(w, pts, zs, vis_arr, at_start, stop, colour)
-            score *= END_WEIGHT["falls-no-connector" if kind == "falls" and colour_seen else kind]
+            score *= END_WEIGHT[_end_kind(w, pts, zs, vis_arr, at_start, stop, colour)]
         if cfg.cable_length > 0 and np.isfinite(z) and z > 0:
             # the share of the whole cable that was seen (its length in the image at the walk's
             # range) refines the score by at most LENGTH_WEIGHT
@@ -575,11 +575,12 @@ def walk(img: Image, prompt, cfg: EmbeddedConfig) -> Walk | None:
 # closed where the cable ends, open where it goes on out of sight, unknown where nothing tells.
 END_WEIGHT = {
     "connector": 1.0,  # the cable's own connector: its end
-    "falls": 1.0,  # the surface falls away to something lower, and no connector could be seen there
-    "falls-no-connector": 0.3,  # ... where the image could have shown the cable's connector and did not
+    "falls": 1.0,  # the surface falls away to something lower, where no connector could show
+    "falls-no-connector": 0.3,  # ... where the cables carry connectors, the colour could show one and did not
     "hidden": 0.3,  # under something nearer: it goes on beneath
     "edge": 0.3,  # out of the image
-    "level": 0.7,  # something at the cable's own height the walk did not take (a branch, a neighbour)
+    "steep": 0.7,  # the cable itself goes on down, steeper than the walk follows: a piece, but not hidden
+    "level": 0.7,  # something at the cable's own height that the walk did not take (a branch, a neighbour)
     "hole": 0.7,  # no depth beyond the end
     "short": 0.3,  # too few points to tell a direction
 }
@@ -588,23 +589,26 @@ END_WEIGHT = {
 LENGTH_WEIGHT = 0.25
 
 
-def _end_kind(w: _Walker, pts, zs, visible: np.ndarray, at_start: bool, stop: str, colour) -> tuple[str, bool]:
-    """How one side of a walk ended (a key of END_WEIGHT), and whether the image's colour could
-    have shown a connector there.
+def _end_kind(w: _Walker, pts, zs, visible: np.ndarray, at_start: bool, stop: str, colour) -> str:
+    """How one side of a walk ended: a key of END_WEIGHT.
 
-    Beyond the last seen point, along the walk's direction there: the cable's connector is
-    another colour at about its height starting at the end (the walker stops just short of it,
-    its section being too wide); otherwise the first surface off the cable's height within two
-    widths decides: nearer (hidden), lower (falls), past the image (edge); all at its height
-    (level) or without depth (hole). Where the image is uniform (a depth image imported without
-    colour) or the cables have no connectors, a surface falling away is all an end can show.
+    Looking on from the last seen point along the walk's direction there. The cable's connector:
+    another colour at about the cable's height right at the end (the walker stops just short of
+    it, its section being wider), or further on where the cable goes on in its own colour past
+    the walk's end, sloping down into a connector that hangs lower — another colour taking over
+    without a step in the surface (the floor or a lower cable lies a diameter below a cable's top,
+    one lying across it is nearer) and going on without one. Otherwise the first surface off the
+    cable's height within two widths decides: nearer (hidden), lower (falls; steep where, with
+    colour to tell, it is the cable's own surface sloping down without a step), past the image
+    (edge); all at its height (level), or no depth (hole). Where the image is uniform (a depth
+    image imported without colour) or the cables carry no connectors, a fall is all an end shows.
     """
     img, cfg = w.img, w.cfg
     if stop == "connector":
-        return "connector", True
+        return "connector"
     idx = np.flatnonzero(visible)
     if len(idx) < 2:
-        return "short", False
+        return "short"
     if at_start:
         idx = idx[::-1]
     end, inner = idx[-1], idx[max(0, len(idx) - 5)]
@@ -612,36 +616,51 @@ def _end_kind(w: _Walker, pts, zs, visible: np.ndarray, at_start: bool, stop: st
     u = e - np.asarray(pts[inner], float)
     z = zs[end]
     if np.hypot(*u) < 1e-6 or not np.isfinite(z) or z <= 0:
-        return "short", False
+        return "short"
     u /= np.hypot(*u)
     D = cfg.cable_diameter
     px_per_m = w.focal_at(e[0], e[1]) / z
+    reach = int(np.ceil(2 * D * px_per_m)) + 1
+    length = cfg.connector_length * px_per_m
     H, W = w.H, w.W
     colour_seen = False
-    if colour is not None and cfg.connector_length > 0:
-        t = np.arange(1.0, max(2.0, 0.5 * cfg.connector_length * px_per_m) + 1)
+    if colour is not None:
+        t = np.arange(1.0, max(3.0, length, reach) + 1)
         q = np.rint(e + t[:, None] * u).astype(int)
         q = q[(q[:, 0] >= 0) & (q[:, 0] < W) & (q[:, 1] >= 0) & (q[:, 1] < H)]
-        if len(q):
-            delta = np.linalg.norm(img.lab[q[:, 1], q[:, 0]] - colour, axis=1)
-            colour_seen = bool((delta > 1.0).any())
+        delta = np.linalg.norm(img.lab[q[:, 1], q[:, 0]] - colour, axis=1)
+        colour_seen = bool((delta > 1.0).any())
+        if colour_seen and cfg.connector_length > 0:
+            other = delta > cfg.max_colour_delta
             d = img.depth[q[:, 1], q[:, 0]]
-            if ((delta > cfg.max_colour_delta) & (d >= z - 0.8 * D) & (d <= z + D)).mean() >= 0.5:
-                return "connector", True
-    seen_depth = False
-    for t in range(1, int(np.ceil(2 * D * px_per_m)) + 2):
+            if (other & (d >= z - 0.8 * D) & (d <= z + D))[:max(2, int(0.5 * length))].mean() >= 0.5:
+                return "connector"
+            k = int(np.argmax(other)) if other[:int(length) + 1].any() else None
+            if k is not None:
+                box = slice(k, k + max(2, int(0.3 * length)))
+                seen = d[:box.stop] < FAR / 2
+                path = np.concatenate([[z], d[:box.stop][seen]])
+                if (other[box].mean() >= 0.7 and np.all(np.abs(np.diff(path)) <= 0.5 * D)
+                        and d[:k + 1][seen[:k + 1]].min(initial=z) >= z - 0.5 * D):
+                    return "connector"
+    seen_depth, before, own = False, z, colour_seen
+    for t in range(1, reach + 1):
         x, y = int(round(e[0] + t * u[0])), int(round(e[1] + t * u[1]))
         if not (0 <= x < W and 0 <= y < H):
-            return "edge", colour_seen
+            return "edge"
         d = img.depth[y, x]
         if d >= FAR / 2:
             continue
         seen_depth = True
         if d < z - 0.5 * D:
-            return "hidden", colour_seen
+            return "hidden"
+        own = own and abs(d - before) <= 0.5 * D and np.linalg.norm(img.lab[y, x] - colour) <= cfg.max_colour_delta
         if d > z + 0.5 * D:
-            return "falls", colour_seen
-    return ("level" if seen_depth else "hole"), colour_seen
+            if own:
+                return "steep"
+            return "falls-no-connector" if colour_seen and cfg.connector_length > 0 else "falls"
+        before = d
+    return "level" if seen_depth else "hole"
 
 
 def _smooth_runs(pts: np.ndarray, visible: np.ndarray, half_window: int) -> np.ndarray:
