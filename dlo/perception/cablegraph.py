@@ -69,6 +69,7 @@ class GraphConfig:
                            "cables side by side")
     near: float = field(0.75, "branch ends closer than this many widths are paired by their directions alone, "
                         "farther ones by the turns onto and off the chord between them")
+    doubled_beside_loop: float = field(1.1, "... or this many, where it runs beside a loop between the same two nodes")
     off_foreground: float = field(20.0, "pairing cost per share of the chord between two branch ends that lies "
                                   "outside the foreground")
     width_weight: float = field(1.0, "pairing cost per relative difference of width between two branches")
@@ -185,6 +186,7 @@ class _SkeletonGraph:
         self.at: dict[int, set[tuple[int, int]]] = {k: set() for k in self.node_xy}  # node -> its branch ends
         self._length: dict[int, float] = {}
         self._next_id = 0
+        self.link_cost: dict[tuple[int, int], float] = {}  # the pairing cost of each link
         self.attached: set[tuple[int, int]] = set()  # free ends joined to a crossing across a gap
         self.gap_links: set[tuple[int, int]] = set()  # ends linked across a gap in the foreground
         self.strands: set[int] = set()  # the two halves of a branch where two cables lie side by side
@@ -317,14 +319,22 @@ class _SkeletonGraph:
     def _split_doubled(self) -> None:
         """A branch between two nodes as wide as two cables holds two, lying side by side: it
         becomes two strands, each half its width off the skeleton on either side, so that each
-        cable that enters it can leave it on its own side."""
+        cable that enters it can leave it on its own side.
+
+        Two nodes of three branches each, joined by two of them, are a loop whose way out runs
+        beside its way in: one cable can pass them only along the shorter branch twice, so that
+        branch is two strands already when it is a little wider than one cable (the two lie
+        partly on each other)."""
         for b in list(self.branches):
             a, z = self.end_node[b]
             p = self.branches[b]
             if a <= 0 or z <= 0 or a == z or len(p) < 3:
                 continue
             r = float(np.median(self.dt[p[:, 1].astype(int), p[:, 0].astype(int)]))
-            if r < self.cfg.doubled * 0.5 * self.w:
+            twins = [bb for bb, _ in self.ends_at(a) if bb != b and sorted(self.end_node[bb]) == sorted((a, z))]
+            loop_beside = (len(self.at[a]) == 3 and len(self.at[z]) == 3 and len(twins) == 1
+                           and self.length(twins[0]) > self.length(b))
+            if r < (self.cfg.doubled_beside_loop if loop_beside else self.cfg.doubled) * 0.5 * self.w:
                 continue
             t = np.gradient(p, axis=0)
             t = np.apply_along_axis(lambda v: np.convolve(v, np.ones(5) / 5, mode="same"), 0, t)
@@ -431,10 +441,38 @@ class _SkeletonGraph:
             for i, j in _best_matching(cost, end_cost):
                 links[ends[i]] = ends[j]
                 links[ends[j]] = ends[i]
+                self.link_cost[ends[i]] = self.link_cost[ends[j]] = float(cost[i, j])
                 if ends[i] in self.attached or ends[j] in self.attached:
                     self.gap_links |= {ends[i], ends[j]}
+        self._open_rings(links)
         self._bridge_gaps(links)
         return links
+
+    def _open_rings(self, links) -> None:
+        """Pairings made node by node can close a chain of branches into a ring; a cable is an
+        open curve (where the graph has ends left over), so each ring is opened at its most bent
+        link."""
+        seen: set[int] = set()
+        for b0 in list(self.branches):
+            if b0 in seen or self.end_node[b0] == [-1, -1]:
+                continue
+            chain, e = [], (b0, 0)
+            while True:  # walk from (b0, 0) through the other end of each branch
+                seen.add(e[0])
+                out = (e[0], 1 - e[1])
+                nxt = links.get(out)
+                if nxt is None:
+                    break
+                chain.append(out)
+                if nxt[0] == b0:
+                    worst = max(chain, key=lambda x: self.link_cost.get(x, 0.0))
+                    other = links.pop(worst)
+                    links.pop(other, None)
+                    self.gap_links -= {worst, other}
+                    break
+                if nxt[0] in seen:
+                    break
+                e = nxt
 
     def _attach_ends(self) -> None:
         """A free end that points at a crossing close ahead is cut from it by a gap in the
