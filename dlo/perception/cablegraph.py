@@ -186,6 +186,7 @@ class _SkeletonGraph:
         self.at: dict[int, set[tuple[int, int]]] = {k: set() for k in self.node_xy}  # node -> its branch ends
         self._length: dict[int, float] = {}
         self._next_id = 0
+        self._props: dict[tuple[int, int], tuple] = {}
         self.link_cost: dict[tuple[int, int], float] = {}  # the pairing cost of each link
         self.attached: set[tuple[int, int]] = set()  # free ends joined to a crossing across a gap
         self.gap_links: set[tuple[int, int]] = set()  # ends linked across a gap in the foreground
@@ -358,6 +359,8 @@ class _SkeletonGraph:
                 (b, s), = ends
                 self.end_node[b][s] = 0
                 self.branches[b] = _with_end(self.branches[b], s, self.node_xy[n])
+                self._props.pop((b, 0), None)
+                self._props.pop((b, 1), None)
                 self._length[b] = path_length(self.branches[b]) + 1.0
             elif len(ends) == 2 and ends[0][0] == ends[1][0]:  # a loop through a junction only it made
                 self.end_node[ends[0][0]] = [-1, -1]
@@ -380,7 +383,13 @@ class _SkeletonGraph:
     # --- pairing ---------------------------------------------------------------------------------
     def _end_props(self, b: int, s: int):
         """Position, outward direction (away from the node, into the branch), radius and colour of
-        a branch at one end."""
+        a branch at one end (kept per branch end: merges, gaps and pairing ask again and again)."""
+        key = (b, s)
+        if key not in self._props:
+            self._props[key] = self._measure_end(b, s)
+        return self._props[key]
+
+    def _measure_end(self, b: int, s: int):
         p = self.branches[b] if s == 0 else self.branches[b][::-1]
         span = max(3.0, self.cfg.tangent * self.w)
         arc = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(p, axis=0).T))])
@@ -504,12 +513,10 @@ class _SkeletonGraph:
                 and not self._at_border(self.branches[b][0 if s == 0 else -1])]
         if len(free) < 2:
             return
-        from scipy.spatial import cKDTree
-
         props = [self._end_props(*e) for e in free]
         P = np.array([p[0] for p in props], float)
         U = np.array([p[1] for p in props], float)
-        pairs = np.array(sorted(cKDTree(P).query_pairs(self.cfg.max_gap * self.w)), int).reshape(-1, 2)
+        pairs = _close_pairs(P, self.cfg.max_gap * self.w)
         i, j = pairs[:, 0], pairs[:, 1]
         keep = np.array([free[a][0] != free[b][0] for a, b in pairs], bool).reshape(-1)
         i, j = i[keep], j[keep]
@@ -655,12 +662,33 @@ def _owners(cables: list[Cable], fg: np.ndarray, shape, reach: float) -> np.ndar
     # where a link crosses a gap in the foreground the cable is there, only darker (in a shadow)
     for k, c in enumerate(cables):
         for chord in c.gaps:
-            band = np.zeros((H, W), np.uint8)
-            a, b = np.round(chord).astype(int)
+            pad = int(np.ceil(c.radius)) + 2
+            x0, y0 = np.maximum(np.floor(chord.min(0)).astype(int) - pad, 0)
+            x1, y1 = np.minimum(np.ceil(chord.max(0)).astype(int) + pad + 1, (W, H))
+            band = np.zeros((y1 - y0, x1 - x0), np.uint8)
+            a, b = np.round(chord - (x0, y0)).astype(int)
             cv2.line(band, (int(a[0]), int(a[1])), (int(b[0]), int(b[1])), 1, max(1, int(round(2 * c.radius))))
-            fill = (band > 0) & (owner < 0) & ~fg
-            owner[fill] = k
+            view = owner[y0:y1, x0:x1]
+            fill = (band > 0) & (view < 0) & ~fg[y0:y1, x0:x1]
+            view[fill] = k
     return owner
+
+
+def _close_pairs(points: np.ndarray, radius: float) -> np.ndarray:
+    """Index pairs (i < j) of points closer than ``radius``, by a grid of ``radius`` cells (a
+    textured background leaves thousands of free ends; scipy's tree costs a quarter second to import)."""
+    cells: dict[tuple[int, int], list[int]] = {}
+    keys = np.floor(points / max(radius, 1e-9)).astype(int)
+    for i, (cx, cy) in enumerate(keys.tolist()):
+        cells.setdefault((cx, cy), []).append(i)
+    out = []
+    for (cx, cy), members in cells.items():
+        near = [j for dx in (-1, 0, 1) for dy in (-1, 0, 1) for j in cells.get((cx + dx, cy + dy), ())]
+        for i in members:
+            for j in near:
+                if j > i and (points[i, 0] - points[j, 0]) ** 2 + (points[i, 1] - points[j, 1]) ** 2 < radius ** 2:
+                    out.append((i, j))
+    return np.array(sorted(out), int).reshape(-1, 2)
 
 
 def _best_matching(cost: np.ndarray, end_cost: float) -> list[tuple[int, int]]:
