@@ -107,14 +107,15 @@ def fill_holes(mask: np.ndarray, max_area: float) -> np.ndarray:
     """``mask`` with every hole (background not connected to the border) under ``max_area`` px filled."""
     import cv2
 
-    inv = (~mask).astype(np.uint8)
-    n, labels, stats, _ = cv2.connectedComponentsWithStats(inv, connectivity=4)
-    if n <= 1:
-        return mask
+    # the background reached from the border is no hole: flood it first, label only what is left
     H, W = mask.shape
-    x, y, w, h, area = (stats[:, k] for k in range(5))
-    touches = (x == 0) | (y == 0) | (x + w == W) | (y + h == H)
-    small = (area < max_area) & ~touches
+    outside = np.pad(~mask, 1).astype(np.uint8)
+    cv2.floodFill(outside, None, (0, 0), 2, flags=4)
+    holes = (outside[1:-1, 1:-1] == 1).astype(np.uint8)
+    if not holes.any():
+        return mask
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(holes, connectivity=4)
+    small = stats[:, cv2.CC_STAT_AREA] < max_area
     small[0] = False
     return mask | small[labels]
 
@@ -127,11 +128,13 @@ def trace(rgb: np.ndarray, foreground: np.ndarray, cfg: GraphConfig | None = Non
     fg = np.asarray(foreground, bool)
     # the width before the holes are filled: twice the distance transform on its ridges (a
     # skeleton's worth of pixels, without thinning twice)
-    dt = cv2.distanceTransform(fg.astype(np.uint8), cv2.DIST_L2, 3)
+    dt = cv2.distanceTransform(fg.astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
     ridge = (dt > 0) & (dt >= cv2.dilate(dt, np.ones((3, 3), np.uint8)))
     width = 2.0 * float(np.median(dt[ridge])) if ridge.any() else 2.0
-    fg = fill_holes(fg, cfg.hole * width * width)
-    dt = cv2.distanceTransform(fg.astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+    filled = fill_holes(fg, cfg.hole * width * width)
+    if filled.sum() != fg.sum():
+        fg = filled
+        dt = cv2.distanceTransform(fg.astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
     skel = skeletonize(fg)
     if not skel.any():
         return Graph([], fg, np.full(fg.shape, -1, np.int32))
