@@ -461,9 +461,11 @@ class _SkeletonGraph:
         return links
 
     def _open_rings(self, links) -> None:
-        """Pairings made node by node can close a chain of branches into a ring; a cable is an
-        open curve (where the graph has ends left over), so each ring is opened at its most bent
-        link."""
+        """Pairings made node by node can close a chain of branches into a ring, but a cable is an
+        open curve. A ring that passes a node where another cable passes too is a loop of that
+        cable (the two go straight on there, but one cable could not pass both ways otherwise):
+        it is spliced into it, at the node and in the way that bends least. A ring that meets
+        no other cable is opened at its most bent link."""
         seen: set[int] = set()
         for b0 in list(self.branches):
             if b0 in seen or self.end_node[b0] == [-1, -1]:
@@ -477,14 +479,44 @@ class _SkeletonGraph:
                     break
                 chain.append(out)
                 if nxt[0] == b0:
-                    worst = max(chain, key=lambda x: self.link_cost.get(x, 0.0))
-                    other = links.pop(worst)
-                    links.pop(other, None)
-                    self.gap_links -= {worst, other}
+                    if not self._splice(chain, links):
+                        worst = max(chain, key=lambda x: self.link_cost.get(x, 0.0))
+                        other = links.pop(worst)
+                        links.pop(other, None)
+                        self.gap_links -= {worst, other}
                     break
                 if nxt[0] in seen:
                     break
                 e = nxt
+
+    def _link_cost(self, a, b) -> float:
+        return self._pair_cost(self._end_props(*a), self._end_props(*b), a in self.attached or b in self.attached)
+
+    def _splice(self, ring: list[tuple[int, int]], links) -> bool:
+        """Join ``ring`` (the ends leaving each of its branches, each linked to the next) into
+        a cable passing one of its nodes; False where none passes."""
+        on_ring = {b for b, _ in ring}
+        best = None
+        for x in ring:
+            y = links[x]
+            n = self.end_node[x[0]][x[1]]
+            if n <= 0 or self.end_node[y[0]][y[1]] != n:
+                continue
+            for u in self.at[n]:
+                v = links.get(u)
+                if v is None or u[0] in on_ring or v[0] in on_ring or u > v:
+                    continue
+                before = self._link_cost(x, y) + self._link_cost(u, v)
+                for (p, q), (r, t) in (((u, x), (y, v)), ((u, y), (x, v))):
+                    extra = self._link_cost(p, q) + self._link_cost(r, t) - before
+                    if best is None or extra < best[0]:
+                        best = (extra, (p, q), (r, t))
+        if best is None:
+            return False
+        for p, q in best[1:]:
+            links[p], links[q] = q, p
+            self.link_cost[p] = self.link_cost[q] = self._link_cost(p, q)
+        return True
 
     def _attach_ends(self) -> None:
         """A free end that points at a crossing close ahead is cut from it by a gap in the
