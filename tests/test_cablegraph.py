@@ -118,3 +118,20 @@ def test_both_implementations_stay_selectable(graph):
     seg = segment(rgb, None, Intrinsics.centred(W, H), cfg)
     ious, _ = hungarian_iou(seg.masks, truth)
     assert ious[0] >= 0.7
+
+
+def test_rendered_photos_of_crossing_cables_stay_above_their_floor():
+    # Eight photos of the development kind (`dlo sim new-photos`, milder than its defaults: cables
+    # 600-1400 px, at most one loop each), automatic foreground. At the commit that set it the
+    # mean matched IoU per cable was 0.71 (16 cables); the floor catches a broken pairing or
+    # foreground, not a hundredth.
+    from dlo.perception.evaluate import matched_scores
+    from dlo.sim.photos import PhotoConfig, render_photo
+
+    config = PhotoConfig(length_px=(600.0, 1400.0), loops=(0, 1), ambient=(0.45, 0.65))
+    ious = []
+    for seed in range(2000, 2008):
+        rgb, truth, _ = render_photo(seed, config)
+        seg = segment(rgb, None, Intrinsics.centred(rgb.shape[1], rgb.shape[0]), SegmentConfig())
+        ious.extend(matched_scores(seg.masks, truth)["iou"].tolist())
+    assert np.mean(ious) >= 0.65, np.round(ious, 2)
