@@ -17,8 +17,8 @@ ARIADNE = Path(__file__).resolve().parents[1].parent / "shared" / "datasets" / "
 
 # set: (matched IoU per cable, boundary F at 2 px, foreground IoU) floors
 FLOORS = {
-    "cable_dataset_simple": (0.52, 0.60, 0.45),
-    "cable_dataset_hard": (0.38, 0.52, 0.30),
+    "cable_dataset_simple": (0.55, 0.63, 0.45),
+    "cable_dataset_hard": (0.40, 0.55, 0.30),
 }
 
 
@@ -36,3 +36,23 @@ def test_ariadne_set_stays_above_its_floor(name, tmp_path):
     assert summary["mean_iou"] >= iou, summary
     assert summary["mean_boundary_f"] >= boundary_f, summary
     assert summary["mean_foreground_iou"] >= fg, summary
+
+
+def test_a_crossing_whose_skeleton_splits_in_two_joined_nodes_keeps_both_cables_whole():
+    # simple/00014: where the black cable passes under the blue one the skeleton has two junction
+    # clusters a one-pixel branch apart; read as a loop on one of them and deleted, it cut the
+    # graph there, and the blue cable came back continued by the black one (IoU 0.46 and 0.21).
+    from dlo.geometry import Intrinsics
+    from dlo.params import SegmentConfig
+    from dlo.perception.evaluate import matched_scores
+    from stages.segment import segment
+
+    from cli.experiments import dataset_scenes
+
+    folder = ARIADNE / "cable_dataset_simple"
+    if not folder.is_dir():
+        pytest.skip(f"{folder} is absent (the shared datasets are not beside this checkout)")
+    path, rgb, truth = next((p, r, t) for p, r, t in dataset_scenes(folder, 15) if p.stem == "00014")
+    seg = segment(rgb, None, Intrinsics.centred(rgb.shape[1], rgb.shape[0]), SegmentConfig())
+    black, blue = matched_scores(seg.masks, truth)["iou"][:2]
+    assert black >= 0.55 and blue >= 0.55, (black, blue)

@@ -195,17 +195,21 @@ class _SkeletonGraph:
         self.gap_links: set[tuple[int, int]] = set()  # ends linked across a gap in the foreground
         self.strands: set[int] = set()  # the two halves of a branch where two cables lie side by side
         for i, p in enumerate(paths):
-            ends = [self._node_at(pad, p[0]), self._node_at(pad, p[-1])]
+            first, last = self._nodes_at(pad, p[0]), self._nodes_at(pad, p[-1])
+            # a branch of a pixel or two may touch two nodes at each end: it joins them
+            a = first[0] if first else 0
+            others = [n for n in last if n != a]
+            ends = [a, others[0] if others else (last[0] if last else 0)]
             if len(p) > 2 and ends == [0, 0] and np.abs(p[0] - p[-1]).max() <= 1:
                 ends = [-1, -1]  # a closed loop without a junction
             self._add(p, ends)
 
     @staticmethod
-    def _node_at(pad, xy) -> int:
+    def _nodes_at(pad, xy) -> list[int]:
+        """The nodes next to a branch's end pixel (none: a free end)."""
         x, y = int(xy[0]) + 1, int(xy[1]) + 1
         ids = pad[y - 1:y + 2, x - 1:x + 2]
-        ids = ids[ids > 0]
-        return int(ids[0]) if len(ids) else 0  # 0: a free end
+        return sorted(set(ids[ids > 0].tolist()))
 
     def _add(self, p: np.ndarray, ends: list[int]) -> int:
         b = self._next_id  # never reused: ``strands`` names branches by id
