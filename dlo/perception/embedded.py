@@ -35,18 +35,19 @@ every step on a clean ridge): a confidence that the mask is a whole cable, not a
 (``END_WEIGHT``). A side is *closed* (1) where the cable really ends: at its connector (another
 colour at about its height just beyond the end, or where the cable slopes on down into one), or,
 where no connector could show, where the surface falls away to something lower. It is *open*
-(0.3) where the cable goes on out of sight: hidden under something nearer, or out of the image.
+(0.45) where the cable goes on out of sight: hidden under something nearer, or out of the image.
 An end where the cable visibly goes on down more steeply than the walk follows, against a surface
 at its own height, or at a depth hole tells neither (0.7). Where the image shows colour and the
 cables carry connectors (``connector_length`` > 0; 0 for plain cables), a fall without a connector
 is open too: the cable dives into the pile or bends away there (on the 10 bins of issue 3, 23 of 26
 walks ending so on one side and at a connector on the other covered less than three quarters of
-their cable's visible region). So a walk open at one end scores under 0.3, one closed at both about
-its agreement (0.75-0.95 in the bins). A cable length, where given (``cable_length``; unknown by
-default), refines the score by the share of it seen, lowering it by at most a quarter: no length
-decides whether a mask survives. Algorithm 1 keeps the clean, whole top-layer cables first, and the
-segment stage drops masks below its ``min_score``. Without depth: the visible fraction of the
-walked length times the agreement.
+their cable's visible region). So a walk closed at both ends scores its agreement (0.75-0.95 in the
+bins), one open at one end under 0.45, at both under 0.2: the default ``min_score`` 0.5 keeps whole
+cables, the full run's 0.3 also cables that pass under another at one end. A cable length, where
+given (``cable_length``; unknown by default), refines the score by the share of it seen, lowering
+it by at most a quarter: no length decides alone whether a mask survives. Algorithm 1 keeps the
+clean, whole top-layer cables first. Without depth: the visible fraction of the walked length
+times the agreement.
 """
 
 from __future__ import annotations
@@ -573,12 +574,16 @@ def walk(img: Image, prompt, cfg: EmbeddedConfig) -> Walk | None:
 
 # What each way a walk can end says about its being the whole cable (the Score paragraph above):
 # closed where the cable ends, open where it goes on out of sight, unknown where nothing tells.
+# An open end at 0.45 puts a walk under 0.45 (times its agreement): under the default min_score
+# 0.5, which keeps walks closed at both ends, and, where its heights agree, over the full run's
+# 0.3, whose sparser pile of longer cables has few that pass under nothing (weighted 0.3, 4 of 14
+# full-run bins kept no mask select-grasp could use); two open ends stay under 0.2.
 END_WEIGHT = {
     "connector": 1.0,  # the cable's own connector: its end
     "falls": 1.0,  # the surface falls away to something lower, where no connector could show
-    "falls-no-connector": 0.3,  # ... where the cables carry connectors, the colour could show one and did not
-    "hidden": 0.3,  # under something nearer: it goes on beneath
-    "edge": 0.3,  # out of the image
+    "falls-no-connector": 0.45,  # ... where the cables carry connectors, the colour could show one and did not
+    "hidden": 0.45,  # under something nearer: it goes on beneath
+    "edge": 0.45,  # out of the image
     "steep": 0.7,  # the cable itself goes on down, steeper than the walk follows: a piece, but not hidden
     "level": 0.7,  # something at the cable's own height that the walk did not take (a branch, a neighbour)
     "hole": 0.7,  # no depth beyond the end
@@ -640,7 +645,7 @@ def _end_kind(w: _Walker, pts, zs, visible: np.ndarray, at_start: bool, stop: st
                 box = slice(k, k + max(2, int(0.3 * length)))
                 seen = d[:box.stop] < FAR / 2
                 path = np.concatenate([[z], d[:box.stop][seen]])
-                if (other[box].mean() >= 0.7 and np.all(np.abs(np.diff(path)) <= 0.5 * D)
+                if ((other & (d < FAR / 2))[box].mean() >= 0.7 and np.all(np.abs(np.diff(path)) <= 0.5 * D)
                         and d[:k + 1][seen[:k + 1]].min(initial=z) >= z - 0.5 * D):
                     return "connector"
     seen_depth, before, own = False, z, colour_seen
