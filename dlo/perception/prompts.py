@@ -126,8 +126,8 @@ def foreground_auto(rgb: np.ndarray, max_width: int = 21, min_contrast: float = 
     level = max(_otsu_level(dist), min_contrast)
     core = dist > level
     # the edge at half the cable's own contrast: the local maximum across a cable is its contrast
-    # (a square window: separable, a ninth of a disk's cost, and as good a "nearby maximum")
-    local = cv2.dilate(dist, np.ones((max_width, max_width), np.uint8))
+    across = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (max_width, max_width))
+    local = cv2.dilate(dist, across)
     fg = core | ((dist > half_contrast * local) & (dist > min_contrast)
                  & (cv2.dilate(core.astype(np.uint8), np.ones((5, 5), np.uint8)) > 0))
     fg = cv2.morphologyEx(fg.astype(np.uint8) * 255, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
