@@ -22,7 +22,7 @@ goes *straight on* at every crossing. The method follows mBEST (Choi et al., RA-
    bending is least: each branch's direction is measured over a stretch of ``tangent`` widths
    away from the node, and a pair costs the squared turn from the one branch onto the chord
    between their ends plus the squared turn from the chord onto the other (the bending energy of
-   the shortest smooth connection), plus terms for unlike width and colour. A branch may also
+   the shortest smooth connection), plus terms for unlike width and chroma. A branch may also
    stay unpaired (a cable that ends against another, an odd number of branches), at a cost of
    ``end_bend`` degrees of bending. Every matching of up to eight branches is tried. Two free
    ends that face each other across a gap shorter than ``max_gap`` widths are paired too (a
@@ -73,7 +73,8 @@ class GraphConfig:
     off_foreground: float = field(20.0, "pairing cost per share of the chord between two branch ends that lies "
                                   "outside the foreground")
     width_weight: float = field(1.0, "pairing cost per relative difference of width between two branches")
-    colour_weight: float = field(0.02, "pairing cost per CIELAB unit between two branches' colours")
+    colour_weight: float = field(0.02, "pairing cost per CIELAB unit of chroma (a*, b*) between two branches' colours "
+                                 "(lightness is left out: it changes with the shading along one cable)")
     max_gap: float = field(3.0, "two free ends facing each other closer than this many widths are one cable ...")
     gap_bend: float = field(30.0, "... if the connection turns by less than this at each end, deg")
     hole: float = field(2.0, "holes in the foreground smaller than this many squared widths are filled")
@@ -433,7 +434,7 @@ class _SkeletonGraph:
                 seg = np.round(_segment(pi, pj)).astype(int)
                 bend += self.cfg.off_foreground * float((self.dt[seg[:, 1], seg[:, 0]] <= 0).mean())
         return (bend + self.cfg.width_weight * abs(ri - rj) / max(ri, rj, 1e-6)
-                + self.cfg.colour_weight * float(np.linalg.norm(ci - cj)))
+                + self.cfg.colour_weight * float(np.linalg.norm(ci[1:] - cj[1:])))
 
     def _cost_matrix(self, ends, props) -> np.ndarray:
         # A branch that leaves a node and comes back to it is a loop of a cable crossing (or
