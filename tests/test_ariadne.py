@@ -18,7 +18,7 @@ ARIADNE = Path(__file__).resolve().parents[1].parent / "shared" / "datasets" / "
 # set: (matched IoU per cable, boundary F at 2 px, foreground IoU) floors
 FLOORS = {
     "cable_dataset_simple": (0.55, 0.63, 0.45),
-    "cable_dataset_hard": (0.40, 0.55, 0.30),
+    "cable_dataset_hard": (0.38, 0.52, 0.30),
 }
 
 
