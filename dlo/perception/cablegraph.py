@@ -53,7 +53,7 @@ from dataclasses import field as dc_field
 import numpy as np
 
 from dlo.config import field
-from dlo.perception.skeleton import _branches, path_length, skeletonize
+from dlo.perception.skeleton import _branches, path_length, ridge_width, skeletonize
 
 
 @dataclass
@@ -130,8 +130,7 @@ def trace(rgb: np.ndarray, foreground: np.ndarray, cfg: GraphConfig | None = Non
     # the width before the holes are filled: twice the distance transform on its ridges (a
     # skeleton's worth of pixels, without thinning twice)
     dt = cv2.distanceTransform(fg.astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
-    ridge = (dt > 0) & (dt >= cv2.dilate(dt, np.ones((3, 3), np.uint8)))
-    width = 2.0 * float(np.median(dt[ridge])) if ridge.any() else 2.0
+    width = ridge_width(dt) or 2.0
     filled = fill_holes(fg, cfg.hole * width * width)
     if filled.sum() != fg.sum():
         fg = filled
@@ -274,20 +273,21 @@ class _SkeletonGraph:
         return self._matching(ends)[0]
 
     def _matching(self, ends: list[tuple[int, int]]):
-        props = [self._end_props(b, s) for b, s in ends]
-        cost = self._cost_matrix(ends, props)
+        """The least-cost pairing of ``ends`` at one node: its total cost (unpaired ends at
+        ``end_bend``), the pairs (indices into ``ends``) and the cost matrix."""
+        cost = self._cost_matrix(ends)
         end_cost = np.radians(self.cfg.end_bend) ** 2
         pairs = _best_matching(cost, end_cost)
-        return float(sum(cost[i, j] for i, j in pairs) + end_cost * (len(ends) - 2 * len(pairs))), pairs, props
+        return float(sum(cost[i, j] for i, j in pairs) + end_cost * (len(ends) - 2 * len(pairs))), pairs, cost
 
-    def _overlap_fits(self, length: float, pairs, props) -> bool:
+    def _overlap_fits(self, length: float, ends, pairs) -> bool:
         """Whether two cables crossing at the angle their pairs make would overlap as long as
         ``length``: at an angle t, two cables of width w lie on each other over w / tan(t / 2)."""
         if len(pairs) != 2:
             return False
         (i1, j1), (i2, j2) = pairs
-        d1 = props[j1][0] - props[i1][0]
-        d2 = props[j2][0] - props[i2][0]
+        d1 = self._end_props(*ends[j1])[0] - self._end_props(*ends[i1])[0]
+        d2 = self._end_props(*ends[j2])[0] - self._end_props(*ends[i2])[0]
         t = _angle(d1, d2)
         t = min(t, np.pi - t)
         return length <= 1.5 * self.w / max(np.tan(t / 2), 1e-3) + self.w
@@ -309,9 +309,9 @@ class _SkeletonGraph:
                 outer = [e for e in self.ends_at(a) + self.ends_at(z) if e not in inner]
                 if len(outer) > 8:
                     continue
-                merged, pairs, props = self._matching(outer)
+                merged, pairs, _ = self._matching(outer)
                 if (merged >= self._match_cost(self.ends_at(a)) + self._match_cost(self.ends_at(z))
-                        or not self._overlap_fits(self.length(b), pairs, props)):
+                        or not self._overlap_fits(self.length(b), outer, pairs)):
                     continue
             # a short branch from a node back to itself is a hole inside a crossing
             self._remove(b)
@@ -436,26 +436,22 @@ class _SkeletonGraph:
         return (bend + self.cfg.width_weight * abs(ri - rj) / max(ri, rj, 1e-6)
                 + self.cfg.colour_weight * float(np.linalg.norm(ci[1:] - cj[1:])))
 
-    def _cost_matrix(self, ends, props) -> np.ndarray:
+    def _cost_matrix(self, ends) -> np.ndarray:
         # A branch that leaves a node and comes back to it is a loop of a cable crossing (or
         # touching) itself: its two ends are never paired with each other, which would make a
         # ring of it. Cables are open curves; the loop belongs to the cable that passes the node.
-        gap = [e in self.attached for e in ends]
-        return np.array([[self._pair_cost(props[i], props[j], gap[i] or gap[j]) if ends[i][0] != ends[j][0]
-                          else np.inf for j in range(len(ends))] for i in range(len(ends))])
+        return np.array([[self._link_cost(a, b) if a[0] != b[0] else np.inf for b in ends] for a in ends])
 
     def pair(self) -> dict[tuple[int, int], tuple[int, int]]:
         """Which branch end continues into which (both directions)."""
         links: dict[tuple[int, int], tuple[int, int]] = {}
-        end_cost = np.radians(self.cfg.end_bend) ** 2
         self._attach_ends()
         for n in list(self.node_xy):
             ends = self.ends_at(n)
             if len(ends) < 2:
                 continue
-            props = [self._end_props(b, s) for b, s in ends]
-            cost = self._cost_matrix(ends, props)
-            for i, j in _best_matching(cost, end_cost):
+            _, pairs, cost = self._matching(ends)
+            for i, j in pairs:
                 links[ends[i]] = ends[j]
                 links[ends[j]] = ends[i]
                 self.link_cost[ends[i]] = self.link_cost[ends[j]] = float(cost[i, j])
@@ -495,6 +491,8 @@ class _SkeletonGraph:
                 e = nxt
 
     def _link_cost(self, a, b) -> float:
+        """The cost of continuing branch end ``a`` into ``b`` (an end joined to its crossing across
+        a gap in the foreground pays nothing for the chord's stretch outside it)."""
         return self._pair_cost(self._end_props(*a), self._end_props(*b), a in self.attached or b in self.attached)
 
     def _splice(self, ring: list[tuple[int, int]], links) -> bool:

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from dlo.errors import InputError
-from dlo.perception.skeleton import sample_equidistant, skeleton_paths, skeletonize
+from dlo.perception.skeleton import ridge_width, sample_equidistant, skeleton_paths, skeletonize
 
 FAR = 1e3  # stands in for missing depth: never part of a top layer
 
@@ -135,9 +135,7 @@ def foreground_auto(rgb: np.ndarray, max_width: int = 21, min_contrast: float = 
     # cables seen: where two cables cross, the foreground is wider than either, so the disk is
     # ``max_width`` or, for wider cables, ``thick_widths`` cable widths across.
     half = (cv2.resize(fg, (max(1, W // 2), max(1, H // 2)), interpolation=cv2.INTER_AREA) > 127).astype(np.uint8)
-    dt = cv2.distanceTransform(half, cv2.DIST_L2, 3)
-    ridge = (dt > 0) & (dt >= cv2.dilate(dt, np.ones((3, 3), np.uint8)))
-    cable = 2.0 * float(np.median(dt[ridge])) if ridge.any() else 0.0  # px at half resolution
+    cable = ridge_width(cv2.distanceTransform(half, cv2.DIST_L2, 3))  # px at half resolution
     side = int(max(max_width / 2, thick_widths * cable)) | 1
     disk = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (side, side))
     thick = cv2.morphologyEx(half, cv2.MORPH_OPEN, disk)
@@ -178,7 +176,9 @@ def remove_small(mask: np.ndarray, min_area: int) -> np.ndarray:
 
 
 def prompts_on_paths(mask: np.ndarray, paths: list[np.ndarray], n: int, min_path: float = np.inf) -> TopLayer:
-    """``prompts_from_mask`` on paths already traced (the cable graph's centre lines)."""
+    """The top layer ``mask`` with N equidistant prompts on ``paths`` (its skeleton's, or the
+    cable graph's centre lines), and one on each path at least ``min_path`` px long that none of
+    them fell on."""
     prompts = sample_equidistant(paths, n, min_path)
     if len(prompts) == 0:
         raise InputError("the top layer has no skeleton to place prompts on")
@@ -190,8 +190,6 @@ def prompts_from_mask(mask: np.ndarray, n: int, threshold: float | None = None,
     """N equidistant prompts on the skeleton paths of ``mask``, and one on each path at least
     ``min_path`` px long that none of them fell on."""
     mask = remove_small(mask, 30)
-    paths = skeleton_paths(skeletonize(mask))
-    prompts = sample_equidistant(paths, n, min_path)
-    if len(prompts) == 0:
-        raise InputError("the top layer has no skeleton to place prompts on")
-    return TopLayer(mask, threshold, paths, prompts)
+    layer = prompts_on_paths(mask, skeleton_paths(skeletonize(mask)), n, min_path)
+    layer.threshold = threshold
+    return layer

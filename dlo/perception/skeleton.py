@@ -221,6 +221,16 @@ def longest_path(mask: np.ndarray, spur: float = 10.0, max_branches: int = 24) -
     return np.concatenate(pieces) if pieces else branches[0]
 
 
+def ridge_width(dt: np.ndarray) -> float:
+    """A cable's width from the distance transform of its mask: twice the median on the ridge
+    (the pixels no neighbour exceeds), a skeleton's worth of samples without thinning; 0 where
+    the mask is empty."""
+    import cv2
+
+    ridge = (dt > 0) & (dt >= cv2.dilate(dt, np.ones((3, 3), np.uint8)))
+    return 2.0 * float(np.median(dt[ridge])) if ridge.any() else 0.0
+
+
 def path_length(xy: np.ndarray) -> float:
     return float(np.linalg.norm(np.diff(xy, axis=0), axis=1).sum()) if len(xy) > 1 else 0.0
 
