@@ -135,3 +135,16 @@ def test_rendered_photos_of_crossing_cables_stay_above_their_floor():
         seg = segment(rgb, None, Intrinsics.centred(rgb.shape[1], rgb.shape[0]), SegmentConfig())
         ious.extend(matched_scores(seg.masks, truth)["iou"].tolist())
     assert np.mean(ious) >= 0.65, np.round(ious, 2)
+
+
+def test_a_thick_cable_with_two_loops_in_a_row_is_one_mask():
+    # Development photo 1039 (`dlo sim new-photos` defaults): a 20 px cable that loops twice, the
+    # two self-crossings four widths apart. Merged into one six-branch node they paired wrongly and
+    # the cable came back as two masks (IoU 0.53); each node has four branches, so each is a
+    # crossing of its own.
+    from dlo.perception.evaluate import matched_scores
+    from dlo.sim.photos import PhotoConfig, render_photo
+
+    rgb, truth, _ = render_photo(1039, PhotoConfig())
+    seg = segment(rgb, None, Intrinsics.centred(rgb.shape[1], rgb.shape[0]), SegmentConfig())
+    assert matched_scores(seg.masks, truth)["iou"].min() >= 0.9

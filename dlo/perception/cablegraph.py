@@ -47,6 +47,7 @@ No cable length enters it.
 from __future__ import annotations
 
 import itertools
+import math
 from dataclasses import dataclass
 from dataclasses import field as dc_field
 
@@ -190,6 +191,7 @@ class _SkeletonGraph:
         self._length: dict[int, float] = {}
         self._next_id = 0
         self._props: dict[tuple[int, int], tuple] = {}
+        self._costs: dict[tuple, float] = {}  # _link_cost's answers (merges ask the same again and again)
         self.link_cost: dict[tuple[int, int], float] = {}  # the pairing cost of each link
         self.attached: set[tuple[int, int]] = set()  # free ends joined to a crossing across a gap
         self.gap_links: set[tuple[int, int]] = set()  # ends linked across a gap in the foreground
@@ -303,6 +305,10 @@ class _SkeletonGraph:
             if self.length(b) >= self.cfg.merge * self.w:
                 if not shallow or a == z or b in self.strands or self.length(b) >= self.cfg.crossing_span * self.w:
                     continue
+                # A crossing the skeleton split leaves an odd node on each side (two cables in,
+                # the shared stretch out); two nodes where every cable can go on are two crossings.
+                if len(self.at[a]) % 2 == 0 and len(self.at[z]) % 2 == 0:
+                    continue
                 # Two cables crossing at a shallow angle share a stretch of skeleton as long as
                 # several widths: one crossing if, as one, its branches pair with less bending.
                 inner = {(b, 0), (b, 1)}
@@ -369,6 +375,7 @@ class _SkeletonGraph:
                 self.branches[b] = _with_end(self.branches[b], s, self.node_xy[n])
                 self._props.pop((b, 0), None)
                 self._props.pop((b, 1), None)
+                self._costs = {k: v for k, v in self._costs.items() if k[0][0] != b and k[1][0] != b}
                 self._length[b] = path_length(self.branches[b]) + 1.0
             elif len(ends) == 2 and ends[0][0] == ends[1][0]:  # a loop through a junction only it made
                 self.end_node[ends[0][0]] = [-1, -1]
@@ -418,23 +425,29 @@ class _SkeletonGraph:
         return p[0], u, radius, colour
 
     def _pair_cost(self, ei, ej, across_gap: bool = False) -> float:
+        # scalar arithmetic: a node's pairing asks this for every pair of its branches, and numpy's
+        # per-call overhead on 2-vectors was half the segmenter's time
         pi, ui, ri, ci = ei
         pj, uj, rj, cj = ej
-        d = pj - pi
-        nd = np.linalg.norm(d)
+        dx, dy = float(pj[0] - pi[0]), float(pj[1] - pi[1])
+        nd = math.hypot(dx, dy)
+        uix, uiy, ujx, ujy = float(ui[0]), float(ui[1]), float(uj[0]), float(uj[1])
         # ends closer than a cable's width: the chord between them says nothing of the direction
         if nd < self.cfg.near * self.w:
-            bend = _angle(-ui, uj) ** 2
+            bend = _angle2(-uix, -uiy, ujx, ujy) ** 2
         else:
-            d = d / nd
-            bend = _angle(-ui, d) ** 2 + _angle(d, uj) ** 2
+            dx, dy = dx / nd, dy / nd
+            bend = _angle2(-uix, -uiy, dx, dy) ** 2 + _angle2(dx, dy, ujx, ujy) ** 2
             # inside a crossing a cable runs through the foreground: a chord across background
             # joins two cables that only meet at the crossing's far sides
             if not across_gap:
-                seg = np.round(_segment(pi, pj)).astype(int)
-                bend += self.cfg.off_foreground * float((self.dt[seg[:, 1], seg[:, 0]] <= 0).mean())
-        return (bend + self.cfg.width_weight * abs(ri - rj) / max(ri, rj, 1e-6)
-                + self.cfg.colour_weight * float(np.linalg.norm(ci[1:] - cj[1:])))
+                n = max(int(math.ceil(max(abs(dx), abs(dy)) * nd)), 1)
+                t = np.linspace(0.0, 1.0, n + 1)
+                xs = np.rint(pi[0] + (pj[0] - pi[0]) * t).astype(int)
+                ys = np.rint(pi[1] + (pj[1] - pi[1]) * t).astype(int)
+                bend += self.cfg.off_foreground * float(np.count_nonzero(self.dt[ys, xs] <= 0)) / len(t)
+        dc = math.hypot(float(ci[1] - cj[1]), float(ci[2] - cj[2]))
+        return (bend + self.cfg.width_weight * abs(ri - rj) / max(ri, rj, 1e-6) + self.cfg.colour_weight * dc)
 
     def _cost_matrix(self, ends) -> np.ndarray:
         # A branch that leaves a node and comes back to it is a loop of a cable crossing (or
@@ -493,7 +506,11 @@ class _SkeletonGraph:
     def _link_cost(self, a, b) -> float:
         """The cost of continuing branch end ``a`` into ``b`` (an end joined to its crossing across
         a gap in the foreground pays nothing for the chord's stretch outside it)."""
-        return self._pair_cost(self._end_props(*a), self._end_props(*b), a in self.attached or b in self.attached)
+        gap = a in self.attached or b in self.attached
+        key = (a, b, gap)
+        if key not in self._costs:
+            self._costs[key] = self._pair_cost(self._end_props(*a), self._end_props(*b), gap)
+        return self._costs[key]
 
     def _splice(self, ring: list[tuple[int, int]], links) -> bool:
         """Join ``ring`` (the ends leaving each of its branches, each linked to the next) into
@@ -762,7 +779,13 @@ def _best_matching(cost: np.ndarray, end_cost: float) -> list[tuple[int, int]]:
 
 
 def _angle(u, v) -> float:
-    return float(np.arccos(np.clip(np.dot(u, v) / max(np.linalg.norm(u) * np.linalg.norm(v), 1e-12), -1, 1)))
+    return _angle2(float(u[0]), float(u[1]), float(v[0]), float(v[1]))
+
+
+def _angle2(ux: float, uy: float, vx: float, vy: float) -> float:
+    """The angle between (ux, uy) and (vx, vy), radians."""
+    c = (ux * vx + uy * vy) / max(math.hypot(ux, uy) * math.hypot(vx, vy), 1e-12)
+    return math.acos(min(1.0, max(-1.0, c)))
 
 
 def _segment(a, b) -> np.ndarray:
