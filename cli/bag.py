@@ -8,7 +8,7 @@ from pathlib import Path
 
 import typer
 
-from cli.common import ConfigOpt, SetOpt, config_for, say
+from cli.common import ConfigOpt, OutOpt, SetOpt, config_for, say
 from dlo.errors import InputError
 
 app = typer.Typer(help="ROS bags (ROS1 .bag files, ROS2 bag folders): recordings in, stage outputs out.",
@@ -18,7 +18,7 @@ app = typer.Typer(help="ROS bags (ROS1 .bag files, ROS2 bag folders): recordings
 @app.command("import")
 def import_cmd(
     bag: Path = typer.Option(..., "--bag", help="A ROS1 .bag file, or a ROS2 bag folder (or its .mcap / .db3 file)."),
-    out: Path = typer.Option(..., "--out", help="Artifact to write (OUT.json + OUT.npz)."),
+    out: Path = OutOpt(..., "--out", help="Artifact to write (OUT.json + OUT.npz)."),
     what: str = typer.Option(None, "--as", help="frame, shapes (PointCloud2), wrench (WrenchStamped) or joints "
                              "(JointState); default: what the topics given, or the bag, hold."),
     topic: list[str] = typer.Option([], "--topic", help="A topic to read; repeat for a frame (colour image, depth "

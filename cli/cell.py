@@ -8,7 +8,7 @@ from pathlib import Path
 
 import typer
 
-from cli.common import SetOpt, provenance, say
+from cli.common import OutOpt, SetOpt, provenance, say
 from dlo.errors import ActionError, InputError
 
 app = typer.Typer(help="The real cell: device check, guarded motions (see fixtures/cells/real-example.toml).",
@@ -129,7 +129,7 @@ def world_cmd(
     cell: Path = CellOpt,
     world: Path = typer.Option(..., "--from", help="World artifact with the cell's geometry and calibration (robot "
                                "bases, cameras, bin, clips, the cables' kind): a simulated one, or a real one."),
-    out: Path = typer.Option(..., "--out", help="The real cell's world to write (OUT.json + OUT.npz)."),
+    out: Path = OutOpt(..., "--out", help="The real cell's world to write (OUT.json + OUT.npz)."),
     set_: list[str] = SetOpt,
 ) -> None:
     """Record the real cell as it stands: the geometry of --from with every configured robot's joint
@@ -170,7 +170,7 @@ def tactile_reference_cmd(
     cell: Path = CellOpt,
     world: Path = typer.Option(..., "--world", help="World artifact (the robot's gripper and ViTac geometry)."),
     robot: str = typer.Option(..., "--robot", help="The robot whose GelSight to read."),
-    out: Path = typer.Option(..., "--out", help="PNG to write: the gel with nothing on it."),
+    out: Path = OutOpt(..., "--out", kind="file", help="PNG to write: the gel with nothing on it."),
     frames: int = typer.Option(10, "--frames", help="Frames averaged."),
     set_: list[str] = SetOpt,
 ) -> None:

@@ -20,6 +20,20 @@ ExecuteOpt = typer.Option(False, "--execute", help="With --cell: really send the
                           "first reading of the world that depends on one.")
 
 
+def OutOpt(default, *names: str, help: str, kind: str = "artifact"):
+    """An output option: the path is checked when the command line is read, before any work (see
+    dlo.outputs). ``kind``: "artifact" (OUT.json + OUT.npz), "file" or "folder"."""
+
+    def check(value):
+        if value is None:
+            return None
+        from dlo import outputs
+
+        return outputs.declare(value, kind)
+
+    return typer.Option(default, *names, help=help, callback=check)
+
+
 def config_for(cls, path: Path | None, overrides: list[str], **explicit: Any):
     """Defaults <- --config file <- --set overrides <- explicit command-line options."""
     sets = list(overrides) + [f"{k}={_toml_literal(v)}" for k, v in explicit.items() if v is not None]

@@ -9,12 +9,12 @@ from pathlib import Path
 
 import typer
 
-from cli.common import CellOpt, ConfigOpt, ExecuteOpt, SetOpt, config_for, open_cell, provenance, say
+from cli.common import CellOpt, ConfigOpt, ExecuteOpt, OutOpt, SetOpt, config_for, open_cell, provenance, say
 from dlo.errors import InputError
 
 
 def sim_new_held(
-    out: Path = typer.Option(..., "--out", help="Output folder; the world is written to OUT/world.json + .npz."),
+    out: Path = OutOpt(..., "--out", kind="folder", help="Output folder; the world is written to OUT/world.json + .npz."),
     seed: int = typer.Option(None, "--seed", help="Seed of the in-hand offset."),
     config: Path = ConfigOpt,
     set_: list[str] = SetOpt,
@@ -36,7 +36,7 @@ def move_cmd(
     world: Path = typer.Option(..., "--world", help="World artifact (the simulated cell, or a real one with --cell)."),
     to: tuple[float, float, float] = typer.Option(..., "--to", help="TCP position x y z, world, m."),
     yaw: float = typer.Option(0.0, "--yaw", help="Rotation of the top-down TCP about the world z, rad."),
-    out: Path = typer.Option(..., "--out", help="The new world to write (OUT.json + OUT.npz)."),
+    out: Path = OutOpt(..., "--out", help="The new world to write (OUT.json + OUT.npz)."),
     robot: str = typer.Option("ur10e", "--robot"),
     cell: Path = CellOpt,
     execute: bool = ExecuteOpt,
@@ -59,10 +59,10 @@ def move_cmd(
 
 def capture_tactile_cmd(
     world: Path = typer.Option(..., "--world", help="World artifact (the simulated cell, or a real one with --cell)."),
-    out: Path = typer.Option(..., "--out", help="Tactile frame to write (OUT.json + OUT.npz)."),
+    out: Path = OutOpt(..., "--out", help="Tactile frame to write (OUT.json + OUT.npz)."),
     robot: str = typer.Option("ur10e", "--robot", help="The robot whose ViTac finger to read."),
-    truth: Path = typer.Option(None, "--truth", help="Also write the ground truth (true contact centre, TCP)."),
-    overlay: Path = typer.Option(None, "--overlay", help="Also write a PNG: image, reference, contact."),
+    truth: Path = OutOpt(None, "--truth", help="Also write the ground truth (true contact centre, TCP)."),
+    overlay: Path = OutOpt(None, "--overlay", kind="file", help="Also write a PNG: image, reference, contact."),
     seed: int = typer.Option(None, "--seed", help="Seed of the image and joint-reading noise."),
     cell: Path = CellOpt,
     config: Path = ConfigOpt,
@@ -117,8 +117,8 @@ def reconstruct_cmd(
     frame: Path = typer.Option(..., "--frame", help="Frame of the inclined camera (RGB-D)."),
     tactile: Path = typer.Option(..., "--tactile", help="Tactile frame of the holding gripper: its TCP pose "
                                  "(proprioception) and geometry tell where to look."),
-    out: Path = typer.Option(..., "--out", help="Held-shape artifact to write (OUT.json + OUT.npz)."),
-    overlay: Path = typer.Option(None, "--overlay", help="Also write a PNG: mask, prompts, S~ (observed green, "
+    out: Path = OutOpt(..., "--out", help="Held-shape artifact to write (OUT.json + OUT.npz)."),
+    overlay: Path = OutOpt(None, "--overlay", kind="file", help="Also write a PNG: mask, prompts, S~ (observed green, "
                                  "bridged red)."),
     config: Path = ConfigOpt,
     set_: list[str] = SetOpt,
@@ -150,8 +150,8 @@ def reconstruct_cmd(
 def correct_cmd(
     shape: Path = typer.Option(..., "--shape", help="Held shape from reconstruct."),
     tactile: Path = typer.Option(..., "--tactile", help="Tactile frame taken with it."),
-    out: Path = typer.Option(..., "--out", help="Corrected held shape to write (OUT.json + OUT.npz)."),
-    overlay: Path = typer.Option(None, "--overlay", help="Also write PNGs: S~ (green) and S (red) in two views; "
+    out: Path = OutOpt(..., "--out", help="Corrected held shape to write (OUT.json + OUT.npz)."),
+    overlay: Path = OutOpt(None, "--overlay", kind="file", help="Also write PNGs: S~ (green) and S (red) in two views; "
                                  "OVERLAY with -tactile before its suffix: the contact."),
     config: Path = ConfigOpt,
     set_: list[str] = SetOpt,
@@ -191,7 +191,7 @@ def correct_cmd(
 def eval_held_shape_cmd(
     shape: Path = typer.Option(..., "--shape", help="Held shape (reconstruct's or correct's)."),
     truth: Path = typer.Option(..., "--truth", help="Truth of the inclined frame it was made from."),
-    out: Path = typer.Option(None, "--out", help="Also write the scores as JSON."),
+    out: Path = OutOpt(None, "--out", kind="file", help="Also write the scores as JSON."),
 ) -> None:
     """Score a held shape: distance of its points to the true centreline (mean, p95, max) and coverage."""
     import json
@@ -230,8 +230,8 @@ def held_cable(truth, points) -> int:
 def plan_handover_cmd(
     world: Path = typer.Option(..., "--world", help="World artifact: the cell, its robots where they stand."),
     shape: Path = typer.Option(..., "--shape", help="The held cable's (corrected) shape."),
-    out: Path = typer.Option(..., "--out", help="Handover plan to write (OUT.json + OUT.npz)."),
-    overlay: Path = typer.Option(None, "--overlay", help="Also write a PNG: the TCP's path to the co-grasp over "
+    out: Path = OutOpt(..., "--out", help="Handover plan to write (OUT.json + OUT.npz)."),
+    overlay: Path = OutOpt(None, "--overlay", kind="file", help="Also write a PNG: the TCP's path to the co-grasp over "
                                  "the cable, two views."),
     l_g: float = typer.Option(None, "--l-g", help="Offset of the co-grasp along the cable, m (0.08-0.15)."),
     planner: str = typer.Option(None, "--planner", help="OMPL planner (default RRTConnect)."),
@@ -281,9 +281,9 @@ def _plan_png(path: Path, world, shape, plan) -> None:
 def handover_cmd(
     world: Path = typer.Option(..., "--world", help="World artifact: the holder has the cable."),
     plan: Path = typer.Option(..., "--plan", help="Handover plan (dlo plan-handover) on this world."),
-    out: Path = typer.Option(..., "--out", help="Output folder: OUT/world.json + .npz and OUT/handover.json."),
-    truth: Path = typer.Option(None, "--truth", help="Also write the simulator's truth (true gaps, collisions)."),
-    overlay: Path = typer.Option(None, "--overlay", help="Also write a PNG of the last ViTac image."),
+    out: Path = OutOpt(..., "--out", kind="folder", help="Output folder: OUT/world.json + .npz and OUT/handover.json."),
+    truth: Path = OutOpt(None, "--truth", help="Also write the simulator's truth (true gaps, collisions)."),
+    overlay: Path = OutOpt(None, "--overlay", kind="file", help="Also write a PNG of the last ViTac image."),
     holder: str = typer.Option("ur10e", "--holder", help="The robot that holds the cable now."),
     no_correction: bool = typer.Option(False, "--no-correction", help="No re-grasp: the first grasp stands."),
     seed: int = typer.Option(None, "--seed", help="Seed of the sensor noise."),

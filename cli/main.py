@@ -12,7 +12,7 @@ import typer
 from cli import bag
 from cli import cell
 from cli import handover, mount
-from cli.common import CellOpt, ConfigOpt, ExecuteOpt, SetOpt, config_for, open_cell, provenance, say
+from cli.common import CellOpt, ConfigOpt, ExecuteOpt, OutOpt, SetOpt, config_for, open_cell, provenance, say
 from dlo.errors import ActionError, DloError, DryRun, InputError
 
 app = typer.Typer(
@@ -55,7 +55,7 @@ def _stage_configs() -> dict[str, type]:
 
 @sim_app.command("new-bin")
 def sim_new_bin(
-    out: Path = typer.Option(..., "--out", help="Output folder; the world is written to OUT/world.json + .npz."),
+    out: Path = OutOpt(..., "--out", kind="folder", help="Output folder; the world is written to OUT/world.json + .npz."),
     cables: int = typer.Option(None, "--cables", help="Number of cables (default 31, the paper's bin)."),
     seed: int = typer.Option(None, "--seed", help="Seed of every random choice."),
     config: Path = ConfigOpt,
@@ -82,7 +82,7 @@ def sim_new_bin(
 def sim_new_photos(
     count: int = typer.Option(..., "--count", help="Number of images."),
     seed: int = typer.Option(0, "--seed", help="Seed of the first image; image k has seed S + k."),
-    out: Path = typer.Option(..., "--out", help="New or empty folder for NNNNN.jpg, NNNNN_mask_K.png, "
+    out: Path = OutOpt(..., "--out", kind="folder", help="New or empty folder for NNNNN.jpg, NNNNN_mask_K.png, "
                              "NNNNN_mask_all.png and NNNNN.txt (the layout `eval segment --dataset` reads)."),
     config: Path = ConfigOpt,
     set_: list[str] = SetOpt,
@@ -101,9 +101,9 @@ def sim_new_photos(
 def capture_cmd(
     world: Path = typer.Option(..., "--world", help="World artifact."),
     camera: str = typer.Option("top", "--camera", help="Camera name in the world (top, inclined)."),
-    out: Path = typer.Option(..., "--out", help="Frame artifact to write (OUT.json + OUT.npz)."),
-    truth: Path = typer.Option(None, "--truth", help="Also write the ground truth artifact here (sim only)."),
-    overlay: Path = typer.Option(None, "--overlay", help="Also write a PNG of the truth over the image."),
+    out: Path = OutOpt(..., "--out", help="Frame artifact to write (OUT.json + OUT.npz)."),
+    truth: Path = OutOpt(None, "--truth", help="Also write the ground truth artifact here (sim only)."),
+    overlay: Path = OutOpt(None, "--overlay", kind="file", help="Also write a PNG of the truth over the image."),
     seed: int = typer.Option(None, "--seed", help="Seed of the sensor noise."),
     cell: Path = CellOpt,
     config: Path = ConfigOpt,
@@ -203,14 +203,14 @@ def _read_foreground(path: Path, image_path: Path, image_shape: tuple[int, ...])
 
 @app.command("segment")
 def segment_cmd(
-    out: Path = typer.Option(..., "--out", help="Segmentation artifact to write (OUT.json + OUT.npz)."),
+    out: Path = OutOpt(..., "--out", help="Segmentation artifact to write (OUT.json + OUT.npz)."),
     frame: Path = typer.Option(None, "--frame", help="Frame artifact (RGB-D, intrinsics, workspace)."),
     rgb: Path = typer.Option(None, "--rgb", help="Or: a plain RGB image (PNG/JPEG)."),
     depth: Path = typer.Option(None, "--depth", help="With --rgb: depth as .npy (m) or 16-bit PNG."),
     depth_scale: float = typer.Option(0.001, "--depth-scale", help="Metres per PNG depth unit."),
     fx: float = typer.Option(None, "--fx", help="With --rgb: focal length in px (default: 60 deg field of view)."),
     foreground: str = typer.Option("auto", "--foreground", help="RGB only: auto, or mask:PATH."),
-    overlay: Path = typer.Option(None, "--overlay", help="Also write a PNG: masks, prompts, ids."),
+    overlay: Path = OutOpt(None, "--overlay", kind="file", help="Also write a PNG: masks, prompts, ids."),
     backend: str = typer.Option(None, "--backend", help="embedded (default) or sam2."),
     checkpoint: Path = typer.Option(None, "--checkpoint", help="sam2: the SAM2 checkpoint (.pt)."),
     model_config: str = typer.Option(None, "--model-config", help="sam2: its model config, e.g. "
@@ -272,7 +272,7 @@ def eval_segment_cmd(
                                        "masks matched to cables by the Hungarian method on IoU: mean IoU, DICE "
                                        "and boundary F-score at 2 px per cable, foreground IoU per scene."),
     limit: int = typer.Option(None, "--limit", help="With --dataset: only the first LIMIT scenes of each set."),
-    out: Path = typer.Option(None, "--out", help="Also write the scores as JSON."),
+    out: Path = OutOpt(None, "--out", kind="file", help="Also write the scores as JSON."),
     config: Path = ConfigOpt,
     set_: list[str] = SetOpt,
 ) -> None:
@@ -327,7 +327,7 @@ def experiment_segment(
     bins: int = typer.Option(10, "--bins"),
     cables: int = typer.Option(31, "--cables"),
     seed: int = typer.Option(100, "--seed", help="Seed of the first bin; bin i uses seed + i."),
-    out: Path = typer.Option(None, "--out", help="Folder for the frames, truths, segmentations and the JSON."),
+    out: Path = OutOpt(None, "--out", kind="folder", help="Folder for the frames, truths, segmentations and the JSON."),
     config: Path = ConfigOpt,
     set_: list[str] = SetOpt,
 ) -> None:
@@ -348,7 +348,7 @@ app.add_typer(frame_app, name="frame")
 
 @frame_app.command("import")
 def frame_import_cmd(
-    out: Path = typer.Option(..., "--out", help="Frame artifact to write (OUT.json + OUT.npz)."),
+    out: Path = OutOpt(..., "--out", help="Frame artifact to write (OUT.json + OUT.npz)."),
     depth: Path = typer.Option(None, "--depth", help="Depth: .npy (m) or an image (see --depth-encoding)."),
     rgb: Path = typer.Option(None, "--rgb", help="RGB image (PNG/JPEG); without it, a uniform grey image."),
     depth_scale: float = typer.Option(0.001, "--depth-scale", help="Metres per depth image unit."),
@@ -389,8 +389,8 @@ def frame_import_cmd(
 def select_grasp_cmd(
     seg: Path = typer.Option(..., "--seg", help="Segmentation artifact."),
     frame: Path = typer.Option(..., "--frame", help="The frame it was made from (depth, intrinsics, pose)."),
-    out: Path = typer.Option(..., "--out", help="Grasp artifact to write (OUT.json + OUT.npz)."),
-    overlay: Path = typer.Option(None, "--overlay", help="Also write a PNG: skeleton, S, p_g, jaw footprint."),
+    out: Path = OutOpt(..., "--out", help="Grasp artifact to write (OUT.json + OUT.npz)."),
+    overlay: Path = OutOpt(None, "--overlay", kind="file", help="Also write a PNG: skeleton, S, p_g, jaw footprint."),
     r: float = typer.Option(None, "--r", help="Grasp position along the shape (0.5 bin picking, 0.9 full run)."),
     config: Path = ConfigOpt,
     set_: list[str] = SetOpt,
@@ -437,9 +437,9 @@ def select_grasp_cmd(
 def pick_cmd(
     world: Path = typer.Option(..., "--world", help="World artifact (the simulated cell, or a real one with --cell)."),
     grasp: Path = typer.Option(..., "--grasp", help="Grasp artifact, selected on a frame of this world."),
-    out: Path = typer.Option(..., "--out", help="The new world to write (OUT.json + OUT.npz)."),
-    log: Path = typer.Option(..., "--log", help="The pick log to write: every transition and its sensor values."),
-    truth: Path = typer.Option(None, "--truth", help="Also write what only the simulator knows: the cables "
+    out: Path = OutOpt(..., "--out", help="The new world to write (OUT.json + OUT.npz)."),
+    log: Path = OutOpt(..., "--log", help="The pick log to write: every transition and its sensor values."),
+    truth: Path = OutOpt(None, "--truth", help="Also write what only the simulator knows: the cables "
                                "lifted at each measurement, those placed."),
     end: str = typer.Option(None, "--end", help="place (on the table; default) or hold (for the handover)."),
     cell: Path = CellOpt,
@@ -483,7 +483,7 @@ def pick_cmd(
 def eval_labels_cmd(
     dataset: Path = typer.Option(..., "--dataset", help="A folder of NNNNN.jpg + NNNNN_mask_K.png."),
     limit: int = typer.Option(None, "--limit", help="Only the first LIMIT scenes."),
-    out: Path = typer.Option(None, "--out", help="Also write the table as JSON."),
+    out: Path = OutOpt(None, "--out", kind="file", help="Also write the table as JSON."),
 ) -> None:
     """How far a dataset's labels lie from its cables, and so what an exact segmentation scores there."""
     from cli.experiments import labels_on_dataset
@@ -512,7 +512,7 @@ def _print_table(lines, out: Path | None) -> None:
 def eval_select_grasp_cmd(
     grasp: Path = typer.Option(..., "--grasp", help="Grasp artifact."),
     truth: Path = typer.Option(..., "--truth", help="Truth of the frame it was made from (simulation)."),
-    out: Path = typer.Option(None, "--out", help="Also write the scores as JSON."),
+    out: Path = OutOpt(None, "--out", kind="file", help="Also write the scores as JSON."),
 ) -> None:
     """Score a grasp: p_g's distance to the intended cable's axis, top layer, shape and o_gz errors."""
     import json
@@ -543,7 +543,7 @@ def experiment_select_grasp(
     seed: int = typer.Option(100, "--seed", help="Seed of the first bin; bin i uses seed + i."),
     frames: Path = typer.Option(None, "--frames", help="Reuse saved bins: a folder of binSEED/top{,.truth} "
                                 "(as `experiment segment --out` writes) instead of simulating."),
-    out: Path = typer.Option(None, "--out", help="Write the per-bin table and summary as JSON."),
+    out: Path = OutOpt(None, "--out", kind="file", help="Write the per-bin table and summary as JSON."),
     config: Path = ConfigOpt,
     set_: list[str] = SetOpt,
 ) -> None:
@@ -563,7 +563,7 @@ def experiment_tracking(
     trials: int = typer.Option(10, "--trials"),
     frames: int = typer.Option(40, "--frames", help="Random moves (and frames) per trial."),
     seed: int = typer.Option(0, "--seed", help="Seed of the first trial; trial i uses seed + i."),
-    out: Path = typer.Option(None, "--out", help="Folder for tracking.json/.md and the Fig. 4a/b-like plots."),
+    out: Path = OutOpt(None, "--out", kind="folder", help="Folder for tracking.json/.md and the Fig. 4a/b-like plots."),
 ) -> None:
     """The tracking experiment (Sec. IV-B): a held soft cable moved at random, reconstructed and
     corrected every frame, scored against the truth."""
@@ -580,7 +580,7 @@ def experiment_handover(
     seed: int = typer.Option(0, "--seed", help="Seed of the first trial; trial i uses seed + i."),
     trials: int = typer.Option(8, "--trials", help="Trials per configuration (L_g evenly from 8 to 15 cm)."),
     configurations: int = typer.Option(4, "--configurations", help="How many of the 4 configurations."),
-    out: Path = typer.Option(None, "--out", help="Folder for handover.json/.md and the Fig. 4c-like plot."),
+    out: Path = OutOpt(None, "--out", kind="folder", help="Folder for handover.json/.md and the Fig. 4c-like plot."),
 ) -> None:
     """The handover experiment (Sec. IV-B, Fig. 4c): 4 configurations x 8 trials, each handed over
     without and with correction; gaps and collisions from the simulator's truth."""
@@ -607,7 +607,7 @@ def experiment_assembly(
                                  "config files (the pipeline's)."),
     jobs: int = typer.Option(1, "--jobs", help="Runs side by side (processes)."),
     sequence: int = typer.Option(0, "--sequence", help="Write the image sequence of this run (-1: none)."),
-    out: Path = typer.Option(None, "--out", help="Folder for assembly.json/.md and the image sequence."),
+    out: Path = OutOpt(None, "--out", kind="folder", help="Folder for assembly.json/.md and the image sequence."),
     keep: bool = typer.Option(False, "--keep", help="Also write each run's worlds before and after the handover, "
                               "its plan and the held shape (OUT/run<i>/): its handover or mount re-runs alone."),
 ) -> None:
@@ -633,7 +633,7 @@ def experiment_bin_picking(
     bins: int = typer.Option(5, "--bins"),
     cables: int = typer.Option(31, "--cables"),
     seed: int = typer.Option(1, "--seed", help="Seed of the first bin; bin i uses seed + i."),
-    out: Path = typer.Option(None, "--out", help="Folder for every pick's world, grasp, log and truth, and "
+    out: Path = OutOpt(None, "--out", kind="folder", help="Folder for every pick's world, grasp, log and truth, and "
                              "table1.json / table1.md."),
     jobs: int = typer.Option(1, "--jobs", help="Bins side by side (processes); the same table."),
     config: Path = ConfigOpt,
@@ -655,7 +655,7 @@ def experiment_bin_picking(
 @experiment_app.command("depth-folder")
 def experiment_depth_folder(
     folder: Path = typer.Option(..., "--folder", help="Folder of depth images (.png or .npy)."),
-    out: Path = typer.Option(..., "--out", help="Folder for the overlays (segmentation | grasp) and grasps."),
+    out: Path = OutOpt(..., "--out", kind="folder", help="Folder for the overlays (segmentation | grasp) and grasps."),
     depth_scale: float = typer.Option(0.001, "--depth-scale", help="Metres per depth image unit."),
     depth_encoding: str = typer.Option("distance", "--depth-encoding", help="distance or near-bright."),
     camera_height: float = typer.Option(1.0, "--camera-height", help="The camera's height over the world's "
@@ -812,9 +812,37 @@ def bench_plan_handover_cmd(
         print(line, flush=True)
 
 
+def _click_exception(name: str) -> type:
+    """click's exception classes, whether typer vendors click or depends on it."""
+    return next(c for c in typer.BadParameter.__mro__ if c.__name__ == name)
+
+
 def main() -> None:
+    """Run one command inside one output transaction (dlo.outputs): its files are all written or
+    none. Every failure is one line on stderr: usage and bad input exit 2, a failed action 1, a
+    real-cell dry run 3, a bug 1 with "internal error"."""
+    import warnings
+
+    from dlo import outputs
+
+    os.environ.setdefault("OPENCV_LOG_LEVEL", "ERROR")  # no "[ WARN:0@...]" lines before ours
+    if not os.environ.get("DLO_DEBUG"):
+        warnings.simplefilter("ignore")  # numpy's RuntimeWarnings: the result is checked, not the warning
+    ClickException = _click_exception("ClickException")
     try:
-        app()  # usage errors are typer's: one message, exit code 2
+        with outputs.transaction():
+            code = app(standalone_mode=False)
+            if code == 130:
+                raise KeyboardInterrupt  # typer's answer to Ctrl-C: nothing is committed
+    except ClickException as e:  # usage: one line, not typer's box
+        say(f"dlo: error: {e.format_message()}".replace("\n", " "))
+        sys.exit(e.exit_code)
+    except KeyboardInterrupt:
+        say("dlo: interrupted; nothing written")
+        sys.exit(130)
+    except typer.Abort:
+        say("dlo: aborted; nothing written")
+        sys.exit(1)
     except DloError as e:
         say(f"dlo: {e}" if isinstance(e, DryRun) else f"dlo: error: {e}")
         sys.exit(e.exit_code)
@@ -823,6 +851,8 @@ def main() -> None:
             raise
         say(f"dlo: internal error: {type(e).__name__}: {e} (set DLO_DEBUG=1 for the traceback)")
         sys.exit(1)
+    if isinstance(code, int) and code:
+        sys.exit(code)
 
 
 if __name__ == "__main__":

@@ -9,21 +9,21 @@ from pathlib import Path
 
 import typer
 
-from cli.common import CellOpt, ConfigOpt, ExecuteOpt, SetOpt, config_for, open_cell, provenance, say
+from cli.common import CellOpt, ConfigOpt, ExecuteOpt, OutOpt, SetOpt, config_for, open_cell, provenance, say
 from dlo.errors import InputError
 
 
 def mount_cmd(
     world: Path = typer.Option(..., "--world", help="World artifact: a Panda holds the cable (as the handover "
                                "leaves it), the other Panda is free."),
-    out: Path = typer.Option(..., "--out", help="Output folder: OUT/world.json + .npz and OUT/mount.json."),
+    out: Path = OutOpt(..., "--out", kind="folder", help="Output folder: OUT/world.json + .npz and OUT/mount.json."),
     shape: Path = typer.Option(None, "--shape", help="The cable's shape the handover was planned on: which of its "
                                "ends is the longer free part (otherwise the carrier keeps its hand's turn)."),
     clips: str = typer.Option(None, "--clips", help="Comma-separated clip names in mounting order (default: all "
                               "of the world's)."),
-    truth: Path = typer.Option(None, "--truth", help="Also write the simulator's truth (mounted per clip, "
+    truth: Path = OutOpt(None, "--truth", help="Also write the simulator's truth (mounted per clip, "
                                "collisions)."),
-    overlay: Path = typer.Option(None, "--overlay", help="Also write a PNG of the cell's overview camera after "
+    overlay: Path = OutOpt(None, "--overlay", kind="file", help="Also write a PNG of the cell's overview camera after "
                                  "the mount."),
     seed: int = typer.Option(None, "--seed", help="Seed of the sensor noise and the planner."),
     cell: Path = CellOpt,

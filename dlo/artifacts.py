@@ -7,8 +7,9 @@ array, so that an NPZ that does not belong to its JSON (a truncated file, a copy
 run) is refused on load.
 
 Loading is strict: another kind, a newer major version, a missing field, an unreadable file —
-each is an :class:`~dlo.errors.InputError` whose message names the file. Writes are atomic
-(temp file + rename, NPZ first and JSON last), so a failed stage leaves no half-written output.
+each is an :class:`~dlo.errors.InputError` whose message names the file. Writes go through
+:mod:`dlo.outputs`: the NPZ and JSON of an artifact, and every other file the same command
+writes, are replaced together or not at all.
 
 The content hash (:func:`content_hash`) covers what was computed and from what — data, arrays,
 stage, package version, config, inputs, seed — and leaves out when and how fast it was
@@ -25,7 +26,6 @@ import io
 import json
 import os
 import subprocess
-import tempfile
 import types
 import typing
 import zipfile
@@ -147,29 +147,13 @@ def _split_fields(cls: type) -> tuple[list[dataclasses.Field], list[dataclasses.
 
 
 def _atomic_write(path: Path, payload: bytes) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        os.fchmod(fd, 0o666 & ~_umask())  # mkstemp makes 0600; outputs are ordinary files
-        with os.fdopen(fd, "wb") as f:
-            f.write(payload)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    from dlo import outputs
 
-
-@functools.lru_cache(maxsize=1)
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
+    outputs.write(path, payload)
 
 
 def write_bytes_atomic(path: str | os.PathLike, payload: bytes) -> None:
-    """Atomic write for any other output (PNG overlays, reports)."""
+    """Any other output (PNG overlays, reports), committed with the command's artifacts."""
     _atomic_write(Path(path), payload)
 
 
@@ -216,9 +200,11 @@ def save(artifact: Artifact, path: str | os.PathLike, provenance: Provenance) ->
 
 
 def read_document(path: str | os.PathLike) -> tuple[dict[str, Any], Path]:
+    from dlo import outputs
+
     json_path, _ = artifact_paths(path)
     try:
-        raw = json_path.read_bytes()
+        raw = outputs.readable(json_path).read_bytes()
     except FileNotFoundError:
         raise InputError(f"{json_path}: no such artifact") from None
     except OSError as e:
@@ -327,8 +313,10 @@ def _load_arrays(json_path: Path, declared: dict[str, Any], names: list[str]) ->
     for name in names:
         if name not in declared:
             raise InputError(f"{json_path}: missing array {name!r}")
+    from dlo import outputs
+
     try:
-        with np.load(npz_path, allow_pickle=False) as npz:
+        with np.load(outputs.readable(npz_path), allow_pickle=False) as npz:
             out = {}
             for name in names:
                 if name not in npz.files:

@@ -1,0 +1,212 @@
+"""The outputs of a command are one unit (dlo/outputs.py): unusable paths are refused before any
+work; a failure, an I/O error or a kill at any write leaves the whole previous state or the whole
+new one; the next run removes what an interrupted one left."""
+
+import os
+import shutil
+import sys
+
+import pytest
+
+from dlo import artifacts, outputs
+from dlo.errors import InputError
+from dlo.schema import Frame, Segmentation
+from tests.conftest import SCENES, run_dlo
+from tests.test_cli import _assert_one_line_error
+
+FRAME = SCENES / "small" / "top"
+
+
+def _segment(tmp_path, *extra, out="seg"):
+    return run_dlo("segment", "--frame", FRAME, "--out", tmp_path / out, "--overlay", tmp_path / f"{out}.png", *extra)
+
+
+def _leftovers(folder):
+    return sorted(n for n in os.listdir(folder) if n.startswith("."))
+
+
+def _state(tmp_path, name="seg"):
+    """The artifact's content hash and its overlay's bytes (None where absent); loading refuses
+    a JSON and an NPZ that do not belong together."""
+    if not (tmp_path / f"{name}.json").exists():
+        return None
+    artifacts.load(Segmentation, tmp_path / name)
+    return artifacts.content_hash(tmp_path / name), (tmp_path / f"{name}.png").read_bytes()
+
+
+def test_a_file_where_the_output_folder_should_be_is_refused_before_any_work(tmp_path):
+    (tmp_path / "afile").write_text("x")
+    r = run_dlo("pick", "--world", SCENES / "small" / "world", "--grasp", tmp_path / "none",
+                "--out", tmp_path / "w", "--log", tmp_path / "afile" / "log")
+    _assert_one_line_error(r, 2, "afile", "not a folder")
+    assert sorted(os.listdir(tmp_path)) == ["afile"]
+
+
+@pytest.mark.parametrize("out", ["", ".", "..", "n" * 300])
+def test_unusable_output_names_are_refused(tmp_path, out):
+    r = run_dlo("segment", "--frame", FRAME, "--out", out, cwd=tmp_path)
+    assert r.returncode == 2, r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1 and "internal" not in r.stderr
+    assert os.listdir(tmp_path) == []
+
+
+def test_an_output_whose_json_is_a_folder_leaves_no_orphan(tmp_path):
+    (tmp_path / "out.json").mkdir()
+    r = run_dlo("segment", "--frame", FRAME, "--out", tmp_path / "out")
+    _assert_one_line_error(r, 2, "out.json", "folder")
+    assert sorted(os.listdir(tmp_path)) == ["out.json"]
+
+
+def test_an_unwritable_overlay_keeps_the_previous_artifact(tmp_path):
+    assert _segment(tmp_path).returncode == 0
+    before = _state(tmp_path)
+    (tmp_path / "blocker").write_text("x")
+    r = run_dlo("segment", "--frame", FRAME, "--out", tmp_path / "seg", "--set", "n_prompts=5",
+                "--overlay", tmp_path / "blocker" / "o.png")
+    _assert_one_line_error(r, 2, "blocker")
+    assert _state(tmp_path) == before
+    assert _leftovers(tmp_path) == []
+
+
+def test_an_input_that_is_also_the_output_is_refused(tmp_path):
+    shutil.copy(f"{FRAME}.json", tmp_path / "top.json")
+    shutil.copy(f"{FRAME}.npz", tmp_path / "top.npz")
+    r = run_dlo("segment", "--frame", tmp_path / "top", "--out", tmp_path / "top")
+    _assert_one_line_error(r, 2, "top.json", "both an input and an output")
+    artifacts.load(Frame, tmp_path / "top")
+
+
+def test_usage_errors_are_one_line(tmp_path):
+    r = run_dlo("segment", "--frmae", FRAME, "--out", tmp_path / "s")
+    _assert_one_line_error(r, 2, "--frmae")
+
+
+def _run_in_child(args, fault):
+    """Run `dlo ARGS` in a forked child in which ``fault(kind, k)`` may act at the k-th write
+    (kind "write": a file's bytes; "replace": a rename); returns the child's exit status."""
+    pid = os.fork()
+    if pid == 0:  # the child: never returns into pytest
+        try:
+            counter = {"write": 0, "replace": 0}
+            real_write, real_replace = outputs._write_synced, os.replace
+
+            def write(path, payload):
+                counter["write"] += 1
+                fault("write", counter["write"])
+                real_write(path, payload)
+
+            def replace(a, b):
+                counter["replace"] += 1
+                fault("replace", counter["replace"])
+                real_replace(a, b)
+
+            outputs._write_synced = write
+            outputs.os.replace = replace
+            sys.argv = ["dlo", *map(str, args)]
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, 2)
+            from cli.main import main
+
+            main()
+            os._exit(0)
+        except SystemExit as e:
+            os._exit(e.code if isinstance(e.code, int) else 1)
+        except BaseException:
+            os._exit(99)
+    _, status = os.waitpid(pid, 0)
+    return os.waitstatus_to_exitcode(status)
+
+
+def _segment_args(tmp_path, *extra):
+    return ["segment", "--frame", FRAME, "--out", tmp_path / "seg", "--overlay", tmp_path / "seg.png", *extra]
+
+
+# a segmentation's three files: 3 temporaries and 1 journal written, 1 journal and 3 files renamed
+@pytest.mark.parametrize("kind,k", [("write", k) for k in range(1, 5)] + [("replace", k) for k in range(1, 5)])
+def test_a_kill_at_any_write_leaves_one_whole_state(tmp_path, kind, k):
+    assert _segment(tmp_path).returncode == 0
+    old = _state(tmp_path)
+
+    def kill(what, n):
+        if what == kind and n == k:
+            os._exit(137)  # as kill -9: no clean-up runs
+
+    assert _run_in_child(_segment_args(tmp_path, "--set", "n_prompts=5"), kill) == 137
+    # the next reader sees one whole state: the previous one before the commit point (the journal
+    # renamed into place), the new one after it
+    state = _state(tmp_path)
+    committed = kind == "replace" and k >= 2
+    if committed:
+        assert state[0] != old[0] and state[1] != old[1]
+    else:
+        assert state == old
+    # the next run on that output leaves no temporary behind
+    assert _segment(tmp_path, "--set", "n_prompts=6").returncode == 0
+    assert _leftovers(tmp_path) == []
+
+
+@pytest.mark.parametrize("kind,k", [("write", k) for k in range(1, 5)] + [("replace", 1)])
+def test_an_io_error_at_any_write_before_the_commit_keeps_the_previous_state(tmp_path, kind, k):
+    assert _segment(tmp_path).returncode == 0
+    old = _state(tmp_path)
+
+    def fail(what, n):
+        if what == kind and n == k:
+            raise OSError(5, "Input/output error")
+
+    assert _run_in_child(_segment_args(tmp_path, "--set", "n_prompts=5"), fail) == 2
+    assert _state(tmp_path) == old
+    assert _leftovers(tmp_path) == []
+
+
+def test_two_writers_on_one_output_end_in_one_whole_pair(tmp_path):
+    import subprocess
+
+    from tests.conftest import ROOT
+
+    cmds = [[sys.executable, "-m", "cli.main", *map(str, _segment_args(tmp_path, "--set", f"n_prompts={n}"))]
+            for n in (5, 20)]
+    procs = [subprocess.Popen(c, cwd=ROOT, stderr=subprocess.DEVNULL) for c in cmds]
+    assert [p.wait(timeout=300) for p in procs] == [0, 0]
+    assert _state(tmp_path) is not None
+    assert _leftovers(tmp_path) == []
+
+
+def test_recovery_rolls_a_passed_commit_forward_and_an_unfinished_one_back(tmp_path):
+    a, b = tmp_path / "a", tmp_path / "b"
+    a.mkdir()
+    b.mkdir()
+    (a / "x").write_bytes(b"old x")
+    (b / "y").write_bytes(b"old y")
+    tx = outputs.Transaction()
+    tx.stage(a / "x", b"new x")
+    tx.stage(b / "y", b"new y")
+    journal = f".dlo-commit-{tx.tx}.json"
+    import json
+
+    doc = json.dumps({"tx": tx.tx, "folders": [str(a.resolve()), str(b.resolve())],
+                      "pairs": [[str(t.resolve()), str(f.resolve())] for f, t in tx.staged.items()]})
+    (a / journal).write_text(doc)  # the journal reached one folder of two: not committed
+    outputs.recover(a)
+    assert (a / "x").read_bytes() == b"old x" and (b / "y").read_bytes() == b"old y"
+    assert _leftovers(a) == [] and _leftovers(b) == []
+
+    tx = outputs.Transaction()
+    tx.stage(a / "x", b"new x")
+    tx.stage(b / "y", b"new y")
+    journal = f".dlo-commit-{tx.tx}.json"
+    doc = json.dumps({"tx": tx.tx, "folders": [str(a.resolve()), str(b.resolve())],
+                      "pairs": [[str(t.resolve()), str(f.resolve())] for f, t in tx.staged.items()]})
+    (a / journal).write_text(doc)
+    (b / journal).write_text(doc)  # in every folder: committed, the renames are finished
+    os.replace(tx.staged[a / "x"], a / "x")  # one rename done before the kill
+    outputs.recover(b)
+    assert (a / "x").read_bytes() == b"new x" and (b / "y").read_bytes() == b"new y"
+    assert _leftovers(a) == [] and _leftovers(b) == []
+
+
+def test_check_output_names_the_cause():
+    with pytest.raises(InputError, match="empty"):
+        outputs.check_output("", "artifact")
+    with pytest.raises(InputError, match="is a file"):
+        outputs.check_output(__file__ + "/x", "artifact")
