@@ -8,7 +8,7 @@ from pathlib import Path
 
 import typer
 
-from cli.common import ConfigOpt, OutOpt, SetOpt, config_for, say
+from cli.common import ConfigOpt, NumOpt, OutOpt, SetOpt, config_for, say
 from dlo.errors import InputError
 
 app = typer.Typer(help="ROS bags (ROS1 .bag files, ROS2 bag folders): recordings in, stage outputs out.",
@@ -23,13 +23,13 @@ def import_cmd(
                              "(JointState); default: what the topics given, or the bag, hold."),
     topic: list[str] = typer.Option([], "--topic", help="A topic to read; repeat for a frame (colour image, depth "
                                     "image, camera info). Default: found by message type and image encoding."),
-    index: int = typer.Option(None, "--index", help="Take only this message of the (colour) topic, in recorded "
+    index: int = NumOpt(None, "--index", ge=0, help="Take only this message of the (colour) topic, in recorded "
                               "order, negative from the end. Default: a frame takes the first, a series all."),
     camera: str = typer.Option(None, "--camera", help="frame: the camera's name (default: the image's frame_id "
                                "without _optical_frame)."),
     world_frame: str = typer.Option(None, "--world-frame", help="frame: the tf frame T_world_camera is looked up "
                                     "from (default world)."),
-    camera_height: float = typer.Option(None, "--camera-height", help="frame without tf to the camera: it looks "
+    camera_height: float = NumOpt(None, "--camera-height", gt=0, help="frame without tf to the camera: it looks "
                                         "straight down from this height, m (default 1)."),
     config: Path = ConfigOpt,
     set_: list[str] = SetOpt,
@@ -80,7 +80,7 @@ def export_cmd(
                              "folder. Never overwritten."),
     storage: str = typer.Option("mcap", "--storage", help="ROS2: mcap (default) or sqlite3."),
     prefix: str = typer.Option(None, "--prefix", help="Namespace of the topics (default /dlo)."),
-    stamp: float = typer.Option(None, "--stamp", help="Stamp of what has none (grasps, shapes, plans), s."),
+    stamp: float = NumOpt(None, "--stamp", ge=0, help="Stamp of what has none (grasps, shapes, plans), s."),
     joint_names: str = typer.Option(None, "--joint-names", help="Trajectories: comma-separated joint names "
                                     "(default: the Panda's panda_joint1..7)."),
     config: Path = ConfigOpt,

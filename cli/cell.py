@@ -8,7 +8,7 @@ from pathlib import Path
 
 import typer
 
-from cli.common import OutOpt, SetOpt, provenance, say
+from cli.common import NumOpt, OutOpt, SetOpt, provenance, say
 from dlo.errors import ActionError, InputError
 
 app = typer.Typer(help="The real cell: device check, guarded motions (see fixtures/cells/real-example.toml).",
@@ -22,7 +22,7 @@ ExecuteOpt = typer.Option(False, "--execute", help="Really send the motion. With
 @app.command("check")
 def check(
     cell: Path = CellOpt,
-    timeout: float = typer.Option(None, "--timeout", help="s per device (default: the config's timeout)."),
+    timeout: float = NumOpt(None, "--timeout", gt=0, help="s per device (default: the config's timeout)."),
     set_: list[str] = SetOpt,
 ) -> None:
     """Which devices answer: one read-only request each, in parallel (exit 1 if any does not)."""
@@ -64,9 +64,9 @@ def move(
     world: Path = typer.Option(..., "--world", help="World artifact: the cell's calibration (robot bases, tool)."),
     robot: str = typer.Option("ur10e", "--robot"),
     to: tuple[float, float, float] = typer.Option(None, "--to", help="TCP position x y z, world, m (top-down TCP)."),
-    yaw: float = typer.Option(0.0, "--yaw", help="Rotation of the top-down TCP about the world z, rad."),
+    yaw: float = NumOpt(0.0, "--yaw", help="Rotation of the top-down TCP about the world z, rad."),
     q: str = typer.Option(None, "--q", help="Joint target instead of --to: comma-separated angles, rad."),
-    speed: float = typer.Option(None, "--speed", help="Leading joint speed asked, rad/s (scaled by "
+    speed: float = NumOpt(None, "--speed", gt=0, help="Leading joint speed asked, rad/s (scaled by "
                                 "safety.speed_scale; default: the driver's)."),
     execute: bool = ExecuteOpt,
     set_: list[str] = SetOpt,
@@ -102,7 +102,7 @@ def grip(
     cell: Path = CellOpt,
     world: Path = typer.Option(..., "--world", help="World artifact (the gripper's geometry and force limit)."),
     robot: str = typer.Option("ur10e", "--robot"),
-    opening: float = typer.Option(None, "--opening", help="Jaw opening to drive to, m."),
+    opening: float = NumOpt(None, "--opening", ge=0, help="Jaw opening to drive to, m."),
     activate: bool = typer.Option(False, "--activate", help="Activate the Robotiq gripper (it opens and closes)."),
     execute: bool = ExecuteOpt,
     set_: list[str] = SetOpt,
@@ -171,7 +171,7 @@ def tactile_reference_cmd(
     world: Path = typer.Option(..., "--world", help="World artifact (the robot's gripper and ViTac geometry)."),
     robot: str = typer.Option(..., "--robot", help="The robot whose GelSight to read."),
     out: Path = OutOpt(..., "--out", kind="file", help="PNG to write: the gel with nothing on it."),
-    frames: int = typer.Option(10, "--frames", help="Frames averaged."),
+    frames: int = NumOpt(10, "--frames", ge=1, help="Frames averaged."),
     set_: list[str] = SetOpt,
 ) -> None:
     """Record a ViTac finger's no-contact reference, the jaws open (name it as the [[gelsight]]

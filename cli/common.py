@@ -34,6 +34,18 @@ def OutOpt(default, *names: str, help: str, kind: str = "artifact"):
     return typer.Option(default, *names, help=help, callback=check)
 
 
+def NumOpt(default, *names: str, help: str, **bounds: float):
+    """A number option: finite, and within ``bounds`` (ge/gt/le/lt), checked when the command line
+    is read."""
+
+    def check(value):
+        from dlo.config import check_number
+
+        return check_number(value, names[0], **bounds)
+
+    return typer.Option(default, *names, help=help, callback=check)
+
+
 def config_for(cls, path: Path | None, overrides: list[str], **explicit: Any):
     """Defaults <- --config file <- --set overrides <- explicit command-line options."""
     sets = list(overrides) + [f"{k}={_toml_literal(v)}" for k, v in explicit.items() if v is not None]

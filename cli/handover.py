@@ -9,13 +9,14 @@ from pathlib import Path
 
 import typer
 
-from cli.common import CellOpt, ConfigOpt, ExecuteOpt, OutOpt, SetOpt, config_for, open_cell, provenance, say
+from cli.common import CellOpt, ConfigOpt, ExecuteOpt, NumOpt, OutOpt, SetOpt, config_for, open_cell, provenance, say
 from dlo.errors import InputError
 
 
 def sim_new_held(
-    out: Path = OutOpt(..., "--out", kind="folder", help="Output folder; the world is written to OUT/world.json + .npz."),
-    seed: int = typer.Option(None, "--seed", help="Seed of the in-hand offset."),
+    out: Path = OutOpt(..., "--out", kind="folder",
+                       help="Output folder; the world is written to OUT/world.json + .npz."),
+    seed: int = NumOpt(None, "--seed", ge=0, help="Seed of the in-hand offset."),
     config: Path = ConfigOpt,
     set_: list[str] = SetOpt,
 ) -> None:
@@ -35,7 +36,7 @@ def sim_new_held(
 def move_cmd(
     world: Path = typer.Option(..., "--world", help="World artifact (the simulated cell, or a real one with --cell)."),
     to: tuple[float, float, float] = typer.Option(..., "--to", help="TCP position x y z, world, m."),
-    yaw: float = typer.Option(0.0, "--yaw", help="Rotation of the top-down TCP about the world z, rad."),
+    yaw: float = NumOpt(0.0, "--yaw", help="Rotation of the top-down TCP about the world z, rad."),
     out: Path = OutOpt(..., "--out", help="The new world to write (OUT.json + OUT.npz)."),
     robot: str = typer.Option("ur10e", "--robot"),
     cell: Path = CellOpt,
@@ -63,7 +64,7 @@ def capture_tactile_cmd(
     robot: str = typer.Option("ur10e", "--robot", help="The robot whose ViTac finger to read."),
     truth: Path = OutOpt(None, "--truth", help="Also write the ground truth (true contact centre, TCP)."),
     overlay: Path = OutOpt(None, "--overlay", kind="file", help="Also write a PNG: image, reference, contact."),
-    seed: int = typer.Option(None, "--seed", help="Seed of the image and joint-reading noise."),
+    seed: int = NumOpt(None, "--seed", ge=0, help="Seed of the image and joint-reading noise."),
     cell: Path = CellOpt,
     config: Path = ConfigOpt,
     set_: list[str] = SetOpt,
@@ -133,6 +134,8 @@ def reconstruct_cmd(
     t0 = time.perf_counter()
     f = artifacts.load(Frame, frame)
     tf = artifacts.load(TactileFrame, tactile)
+    if f.world_hash and tf.world_hash and f.world_hash != tf.world_hash:
+        raise InputError(f"{frame} and {tactile} were taken in different worlds")
     result = reconstruct(f, tf, cfg, frame_hash=artifacts.content_hash(frame))
     path = artifacts.save(result.shape, out, provenance("reconstruct", cfg, inputs={"frame": frame, "tactile": tactile},
                                                         t0=t0))
@@ -166,9 +169,14 @@ def correct_cmd(
 
     cfg = config_for(CorrectConfig, config, set_)
     t0 = time.perf_counter()
-    s = artifacts.load(HeldShape, shape)
+    saved = artifacts.load_with_provenance(HeldShape, shape)
+    s = saved.artifact
     tf = artifacts.load(TactileFrame, tactile)
-    result = correct(s, tf, cfg, tactile_hash=artifacts.content_hash(tactile))
+    tactile_hash = artifacts.content_hash(tactile)
+    used = saved.provenance.inputs.get("tactile")
+    if used and used != tactile_hash:
+        raise InputError(f"{shape} was reconstructed with another tactile frame than {tactile}")
+    result = correct(s, tf, cfg, tactile_hash=tactile_hash)
     path = artifacts.save(result, out, provenance("correct", cfg, inputs={"shape": shape, "tactile": tactile}, t0=t0))
     if overlay is not None:
         from dlo.viz import save_png, shape_views
@@ -233,9 +241,9 @@ def plan_handover_cmd(
     out: Path = OutOpt(..., "--out", help="Handover plan to write (OUT.json + OUT.npz)."),
     overlay: Path = OutOpt(None, "--overlay", kind="file", help="Also write a PNG: the TCP's path to the co-grasp over "
                                  "the cable, two views."),
-    l_g: float = typer.Option(None, "--l-g", help="Offset of the co-grasp along the cable, m (0.08-0.15)."),
+    l_g: float = NumOpt(None, "--l-g", help="Offset of the co-grasp along the cable, m (0.08-0.15)."),
     planner: str = typer.Option(None, "--planner", help="OMPL planner (default RRTConnect)."),
-    time_limit: float = typer.Option(None, "--time-limit", help="Planner time per candidate, s."),
+    time_limit: float = NumOpt(None, "--time-limit", gt=0, help="Planner time per candidate, s."),
     config: Path = ConfigOpt,
     set_: list[str] = SetOpt,
 ) -> None:
@@ -250,6 +258,9 @@ def plan_handover_cmd(
     t0 = time.perf_counter()
     w = artifacts.load(World, world)
     s = artifacts.load(HeldShape, shape)
+    if w.backend == "sim" and w.gripper_command.get(s.robot) != 0.0:
+        raise InputError(f"in {world} the {s.robot} holds no cable, but {shape} is a shape it holds "
+                         "(a world after pick --end hold and move?)")
     plan = plan_handover(w, s, cfg, shape_hash=artifacts.content_hash(shape), world_hash=artifacts.content_hash(world))
     path = artifacts.save(plan, out, provenance("plan-handover", cfg, inputs={"world": world, "shape": shape},
                                                 seed=cfg.seed, t0=t0))
@@ -286,7 +297,7 @@ def handover_cmd(
     overlay: Path = OutOpt(None, "--overlay", kind="file", help="Also write a PNG of the last ViTac image."),
     holder: str = typer.Option("ur10e", "--holder", help="The robot that holds the cable now."),
     no_correction: bool = typer.Option(False, "--no-correction", help="No re-grasp: the first grasp stands."),
-    seed: int = typer.Option(None, "--seed", help="Seed of the sensor noise."),
+    seed: int = NumOpt(None, "--seed", ge=0, help="Seed of the sensor noise."),
     cell: Path = CellOpt,
     execute: bool = ExecuteOpt,
     config: Path = ConfigOpt,

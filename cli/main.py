@@ -12,7 +12,7 @@ import typer
 from cli import bag
 from cli import cell
 from cli import handover, mount
-from cli.common import CellOpt, ConfigOpt, ExecuteOpt, OutOpt, SetOpt, config_for, open_cell, provenance, say
+from cli.common import CellOpt, ConfigOpt, ExecuteOpt, NumOpt, OutOpt, SetOpt, config_for, open_cell, provenance, say
 from dlo.errors import ActionError, DloError, DryRun, InputError
 
 app = typer.Typer(
@@ -55,9 +55,10 @@ def _stage_configs() -> dict[str, type]:
 
 @sim_app.command("new-bin")
 def sim_new_bin(
-    out: Path = OutOpt(..., "--out", kind="folder", help="Output folder; the world is written to OUT/world.json + .npz."),
-    cables: int = typer.Option(None, "--cables", help="Number of cables (default 31, the paper's bin)."),
-    seed: int = typer.Option(None, "--seed", help="Seed of every random choice."),
+    out: Path = OutOpt(..., "--out", kind="folder",
+                       help="Output folder; the world is written to OUT/world.json + .npz."),
+    cables: int = NumOpt(None, "--cables", ge=1, help="Number of cables (default 31, the paper's bin)."),
+    seed: int = NumOpt(None, "--seed", ge=0, help="Seed of every random choice."),
     config: Path = ConfigOpt,
     set_: list[str] = SetOpt,
 ) -> None:
@@ -80,8 +81,8 @@ def sim_new_bin(
 
 @sim_app.command("new-photos")
 def sim_new_photos(
-    count: int = typer.Option(..., "--count", help="Number of images."),
-    seed: int = typer.Option(0, "--seed", help="Seed of the first image; image k has seed S + k."),
+    count: int = NumOpt(..., "--count", ge=1, help="Number of images."),
+    seed: int = NumOpt(0, "--seed", ge=0, help="Seed of the first image; image k has seed S + k."),
     out: Path = OutOpt(..., "--out", kind="folder", help="New or empty folder for NNNNN.jpg, NNNNN_mask_K.png, "
                              "NNNNN_mask_all.png and NNNNN.txt (the layout `eval segment --dataset` reads)."),
     config: Path = ConfigOpt,
@@ -104,7 +105,7 @@ def capture_cmd(
     out: Path = OutOpt(..., "--out", help="Frame artifact to write (OUT.json + OUT.npz)."),
     truth: Path = OutOpt(None, "--truth", help="Also write the ground truth artifact here (sim only)."),
     overlay: Path = OutOpt(None, "--overlay", kind="file", help="Also write a PNG of the truth over the image."),
-    seed: int = typer.Option(None, "--seed", help="Seed of the sensor noise."),
+    seed: int = NumOpt(None, "--seed", ge=0, help="Seed of the sensor noise."),
     cell: Path = CellOpt,
     config: Path = ConfigOpt,
     set_: list[str] = SetOpt,
@@ -207,8 +208,8 @@ def segment_cmd(
     frame: Path = typer.Option(None, "--frame", help="Frame artifact (RGB-D, intrinsics, workspace)."),
     rgb: Path = typer.Option(None, "--rgb", help="Or: a plain RGB image (PNG/JPEG)."),
     depth: Path = typer.Option(None, "--depth", help="With --rgb: depth as .npy (m) or 16-bit PNG."),
-    depth_scale: float = typer.Option(0.001, "--depth-scale", help="Metres per PNG depth unit."),
-    fx: float = typer.Option(None, "--fx", help="With --rgb: focal length in px (default: 60 deg field of view)."),
+    depth_scale: float = NumOpt(0.001, "--depth-scale", gt=0, help="Metres per PNG depth unit."),
+    fx: float = NumOpt(None, "--fx", gt=0, help="With --rgb: focal length in px (default: 60 deg field of view)."),
     foreground: str = typer.Option("auto", "--foreground", help="RGB only: auto, or mask:PATH."),
     overlay: Path = OutOpt(None, "--overlay", kind="file", help="Also write a PNG: masks, prompts, ids."),
     backend: str = typer.Option(None, "--backend", help="embedded (default) or sam2."),
@@ -243,7 +244,7 @@ def segment_cmd(
     else:
         from dlo.images import read_rgb
 
-        image = read_rgb(rgb)
+        image = read_rgb(rgb, cfg.max_pixels)
         dep = None if depth is None else _read_depth(depth, depth_scale)
         intrinsics = Intrinsics.centred(image.shape[1], image.shape[0], fx)
         workspace = []
@@ -271,7 +272,7 @@ def eval_segment_cmd(
                                        "segmented RGB-only; per set (give --dataset again for more), with "
                                        "masks matched to cables by the Hungarian method on IoU: mean IoU, DICE "
                                        "and boundary F-score at 2 px per cable, foreground IoU per scene."),
-    limit: int = typer.Option(None, "--limit", help="With --dataset: only the first LIMIT scenes of each set."),
+    limit: int = NumOpt(None, "--limit", ge=1, help="With --dataset: only the first LIMIT scenes of each set."),
     out: Path = OutOpt(None, "--out", kind="file", help="Also write the scores as JSON."),
     config: Path = ConfigOpt,
     set_: list[str] = SetOpt,
@@ -324,9 +325,9 @@ app.add_typer(experiment_app, name="experiment")
 
 @experiment_app.command("segment")
 def experiment_segment(
-    bins: int = typer.Option(10, "--bins"),
-    cables: int = typer.Option(31, "--cables"),
-    seed: int = typer.Option(100, "--seed", help="Seed of the first bin; bin i uses seed + i."),
+    bins: int = NumOpt(10, "--bins", help="Bins.", ge=1),
+    cables: int = NumOpt(31, "--cables", help="Cables.", ge=1),
+    seed: int = NumOpt(100, "--seed", ge=0, help="Seed of the first bin; bin i uses seed + i."),
     out: Path = OutOpt(None, "--out", kind="folder", help="Folder for the frames, truths, segmentations and the JSON."),
     config: Path = ConfigOpt,
     set_: list[str] = SetOpt,
@@ -351,13 +352,13 @@ def frame_import_cmd(
     out: Path = OutOpt(..., "--out", help="Frame artifact to write (OUT.json + OUT.npz)."),
     depth: Path = typer.Option(None, "--depth", help="Depth: .npy (m) or an image (see --depth-encoding)."),
     rgb: Path = typer.Option(None, "--rgb", help="RGB image (PNG/JPEG); without it, a uniform grey image."),
-    depth_scale: float = typer.Option(0.001, "--depth-scale", help="Metres per depth image unit."),
+    depth_scale: float = NumOpt(0.001, "--depth-scale", gt=0, help="Metres per depth image unit."),
     depth_encoding: str = typer.Option("distance", "--depth-encoding",
                                        help="distance (value = distance) or near-bright (value = height)."),
-    camera_height: float = typer.Option(None, "--camera-height", help="near-bright: the camera's distance to "
+    camera_height: float = NumOpt(None, "--camera-height", gt=0, help="near-bright: the camera's distance to "
                                         "the plane the heights are measured from, m; also the camera's height "
                                         "in the world frame (camera looking straight down)."),
-    fx: float = typer.Option(None, "--fx", help="Focal length in px (default: a 60 deg field of view)."),
+    fx: float = NumOpt(None, "--fx", gt=0, help="Focal length in px (default: a 60 deg field of view)."),
     camera: str = typer.Option("imported", "--camera", help="Camera name recorded in the frame."),
 ) -> None:
     """Make a frame artifact from image files, so that every stage runs on recorded data.
@@ -391,7 +392,7 @@ def select_grasp_cmd(
     frame: Path = typer.Option(..., "--frame", help="The frame it was made from (depth, intrinsics, pose)."),
     out: Path = OutOpt(..., "--out", help="Grasp artifact to write (OUT.json + OUT.npz)."),
     overlay: Path = OutOpt(None, "--overlay", kind="file", help="Also write a PNG: skeleton, S, p_g, jaw footprint."),
-    r: float = typer.Option(None, "--r", help="Grasp position along the shape (0.5 bin picking, 0.9 full run)."),
+    r: float = NumOpt(None, "--r", ge=0, le=1, help="Grasp position along the shape (0.5 bin picking, 0.9 full run)."),
     config: Path = ConfigOpt,
     set_: list[str] = SetOpt,
 ) -> None:
@@ -482,7 +483,7 @@ def pick_cmd(
 @eval_app.command("labels")
 def eval_labels_cmd(
     dataset: Path = typer.Option(..., "--dataset", help="A folder of NNNNN.jpg + NNNNN_mask_K.png."),
-    limit: int = typer.Option(None, "--limit", help="Only the first LIMIT scenes."),
+    limit: int = NumOpt(None, "--limit", ge=1, help="Only the first LIMIT scenes."),
     out: Path = OutOpt(None, "--out", kind="file", help="Also write the table as JSON."),
 ) -> None:
     """How far a dataset's labels lie from its cables, and so what an exact segmentation scores there."""
@@ -538,9 +539,9 @@ def eval_select_grasp_cmd(
 
 @experiment_app.command("select-grasp")
 def experiment_select_grasp(
-    bins: int = typer.Option(20, "--bins"),
-    cables: int = typer.Option(31, "--cables"),
-    seed: int = typer.Option(100, "--seed", help="Seed of the first bin; bin i uses seed + i."),
+    bins: int = NumOpt(20, "--bins", help="Bins.", ge=1),
+    cables: int = NumOpt(31, "--cables", help="Cables.", ge=1),
+    seed: int = NumOpt(100, "--seed", ge=0, help="Seed of the first bin; bin i uses seed + i."),
     frames: Path = typer.Option(None, "--frames", help="Reuse saved bins: a folder of binSEED/top{,.truth} "
                                 "(as `experiment segment --out` writes) instead of simulating."),
     out: Path = OutOpt(None, "--out", kind="file", help="Write the per-bin table and summary as JSON."),
@@ -560,9 +561,9 @@ def experiment_select_grasp(
 
 @experiment_app.command("tracking")
 def experiment_tracking(
-    trials: int = typer.Option(10, "--trials"),
-    frames: int = typer.Option(40, "--frames", help="Random moves (and frames) per trial."),
-    seed: int = typer.Option(0, "--seed", help="Seed of the first trial; trial i uses seed + i."),
+    trials: int = NumOpt(10, "--trials", help="Trials.", ge=1),
+    frames: int = NumOpt(40, "--frames", ge=1, help="Random moves (and frames) per trial."),
+    seed: int = NumOpt(0, "--seed", ge=0, help="Seed of the first trial; trial i uses seed + i."),
     out: Path = OutOpt(None, "--out", kind="folder", help="Folder for tracking.json/.md and the Fig. 4a/b-like plots."),
 ) -> None:
     """The tracking experiment (Sec. IV-B): a held soft cable moved at random, reconstructed and
@@ -577,9 +578,9 @@ def experiment_tracking(
 
 @experiment_app.command("handover")
 def experiment_handover(
-    seed: int = typer.Option(0, "--seed", help="Seed of the first trial; trial i uses seed + i."),
-    trials: int = typer.Option(8, "--trials", help="Trials per configuration (L_g evenly from 8 to 15 cm)."),
-    configurations: int = typer.Option(4, "--configurations", help="How many of the 4 configurations."),
+    seed: int = NumOpt(0, "--seed", ge=0, help="Seed of the first trial; trial i uses seed + i."),
+    trials: int = NumOpt(8, "--trials", ge=1, help="Trials per configuration (L_g evenly from 8 to 15 cm)."),
+    configurations: int = NumOpt(4, "--configurations", ge=1, le=4, help="How many of the 4 configurations."),
     out: Path = OutOpt(None, "--out", kind="folder", help="Folder for handover.json/.md and the Fig. 4c-like plot."),
 ) -> None:
     """The handover experiment (Sec. IV-B, Fig. 4c): 4 configurations x 8 trials, each handed over
@@ -601,12 +602,12 @@ def experiment_handover(
 
 @experiment_app.command("assembly")
 def experiment_assembly(
-    runs: int = typer.Option(20, "--runs", help="Full runs, each a fresh 18-cable bin."),
-    seed: int = typer.Option(0, "--seed", help="Seed of the first run's bin; run i uses seed + i."),
+    runs: int = NumOpt(20, "--runs", ge=1, help="Full runs, each a fresh 18-cable bin."),
+    seed: int = NumOpt(0, "--seed", ge=0, help="Seed of the first run's bin; run i uses seed + i."),
     configs: Path = typer.Option(Path("fixtures/configs/fullrun"), "--configs", help="Folder of the stages' "
                                  "config files (the pipeline's)."),
-    jobs: int = typer.Option(1, "--jobs", help="Runs side by side (processes)."),
-    sequence: int = typer.Option(0, "--sequence", help="Write the image sequence of this run (-1: none)."),
+    jobs: int = NumOpt(1, "--jobs", ge=1, help="Runs side by side (processes)."),
+    sequence: int = NumOpt(0, "--sequence", ge=-1, help="Write the image sequence of this run (-1: none)."),
     out: Path = OutOpt(None, "--out", kind="folder", help="Folder for assembly.json/.md and the image sequence."),
     keep: bool = typer.Option(False, "--keep", help="Also write each run's worlds before and after the handover, "
                               "its plan and the held shape (OUT/run<i>/): its handover or mount re-runs alone."),
@@ -630,12 +631,12 @@ def experiment_assembly(
 
 @experiment_app.command("bin-picking")
 def experiment_bin_picking(
-    bins: int = typer.Option(5, "--bins"),
-    cables: int = typer.Option(31, "--cables"),
-    seed: int = typer.Option(1, "--seed", help="Seed of the first bin; bin i uses seed + i."),
+    bins: int = NumOpt(5, "--bins", help="Bins.", ge=1),
+    cables: int = NumOpt(31, "--cables", help="Cables.", ge=1),
+    seed: int = NumOpt(1, "--seed", ge=0, help="Seed of the first bin; bin i uses seed + i."),
     out: Path = OutOpt(None, "--out", kind="folder", help="Folder for every pick's world, grasp, log and truth, and "
                              "table1.json / table1.md."),
-    jobs: int = typer.Option(1, "--jobs", help="Bins side by side (processes); the same table."),
+    jobs: int = NumOpt(1, "--jobs", ge=1, help="Bins side by side (processes); the same table."),
     config: Path = ConfigOpt,
     set_: list[str] = SetOpt,
 ) -> None:
@@ -656,12 +657,12 @@ def experiment_bin_picking(
 def experiment_depth_folder(
     folder: Path = typer.Option(..., "--folder", help="Folder of depth images (.png or .npy)."),
     out: Path = OutOpt(..., "--out", kind="folder", help="Folder for the overlays (segmentation | grasp) and grasps."),
-    depth_scale: float = typer.Option(0.001, "--depth-scale", help="Metres per depth image unit."),
+    depth_scale: float = NumOpt(0.001, "--depth-scale", gt=0, help="Metres per depth image unit."),
     depth_encoding: str = typer.Option("distance", "--depth-encoding", help="distance or near-bright."),
-    camera_height: float = typer.Option(1.0, "--camera-height", help="The camera's height over the world's "
+    camera_height: float = NumOpt(1.0, "--camera-height", gt=0, help="The camera's height over the world's "
                                         "z = 0 plane, looking down, m (near-bright: heights are measured from it)."),
-    fx: float = typer.Option(None, "--fx", help="Focal length in px (default: a 60 deg field of view)."),
-    cable_diameter: float = typer.Option(None, "--cable-diameter", help="Diameter of the cables, m "
+    fx: float = NumOpt(None, "--fx", gt=0, help="Focal length in px (default: a 60 deg field of view)."),
+    cable_diameter: float = NumOpt(None, "--cable-diameter", gt=0, help="Diameter of the cables, m "
                                          "(segment's and select-grasp's)."),
     config: Path = ConfigOpt,
     set_: list[str] = SetOpt,
@@ -688,16 +689,23 @@ def artifact_hash(paths: list[Path] = typer.Argument(..., help="Artifacts (.json
     from dlo import artifacts
 
     for p in paths:
+        artifacts.verify(p)  # a tampered, truncated or missing NPZ has no hash
         print(f"{artifacts.content_hash(p)}  {p}")
 
 
 @artifact_app.command("show")
-def artifact_show(path: Path = typer.Argument(..., help="Artifact (.json, .npz or stem).")) -> None:
+def artifact_show(
+    path: Path = typer.Argument(..., help="Artifact (.json, .npz or stem)."),
+    check: bool = typer.Option(False, "--check", help="Also load it as a stage would, NPZ included: exit 2 "
+                               "on any mismatch."),
+) -> None:
     """Schema, provenance and arrays of an artifact."""
     import json
 
     from dlo import artifacts
 
+    if check:
+        artifacts.verify(path)
     doc, json_path = artifacts.read_document(path)
     print(f"{json_path}: {doc['schema']}")
     print(json.dumps({"provenance": doc.get("provenance"), "arrays": doc.get("arrays")}, indent=1))
@@ -717,8 +725,8 @@ def config_show(stage: str = typer.Argument(..., help="Stage name, e.g. new-bin,
 @bench_app.command("sim")
 def bench_sim(
     cables: str = typer.Option("6,12,31", "--cables", help="Comma-separated bin sizes."),
-    seed: int = typer.Option(7, "--seed"),
-    captures: int = typer.Option(5, "--captures", help="Frames captured per bin for the timing."),
+    seed: int = NumOpt(7, "--seed", help="Seed.", ge=0),
+    captures: int = NumOpt(5, "--captures", ge=1, help="Frames captured per bin for the timing."),
 ) -> None:
     """Settle time and physics steps per second per bin size, and capture time per frame."""
     from cli.bench import bench_sim as run
@@ -736,14 +744,14 @@ _PHOTOS = Path(__file__).resolve().parents[2] / "shared" / "datasets" / "ariadne
 
 @bench_app.command("segment")
 def bench_segment_cmd(
-    repeats: int = typer.Option(3, "--repeats", help="Best of this many runs per case."),
+    repeats: int = NumOpt(3, "--repeats", ge=1, help="Best of this many runs per case."),
     sam2: bool = typer.Option(True, "--sam2/--no-sam2", help="Also time SAM2 (random weights: same compute)."),
     photos: bool = typer.Option(True, "--photos/--no-photos", help="Time segment on real photos (RGB only): "
                                 "the cable graph and the walk, at 896x672 and 640x480."),
     fixtures: bool = typer.Option(True, "--fixtures/--no-fixtures", help="Time each backend on the simulated "
                                   "fixture bins (RGB-D), by image size, prompt count and cable count."),
     folder: Path = typer.Option(_PHOTOS, "--folder", help="The photos (NNNNN.jpg); where absent, skipped."),
-    count: int = typer.Option(5, "--count", help="How many photos, spread over the folder."),
+    count: int = NumOpt(5, "--count", ge=1, help="How many photos, spread over the folder."),
 ) -> None:
     """Segmentation time per image on one core: run it as `taskset -c 0 dlo bench segment`.
 
@@ -774,7 +782,7 @@ def bench_segment_cmd(
 @bench_app.command("select-grasp")
 def bench_select_grasp_cmd(
     scenes: Path = typer.Option(Path("fixtures/scenes"), "--scenes", help="Folder with the fixture scenes."),
-    repeats: int = typer.Option(5, "--repeats"),
+    repeats: int = NumOpt(5, "--repeats", help="Repeats.", ge=1),
 ) -> None:
     """Time select-grasp per frame on the fixture bins (their segmentations made first, not timed)."""
     from cli.experiments import bench_select_grasp
@@ -785,8 +793,8 @@ def bench_select_grasp_cmd(
 
 @bench_app.command("reconstruct")
 def bench_reconstruct_cmd(
-    worlds: int = typer.Option(5, "--worlds", help="Held cells (seeds 0..N-1)."),
-    repeats: int = typer.Option(5, "--repeats"),
+    worlds: int = NumOpt(5, "--worlds", ge=1, help="Held cells (seeds 0..N-1)."),
+    repeats: int = NumOpt(5, "--repeats", help="Repeats.", ge=1),
 ) -> None:
     """Time reconstruct + correct per frame (one thread), with and without the segmentation."""
     from cli.bench import bench_reconstruct
@@ -797,7 +805,7 @@ def bench_reconstruct_cmd(
 
 @bench_app.command("plan-handover")
 def bench_plan_handover_cmd(
-    worlds: int = typer.Option(3, "--worlds", help="Held cells (seeds 0..N-1)."),
+    worlds: int = NumOpt(3, "--worlds", ge=1, help="Held cells (seeds 0..N-1)."),
     offsets: str = typer.Option("0.08,0.10,0.12,0.15", "--offsets", help="L_g values, m, comma-separated."),
     planner: str = typer.Option("RRTConnect", "--planner"),
 ) -> None:
@@ -851,8 +859,7 @@ def main() -> None:
             raise
         say(f"dlo: internal error: {type(e).__name__}: {e} (set DLO_DEBUG=1 for the traceback)")
         sys.exit(1)
-    if isinstance(code, int) and code:
-        sys.exit(code)
+    sys.exit(code if isinstance(code, int) else 0)
 
 
 if __name__ == "__main__":

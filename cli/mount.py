@@ -9,7 +9,7 @@ from pathlib import Path
 
 import typer
 
-from cli.common import CellOpt, ConfigOpt, ExecuteOpt, OutOpt, SetOpt, config_for, open_cell, provenance, say
+from cli.common import CellOpt, ConfigOpt, ExecuteOpt, NumOpt, OutOpt, SetOpt, config_for, open_cell, provenance, say
 from dlo.errors import InputError
 
 
@@ -25,7 +25,7 @@ def mount_cmd(
                                "collisions)."),
     overlay: Path = OutOpt(None, "--overlay", kind="file", help="Also write a PNG of the cell's overview camera after "
                                  "the mount."),
-    seed: int = typer.Option(None, "--seed", help="Seed of the sensor noise and the planner."),
+    seed: int = NumOpt(None, "--seed", ge=0, help="Seed of the sensor noise and the planner."),
     cell: Path = CellOpt,
     execute: bool = ExecuteOpt,
     config: Path = ConfigOpt,

@@ -28,7 +28,6 @@ import os
 import subprocess
 import types
 import typing
-import zipfile
 from pathlib import Path
 from typing import Any, ClassVar, TypeVar
 
@@ -60,6 +59,13 @@ class Artifact:
 
     KIND: ClassVar[str] = ""
     VERSION: ClassVar[tuple[int, int]] = (1, 0)
+    # Checked on load, with each array's rank, fixed sizes and dtype kind taken from its default:
+    NAN_OK: ClassVar[tuple[str, ...]] = ()  # float arrays where NaN means "no data" (inf never does)
+    SAME: ClassVar[tuple[tuple[str, ...], ...]] = ()  # groups of "array.axis" whose sizes agree
+
+    def check(self) -> str | None:
+        """What makes a loaded artifact unusable beyond its types and arrays (None: nothing)."""
+        return None
 
     @classmethod
     def schema(cls) -> str:
@@ -210,12 +216,22 @@ def read_document(path: str | os.PathLike) -> tuple[dict[str, Any], Path]:
     except OSError as e:
         raise InputError(f"{json_path}: cannot read ({e.strerror})") from None
     try:
-        doc = json.loads(raw)
+        doc = json.loads(raw, parse_constant=_no_constant)
     except (json.JSONDecodeError, UnicodeDecodeError) as e:
         raise InputError(f"{json_path}: invalid JSON ({e})") from None
+    except _NonFinite as e:
+        raise InputError(f"{json_path}: {e} in JSON (numbers must be finite)") from None
     if not isinstance(doc, dict) or not isinstance(doc.get("schema"), str):
         raise InputError(f"{json_path}: not a dlo artifact (no 'schema' field)")
     return doc, json_path
+
+
+class _NonFinite(ValueError):
+    pass
+
+
+def _no_constant(name: str):
+    raise _NonFinite(name)
 
 
 def content_hash(path: str | os.PathLike) -> str:
@@ -259,9 +275,25 @@ def _coerce(value: Any, tp: Any, where: str) -> Any:
     if origin is dict:
         _, vt = typing.get_args(tp) or (Any, Any)
         return {k: _coerce(v, vt, where) for k, v in value.items()}
-    if tp is float and isinstance(value, int):
-        return float(value)
+    if tp in _SCALARS:
+        return _scalar(value, tp, where)
     return value
+
+
+_SCALARS = {float: "a number", int: "an integer", str: "a string", bool: "true or false"}
+
+
+def _scalar(value: Any, tp: type, where: str) -> Any:
+    """A JSON scalar of the declared type: "diameter": "thick" or "robot": null is refused here,
+    not passed on to a stage (or a 4-minute mount) that fails on it or, worse, does not."""
+    ok = (isinstance(value, bool) if tp is bool else
+          isinstance(value, (int, float)) and not isinstance(value, bool) if tp is float else
+          isinstance(value, int) and not isinstance(value, bool) if tp is int else isinstance(value, str))
+    if not ok:
+        raise InputError(f"{where}: expected {_SCALARS[tp]}, got {json.dumps(value)[:40]}")
+    if tp is float and not np.isfinite(value):
+        raise InputError(f"{where}: expected a finite number, got {value!r}")
+    return float(value) if tp is float else value
 
 
 def from_dict(cls: type, data: dict[str, Any], where: str) -> Any:
@@ -276,6 +308,28 @@ def from_dict(cls: type, data: dict[str, Any], where: str) -> Any:
         elif f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
             raise InputError(f"{where}: missing field {f.name!r}")
     return cls(**kwargs)
+
+
+def artifact_class(kind: str) -> type[Artifact]:
+    """The class of artifacts of ``kind`` (every artifact class is defined in dlo.schema)."""
+    import dlo.schema  # noqa: F401  (defines them)
+
+    found, todo = {}, [Artifact]
+    while todo:
+        for sub in todo.pop().__subclasses__():
+            found.setdefault(sub.KIND, sub)
+            todo.append(sub)
+    if kind not in found:
+        raise InputError(f"unknown artifact kind dlo.{kind}")
+    return found[kind]
+
+
+def verify(path: str | os.PathLike) -> Saved:
+    """Load whatever artifact ``path`` is, with every check a stage's load makes (its NPZ
+    included): `dlo artifact show --check` and `dlo artifact hash`."""
+    doc, json_path = read_document(path)
+    kind, _, _ = _parse_schema(doc["schema"], json_path)
+    return load_with_provenance(artifact_class(kind), json_path)
 
 
 def load(cls: type[A], path: str | os.PathLike) -> A:
@@ -302,10 +356,51 @@ def load_with_provenance(cls: type[A], path: str | os.PathLike) -> Saved:
     if arrays_f:
         arrays = _load_arrays(json_path, doc["arrays"], [f.name for f in arrays_f])
     artifact = from_dict(cls, doc["data"], where)
+    if arrays:
+        _check_arrays(cls, arrays, artifact_paths(json_path)[1])
     for name, a in arrays.items():
         setattr(artifact, name, a)
+    problem = artifact.check()
+    if problem:
+        raise InputError(f"{json_path}: {problem}")
     provenance = from_dict(Provenance, doc["provenance"], f"{where}: provenance")
     return Saved(artifact, provenance, json_path)
+
+
+def _kind(dtype: np.dtype) -> str:
+    return "integer" if dtype.kind in "iu" else {"f": "float", "b": "bool"}.get(dtype.kind, dtype.str)
+
+
+def _check_arrays(cls: type, arrays: dict[str, np.ndarray], npz_path: Path) -> None:
+    """Each array as its field's default declares it (rank, the sizes of its later axes that are not
+    0 there, dtype kind, uint8 exactly), finite (NaN only where the class allows it), and the sizes in
+    ``cls.SAME`` in agreement: an NPZ with consistent hashes can still hold the wrong thing."""
+    defaults = {f.name: f.default_factory() for f in dataclasses.fields(cls)
+                if f.name in arrays and f.default_factory is not dataclasses.MISSING}
+    for name, a in arrays.items():
+        d = defaults.get(name)
+        if isinstance(d, np.ndarray):
+            # the first axis counts items (its default size says nothing); a later one of a size is fixed
+            want = "x".join(str(n) if n and i else "N" for i, n in enumerate(d.shape)) or "a scalar"
+            if a.ndim != d.ndim or any(m and i and n != m for i, (n, m) in enumerate(zip(a.shape, d.shape))):
+                raise InputError(f"{npz_path}: array {name!r} is {'x'.join(map(str, a.shape)) or 'a scalar'}, "
+                                 f"expected {want}")
+            if (d.dtype == np.uint8 and a.dtype != np.uint8) or _kind(a.dtype) != _kind(d.dtype):
+                raise InputError(f"{npz_path}: array {name!r} has dtype {a.dtype}, expected {d.dtype}")
+        if a.dtype.kind == "f" and a.size:
+            if np.isinf(a).any():
+                raise InputError(f"{npz_path}: array {name!r} holds infinite values")
+            if name not in cls.NAN_OK and np.isnan(a).any():
+                raise InputError(f"{npz_path}: array {name!r} holds NaN")
+    for group in cls.SAME:
+        sizes = {}
+        for ref in group:
+            name, axis = ref.rsplit(".", 1)
+            a = arrays.get(name)
+            if a is not None and a.ndim > int(axis) and a.size:  # an empty array: that part is absent
+                sizes[ref] = a.shape[int(axis)]
+        if len(set(sizes.values())) > 1:
+            raise InputError(f"{npz_path}: sizes do not agree: " + ", ".join(f"{r} {n}" for r, n in sizes.items()))
 
 
 def _load_arrays(json_path: Path, declared: dict[str, Any], names: list[str]) -> dict[str, np.ndarray]:
@@ -315,8 +410,18 @@ def _load_arrays(json_path: Path, declared: dict[str, Any], names: list[str]) ->
             raise InputError(f"{json_path}: missing array {name!r}")
     from dlo import outputs
 
+    source = outputs.readable(npz_path)
     try:
-        with np.load(outputs.readable(npz_path), allow_pickle=False) as npz:
+        with open(source, "rb") as f:
+            magic = f.read(4)
+    except FileNotFoundError:
+        raise InputError(f"{npz_path}: no such file (the arrays of {json_path.name})") from None
+    except OSError as e:
+        raise InputError(f"{npz_path}: cannot read ({e.strerror})") from None
+    if magic != b"PK\x03\x04":
+        raise InputError(f"{npz_path}: not an NPZ file (corrupt or of another kind)")
+    try:
+        with np.load(source, allow_pickle=False) as npz:
             out = {}
             for name in names:
                 if name not in npz.files:
@@ -324,8 +429,10 @@ def _load_arrays(json_path: Path, declared: dict[str, Any], names: list[str]) ->
                 out[name] = npz[name]
     except FileNotFoundError:
         raise InputError(f"{npz_path}: no such file (the arrays of {json_path.name})") from None
-    except (zipfile.BadZipFile, EOFError, ValueError, OSError) as e:
-        raise InputError(f"{npz_path}: corrupt NPZ ({e})") from None
+    except InputError:
+        raise
+    except Exception as e:  # zip, deflate, .npy header (numpy parses it as Python literals): corrupt, whatever raised
+        raise InputError(f"{npz_path}: corrupt NPZ ({type(e).__name__}: {e})") from None
     for name, a in out.items():
         if _array_sha(a) != declared[name].get("sha256"):
             raise InputError(f"{npz_path}: array {name!r} does not match its JSON (file from another run?)")

@@ -9,6 +9,7 @@ unknown key or a value of the wrong type is an error naming the key.
 from __future__ import annotations
 
 import dataclasses
+import math
 import tomllib
 import types
 import typing
@@ -20,11 +21,29 @@ from dlo.errors import InputError
 C = TypeVar("C")
 
 
-def field(default: Any, doc: str, paper: str | None = None) -> Any:
-    """A config field with its documentation (and the paper section its default comes from)."""
-    meta = {"doc": doc}
+def field(default: Any, doc: str, paper: str | None = None, *, ge: float | None = None, gt: float | None = None,
+          le: float | None = None, lt: float | None = None, ordered: bool = False, signed: bool = False,
+          limit: bool = False) -> Any:
+    """A config field with its documentation (and the paper section its default comes from).
+
+    Its range: ``ge``/``gt``/``le``/``lt`` bound a number or each number of a list; ``ordered``:
+    a list that must not decrease. A number whose default is not negative may not be negative
+    either, unless ``signed`` (lengths, times, counts, weights: most of them). A ``limit`` (the
+    largest input a stage takes on) changes no result: it is left out of the provenance."""
+    meta: dict[str, Any] = {"doc": doc}
+    if limit:
+        meta["limit"] = True
     if paper:
         meta["paper"] = paper
+    numbers = [v for v in (default if isinstance(default, (list, tuple)) else [default])
+               if isinstance(v, (int, float)) and not isinstance(v, bool)]
+    if ge is None and gt is None and not signed and numbers and min(numbers) >= 0:
+        ge = 0
+    bounds = {k: v for k, v in (("ge", ge), ("gt", gt), ("le", le), ("lt", lt)) if v is not None}
+    if bounds:
+        meta["range"] = bounds
+    if ordered:
+        meta["ordered"] = True
     if isinstance(default, (list, dict)) or dataclasses.is_dataclass(default):
         return dataclasses.field(default_factory=lambda: _copy(default), metadata=meta)
     return dataclasses.field(default=default, metadata=meta)
@@ -37,7 +56,19 @@ def _copy(v: Any) -> Any:
 
 
 def to_dict(config: Any) -> dict[str, Any]:
-    return dataclasses.asdict(config)
+    """The config as recorded in an artifact's provenance: every field but the limits."""
+    out = {}
+    for f in dataclasses.fields(config):
+        if f.metadata.get("limit"):
+            continue
+        value = getattr(config, f.name)
+        out[f.name] = to_dict(value) if dataclasses.is_dataclass(value) else _plain(value)
+    return out
+
+
+def _plain(value: Any) -> Any:
+    return dataclasses.asdict(value) if dataclasses.is_dataclass(value) else \
+        type(value)(_plain(v) for v in value) if isinstance(value, (list, tuple)) else value
 
 
 def _check_value(value: Any, tp: Any, key: str) -> Any:
@@ -62,6 +93,8 @@ def _check_value(value: Any, tp: Any, key: str) -> Any:
     if tp is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise InputError(f"config key {key!r}: expected a number, got {value!r}")
+        if not math.isfinite(value):
+            raise InputError(f"config key {key!r}: expected a finite number, got {value!r}")
         return float(value)
     if tp is str:
         if not isinstance(value, str):
@@ -83,7 +116,8 @@ def _check_value(value: Any, tp: Any, key: str) -> Any:
 
 def _build(cls: type[C], data: dict[str, Any], prefix: str = "", base: C | None = None) -> C:
     hints = typing.get_type_hints(cls)
-    names = {f.name for f in dataclasses.fields(cls)}
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    names = set(fields)
     for key in data:
         if key not in names:
             raise InputError(f"unknown config key {prefix + key!r} for {cls.__name__}")
@@ -94,8 +128,45 @@ def _build(cls: type[C], data: dict[str, Any], prefix: str = "", base: C | None 
             value = _build(type(current), value, prefix + key + ".", dataclasses.replace(current))
         else:
             value = _check_value(value, hints[key], prefix + key)
+            _check_range(value, fields[key].metadata, prefix + key)
         config = dataclasses.replace(config, **{key: value})
     return config
+
+
+_BOUNDS = {"ge": (lambda v, b: v >= b, ">="), "gt": (lambda v, b: v > b, ">"),
+           "le": (lambda v, b: v <= b, "<="), "lt": (lambda v, b: v < b, "<")}
+
+
+def _check_range(value: Any, meta: Any, key: str, label: str | None = None) -> None:
+    """The field's range (``field``'s ge/gt/le/lt/ordered) on a number or each number of a list."""
+    label = label or f"config key {key!r}"
+    items = list(value) if isinstance(value, (list, tuple)) else [value]
+    numbers = [v for v in items if isinstance(v, (int, float)) and not isinstance(v, bool)]
+    for v in numbers:
+        if isinstance(v, float) and not math.isfinite(v):
+            raise InputError(f"{label}: expected a finite number, got {v!r}")
+    for name, bound in meta.get("range", {}).items():
+        ok, sign = _BOUNDS[name]
+        for v in numbers:
+            if not ok(v, bound):
+                raise InputError(f"{label}: {v!r} is out of range (must be {sign} {bound:g})")
+    if meta.get("ordered") and any(b < a for a, b in zip(numbers, numbers[1:])):
+        raise InputError(f"{label}: {list(value)!r} must not decrease")
+
+
+def check_number(value: Any, label: str, **bounds: float) -> Any:
+    """A command-line number: finite and within ``bounds`` (ge/gt/le/lt), else an InputError."""
+    if value is not None:
+        _check_range(value, {"range": bounds}, "", label)
+    return value
+
+
+def describe_range(meta: Any) -> str:
+    """A field's range as text for `dlo config show` ("" where it has none)."""
+    parts = [f"{_BOUNDS[k][1]} {v:g}" for k, v in meta.get("range", {}).items()]
+    if meta.get("ordered"):
+        parts.append("not decreasing")
+    return ", ".join(parts)
 
 
 def from_mapping(cls: type[C], data: dict[str, Any]) -> C:
@@ -146,7 +217,8 @@ def to_toml(config: Any, prefix: str = "") -> str:
             continue
         doc = f.metadata.get("doc", "")
         paper = f.metadata.get("paper")
-        lines.append(f"# {doc}" + (f" [paper: {paper}]" if paper else ""))
+        bounds = describe_range(f.metadata)
+        lines.append(f"# {doc}" + (f" [paper: {paper}]" if paper else "") + (f" [range: {bounds}]" if bounds else ""))
         lines.append(f"{f.name} = {_toml_value(value)}")
     for name, value in tables:
         lines.append("")

@@ -62,12 +62,41 @@ def upright(array: np.ndarray, orientation: int) -> np.ndarray:
     return np.ascontiguousarray(_UPRIGHT.get(orientation, _UPRIGHT[1])(array))
 
 
-def read_image(path: Path | str, flags: int | None = None) -> np.ndarray:
+# Larger images are refused before they are decoded (a stage's memory grows with the pixels:
+# segment on 10000 x 10000 passed 6 GB); a stage's config can raise it (segment: max_pixels).
+MAX_PIXELS = 40_000_000
+
+
+def check_file(path: Path | str, max_pixels: int = MAX_PIXELS) -> None:
+    """Refuse an image file that is truncated or larger than ``max_pixels``, before decoding it:
+    OpenCV decodes a truncated JPEG partly (grey below the cut, and libjpeg's warning on stderr)."""
+    from PIL import Image, UnidentifiedImageError
+
+    path = Path(path)
+    try:
+        with Image.open(path) as im:
+            fmt, (W, H) = im.format, im.size
+        size = path.stat().st_size
+        with open(path, "rb") as f:
+            f.seek(max(0, size - 4096))
+            tail = f.read()
+    except FileNotFoundError:
+        raise InputError(f"{path}: no such image") from None
+    except (OSError, UnidentifiedImageError, ValueError, SyntaxError) as e:
+        raise InputError(f"{path}: cannot read the image ({e})") from None
+    if W * H > max_pixels:
+        raise InputError(f"{path}: {W}x{H} is larger than {max_pixels} px (raise max_pixels to read it)")
+    if (fmt == "JPEG" and b"\xff\xd9" not in tail) or (fmt == "PNG" and b"IEND" not in tail):
+        raise InputError(f"{path}: the {fmt} file is truncated")
+
+
+def read_image(path: Path | str, flags: int | None = None, max_pixels: int = MAX_PIXELS) -> np.ndarray:
     """The image in ``path`` as OpenCV decodes it with ``flags`` (default ``IMREAD_UNCHANGED``:
     grey H x W or BGR(A) H x W x C, 8 or 16 bit as stored), upright. InputError where it cannot
-    be read."""
+    be read, is truncated or has more than ``max_pixels``."""
     import cv2
 
+    check_file(path, max_pixels)
     flags = cv2.IMREAD_UNCHANGED if flags is None else flags
     if flags != cv2.IMREAD_UNCHANGED:  # UNCHANGED always ignores it; any other flag must be told
         flags |= cv2.IMREAD_IGNORE_ORIENTATION
@@ -77,11 +106,11 @@ def read_image(path: Path | str, flags: int | None = None) -> np.ndarray:
     return upright(img, exif_orientation(path))
 
 
-def read_rgb(path: Path | str) -> np.ndarray:
+def read_rgb(path: Path | str, max_pixels: int = MAX_PIXELS) -> np.ndarray:
     """A colour image file as RGB, H x W x 3 (alpha dropped; depth as stored), upright."""
     import cv2
 
-    bgr = read_image(path)
+    bgr = read_image(path, max_pixels=max_pixels)
     if bgr.ndim != 3:
         raise InputError(f"{path}: not a colour image")
     return np.ascontiguousarray(cv2.cvtColor(bgr[..., :3], cv2.COLOR_BGR2RGB))

@@ -18,8 +18,8 @@ from dlo.world import BIN_CABLE_DIAMETER, FULL_RUN_CABLE_DIAMETER, GripperSpec
 
 @dataclass
 class SegmentConfig:
-    n_prompts: int = field(20, "point prompts N sampled along the top-layer skeleton", "Fig. 3")
-    t_merge: float = field(0.40, "merge two masks whose IoU exceeds this", "Alg. 1, Fig. 3 (full run 0.30)")
+    n_prompts: int = field(20, "point prompts N sampled along the top-layer skeleton", "Fig. 3", ge=1)
+    t_merge: float = field(0.40, "merge two masks whose IoU exceeds this", "Alg. 1, Fig. 3 (full run 0.30)", le=1)
     t_discard: float = field(0.10, "keep a mask only if its IoU with every kept mask is at most this", "Alg. 1, Fig. 3")
     a_threshold: int = field(
         15000, "top layer: contiguous area (px) that stops the depth threshold search", "Fig. 3 (full run 4000)"
@@ -27,7 +27,7 @@ class SegmentConfig:
     a_threshold_resolution: tuple[int, int] = field(
         (1280, 960),
         "image size A_threshold is counted in (the rc_visard 65c's); other sizes scale it by their pixel count",
-    )
+        gt=0)
     min_mask_area: int = field(
         800, "raw masks smaller than this (px, counted like A_threshold) are dropped before Algorithm 1: "
         "fragments of a walk that could not get going (200 px at 640x480 ~ 6 cm of an 11 mm cable; 2000 "
@@ -40,8 +40,12 @@ class SegmentConfig:
     min_score: float = field(
         0.5, "raw masks scored below this are dropped before Algorithm 1 (embedded with depth: whether each end of "
         "the walk is where the cable ends, times the height agreement, dlo/perception/embedded.py: a walk "
-        "open at one end scores under 0.3; sam2: its predicted IoU)")
+        "open at one end scores under 0.3; sam2: its predicted IoU)", le=1)
     crop_margin: int = field(40, "px around the workspace polygon that segmentation still looks at")
+    max_pixels: int = field(40_000_000, "images with more pixels are refused (memory grows with them: 10000 x "
+                            "10000 took 6 GB)", ge=1, limit=True)
+    max_prompts: int = field(2000, "n_prompts above this is refused (each prompt's mask is an image)", ge=1,
+                             limit=True)
     floor_band: float = field(
         0.004, "where the frame knows the bin's floor: a surface less than this above it is floor, never top "
         "layer, m (a cable lying on the floor rises a diameter above it; depth noise about 1 mm)")
@@ -75,11 +79,11 @@ class SelectGraspConfig:
     median_filter: int = field(15, "depth-hole filling median filter size, px", "authors' implementation")
     prune: int = field(20, "skeleton ends pruned by min(prune, n/4) points", "authors' implementation")
     spur: float = field(10.0, "skeleton branches shorter than this (px) that end freely are spurs, pruned")
-    spacing: float = field(0.005, "point spacing of the shape S, m")
+    spacing: float = field(0.005, "point spacing of the shape S, m", gt=0)
     cable_diameter: float = field(BIN_CABLE_DIAMETER, "diameter of the cables, m: the axis lies a radius "
                                   "below the seen surface; depth jumps of half of it are outliers")
     r_step: float = field(0.05, "alternative grasp positions on a cable: R +- k r_step ...")
-    r_range: tuple[float, float] = field((0.05, 0.95), "... within this fraction of the length")
+    r_range: tuple[float, float] = field((0.05, 0.95), "... within this fraction of the length", le=1, ordered=True)
     jaw_opening: float = field(0.040, "finger opening while descending, m (the 2F-85 opens up to 0.085)")
     height_clearance: float = field(
         0.004, "a finger footprint is blocked where something is higher than the target's top by this, m "
@@ -106,7 +110,7 @@ class SelectGraspConfig:
 class PickConfig:
     eta_fz: float = field(1.175, "entanglement safety factor: T_Fz = m_DLO g eta_Fz", "Eq. 1, Fig. 3")
     cable_mass: float = field(0.13, "m_DLO: the mass of one cable, kg (a property of the product)", "Sec. IV-A")
-    max_grasp_attempts: int = field(2, "a bin is done when no grasp pose is found after this many", "Sec. IV-A")
+    max_grasp_attempts: int = field(2, "a bin is done when no grasp pose is found after this many", "Sec. IV-A", ge=1)
     end: str = field("place", "after isolating the cable: place it on the table (experiment) or hold it (pipeline)")
     approach_clearance: float = field(0.12, "the approach pose: TCP this far above the bin's rim, m")
     grasp_depth: float = field(
@@ -119,7 +123,7 @@ class PickConfig:
     measure_height: float = field(0.85, "the static measurement pose: TCP this high above the bin's centre, m "
                                   "(a whole cable hangs free of the pile below it)")
     settle_time: float = field(0.6, "wait at the measurement pose before measuring, s (the swing dies down)")
-    ft_samples: int = field(60, "F/T samples averaged per measurement (one per physics step)")
+    ft_samples: int = field(60, "F/T samples averaged per measurement (one per physics step)", ge=1)
     closed_fraction: float = field(0.3, "jaws closed to less than this fraction of the cable diameter: nothing grasped")
     cable_diameter: float = field(BIN_CABLE_DIAMETER, "diameter of the cables, m (for the closed-jaw test)")
     dropped_fraction: float = field(0.5, "a load below this fraction of m_DLO g at the measurement pose: dropped")
@@ -140,14 +144,14 @@ class PickConfig:
     pendulum_cycles: int = field(2, "... its number of cycles")
     place_offset: tuple[float, float] = field(
         (0.70, 0.0), "the table position: XY from the bin's centre, m (at 0.50 m a cable let go there fell "
-        "half back over the bin's wall)")
+        "half back over the bin's wall)", signed=True)
     place_height: float = field(0.30, "TCP height when releasing on the table, m")
     reach_tolerance: float = field(0.01, "a move that ends farther than this from its pose was blocked, m")
     joint_speed: float = field(
         2.0, "joint moves: the fastest joint's mean speed, rad/s (its cosine profile peaks at pi/2 of it: 3.1 rad/s, "
         "the UR10e's elbow and wrist limit; its base and shoulder allow 2.09, so the empty arm's base turns home "
         "and back run up to 1.5x faster than a real UR10e's, the loaded lift to the measurement pose, led by the "
-        "elbow, does not)")
+        "elbow, does not)", gt=0)
     linear_speed: float = field(0.25, "TCP speed of straight lines (descend, lift), m/s")
     seed: int = field(0, "seed of the F/T sensor noise")
 
@@ -182,7 +186,7 @@ class ReconstructConfig:
     prune: int = field(5, "skeleton ends pruned by min(prune, n/4) pixels (the raw points keep the cable's ends)")
     spur: float = field(10.0, "skeleton branches shorter than this that end freely are spurs, px")
     min_piece: int = field(60, "mask pieces smaller than this are not lifted, px")
-    dbscan_eps: float = field(0.02, "DBSCAN neighbourhood radius, m", "Alg. 2; authors' implementation")
+    dbscan_eps: float = field(0.02, "DBSCAN neighbourhood radius, m", "Alg. 2; authors' implementation", gt=0)
     dbscan_min_samples: int = field(10, "DBSCAN core-point threshold T_n", "Alg. 2; authors' implementation")
     gap_min: float = field(0.01, "gaps longer than this are bridged by a polynomial, m", "authors' implementation")
     max_bridge: float = field(0.12, "gaps longer than this are not bridged: the shape is the chain of stretches "
@@ -194,7 +198,7 @@ class ReconstructConfig:
                                "support points reach 4 cm into each side (at 5 mm, 10 cm of a drooping end "
                                "bent the fit, and the bridge missed the grasp by 4.4 mm instead of 3.0)")
     poly_fill: int = field(100, "points that fill a bridged gap", "authors' implementation")
-    spacing: float = field(0.005, "point spacing of the reconstructed shape, m")
+    spacing: float = field(0.005, "point spacing of the reconstructed shape, m", gt=0)
     segment: SegmentConfig = field(_inclined_segment(), "the segmenter on the inclined view (prompts: step 2)")
 
 
@@ -210,7 +214,7 @@ class CorrectConfig:
         "what the walks leave on each side), else its nearest point, m")
     match_radius: float = field(
         0.05, "only a bridged gap within this of p_c is where the jaws are; with none that near, p~_c is the "
-        "nearest point of S~ (the grasp was in view), m")
+        "nearest point of S~ (the grasp was in view), m", gt=0)
     without_contact: str = field(
         "fail", "when the gel shows no imprint (the cable slid along the fingers): fail (exit 2), or keep the visual "
         "shape, uncorrected (the full run: the handover's ViTac re-grasps then do the correcting)")

@@ -43,7 +43,7 @@ class World(Artifact):
     gripper_command: dict[str, float] = dataclasses.field(default_factory=dict)
     # cables taken out of the cell (1.1): placed on the table by a pick; no longer simulated
     removed: list[int] = dataclasses.field(default_factory=list)
-    settle: dict[str, float] = dataclasses.field(default_factory=dict)
+    settle: dict[str, float | bool] = dataclasses.field(default_factory=dict)
     seg_cable: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0, np.int32))
     seg_pos: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 3)))
     seg_quat: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 4)))
@@ -73,6 +73,8 @@ class Frame(Artifact):
 
     KIND = "frame"
     VERSION = (1, 1)  # 1.1: workspace_floor
+    NAN_OK = ("depth",)
+    SAME = (("rgb.0", "depth.0"), ("rgb.1", "depth.1"))
 
     camera: str
     model: str
@@ -94,6 +96,19 @@ class Frame(Artifact):
         """The height of the workspace's floor (world z, m), None where the frame does not know it."""
         return float(np.mean([c[2] for c in self.workspace_floor])) if self.workspace_floor else None
 
+    def check(self) -> str | None:
+        image = self.rgb if self.rgb.size else self.depth
+        if not image.size:
+            return "the frame has neither an image nor depth"
+        K = self.intrinsics
+        if (K.height, K.width) != image.shape[:2]:
+            return f"intrinsics are {K.width}x{K.height}, the image {image.shape[1]}x{image.shape[0]}"
+        if not (K.fx > 0 and K.fy > 0):
+            return f"focal lengths must be positive (fx {K.fx:g}, fy {K.fy:g})"
+        if self.depth.size and not np.isfinite(self.depth).any():
+            return "depth has no valid pixel"
+        return None
+
 
 @dataclass
 class FrameTruth(Artifact):
@@ -101,6 +116,8 @@ class FrameTruth(Artifact):
 
     KIND = "frame_truth"
     VERSION = (1, 0)
+    NAN_OK = ("depth_true",)
+    SAME = (("centreline.0", "centreline_cable.0"), ("cable_ids.0", "depth_true.0"), ("cable_ids.1", "depth_true.1"))
 
     frame_hash: str
     T_world_camera_true: list[list[float]]
@@ -123,6 +140,7 @@ class Segmentation(Artifact):
 
     KIND = "segmentation"
     VERSION = (1, 0)
+    SAME = (("masks.0", "scores.0"), ("masks.1", "top_layer.0"), ("masks.2", "top_layer.1"))
 
     backend: str
     width: int
@@ -256,6 +274,7 @@ class HeldShape(Artifact):
 
     KIND = "held_shape"
     VERSION = (1, 0)
+    SAME = (("points.0", "observed.0"), ("raw.0", "raw_cluster.0"))
 
     frame_hash: str | None
     robot: str  # the robot whose gripper holds it
@@ -275,6 +294,9 @@ class HeldShape(Artifact):
     raw: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 3)))  # S^: the lifted points
     raw_cluster: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0, np.int32))  # DBSCAN label, -1 noise
     mask: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 0), bool))  # the held cable's pixels
+
+    def check(self) -> str | None:
+        return None if self.diameter > 0 else f"diameter must be positive, got {self.diameter:g}"
 
 
 @dataclass
@@ -439,6 +461,12 @@ class ShapeSeries(Artifact):
     def shape(self, i: int) -> np.ndarray:
         return self.points[self.offsets[i]:self.offsets[i + 1]]
 
+    def check(self) -> str | None:
+        o = self.offsets
+        if len(o) != len(self.stamps_ns) + 1 or o[0] != 0 or o[-1] != len(self.points) or (np.diff(o) < 0).any():
+            return "offsets do not index the points (M + 1 non-decreasing, from 0 to the number of points)"
+        return None
+
 
 @dataclass
 class WrenchSeries(Artifact):
@@ -446,6 +474,7 @@ class WrenchSeries(Artifact):
 
     KIND = "wrench_series"
     VERSION = (1, 0)
+    SAME = (("stamps_ns.0", "force.0", "torque.0"),)
 
     source: str  # "bag", "sim" or "real"
     frame_id: str  # the frame the wrench is expressed in (the sensor's)
@@ -461,6 +490,8 @@ class JointSeries(Artifact):
 
     KIND = "joint_series"
     VERSION = (1, 0)
+    NAN_OK = ("position", "velocity", "effort")
+    SAME = (("stamps_ns.0", "position.0", "velocity.0", "effort.0"),)
 
     source: str  # "bag", "sim" or "real"
     names: list[str]  # the columns

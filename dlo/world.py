@@ -36,7 +36,7 @@ class CableSpec:
         "cable length without connectors, m. The paper gives none for bin picking; 0.50 m is a "
         "typical high-voltage harness branch and spans the bin's long side, so cables lie curved "
         "and cross each other as in Fig. 3",
-    )
+        gt=0)
     diameter: float = field(BIN_CABLE_DIAMETER, "cable diameter, m", "Sec. IV-A")
     mass: float = field(0.13, "total mass including both connectors, kg", "Sec. IV-A")
     connector_mass: float = field(0.012, "mass of each dummy connector, kg (part of `mass`)")
@@ -122,7 +122,8 @@ class TactileSpec:
         "along the finger towards its tip. The long side runs along the finger: a cable crosses the pad, "
         "and where it sits along the finger is what the image measures")
     resolution: tuple[int, int] = field((240, 320), "tactile image width, height, px")
-    centre_below_tcp: float = field(0.0, "the sensing area's centre lies this far below the TCP along the finger, m")
+    centre_below_tcp: float = field(0.0, "the sensing area's centre lies this far below the TCP along the finger, m",
+                                    signed=True)
 
 
 @dataclass
@@ -180,7 +181,7 @@ class ClipSpec:
     slot_depth: float = field(0.014, "from the lips' top down to the slot's floor (the base plate's top), m")
     pocket_width: float = field(0.012, "between the posts under the lips, m: wider than the cable")
     lip_height: float = field(0.0025, "lip thickness, m: the pocket under the lips is slot_depth - lip_height high")
-    length: float = field(0.016, "along the cable, m")
+    length: float = field(0.016, "along the cable, m", gt=0)
     post_thickness: float = field(0.006, "each post's thickness across the slot, m")
     base_height: float = field(0.03, "the pedestal under the slot, m: a formboard clip stands off the board, so "
                                "that fingers holding the cable either side of it clear the board (the Pandas' "
@@ -203,7 +204,7 @@ class BoardSpec:
 class SimParams:
     """pybullet settings; why each value, in dlo/sim/cable.py."""
 
-    timestep: float = field(1 / 240, "physics step, s")
+    timestep: float = field(1 / 240, "physics step, s", gt=0)
     solver_iterations: int = field(60, "constraint solver iterations per step")
     constraint_erp: float = field(
         0.9, "error reduction of the joint constraints: at pybullet's 0.2 the spring torques left joints stretched 7 %"

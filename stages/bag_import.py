@@ -36,7 +36,7 @@ class BagImportConfig:
     world_frame: str = field("world", "frame: the tf frame T_world_camera is looked up from")
     camera_height: float = field(
         1.0, "frame: without a tf path from world_frame to the camera, the camera is taken as looking "
-        "straight down from this height over the world origin, m (frame import's assumption)")
+        "straight down from this height over the world origin, m (frame import's assumption)", gt=0)
     sync_tolerance: float = field(
         0.02, "frame: largest stamp difference between the colour image and the depth image paired "
         "with it, s (unsynchronised 30 Hz streams differ by up to 17 ms)")

@@ -43,7 +43,7 @@ class HandoverConfig:
     grasp: VitacGraspConfig = field(VitacGraspConfig(), "the ViTac grasp and its re-grasps: correction, regrasp_above "
                                     "(0.93 cm), max_regrasps (3) ... (dlo/control/vitac_grasp.py)", "Sec. III-B, IV-B")
     joint_speed: float = field(1.0, "the fastest joint's mean speed along each leg of the planned trajectory, "
-                               "rad/s (peak: pi/2 of it)")
+                               "rad/s (peak: pi/2 of it)", gt=0)
     approach_speed: float = field(0.25, "fastest joint speed on the last, straight approach, rad/s")
     search: tuple[tuple[float, float], ...] = field(
         ((0.0, 0.015), (0.0, 0.030), (0.015, 0.015), (-0.015, 0.015)),

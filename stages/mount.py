@@ -194,7 +194,7 @@ class MountConfig:
     linear_speed: float = field(0.06, "TCP speed of the straight moves, m/s")
     turn_speed: float = field(0.5, "... and the speed of their turn, rad/s")
     joint_speed: float = field(0.8, "the fastest joint's mean speed of the joint-space moves, rad/s (peak: pi/2 "
-                               "of it)")
+                               "of it)", gt=0)
     release_opening: float = field(0.015, "a hand letting go opens this much wider than the cable, m")
     release_settle: float = field(1.0, "a hand letting go waits this long with its fingers open round the cable "
                                   "before backing off, s")

@@ -17,7 +17,7 @@ from dlo.schema import World
 
 @dataclasses.dataclass
 class MoveConfig:
-    joint_speed: float = field(1.0, "the fastest joint's mean speed along each leg, rad/s (peak: pi/2 of it)")
+    joint_speed: float = field(1.0, "the fastest joint's mean speed along each leg, rad/s (peak: pi/2 of it)", gt=0)
     settle_time: float = field(0.8, "wait after the move, s: the carried cable's swing dies down")
     reach_tolerance: float = field(0.01, "a move that ends farther than this from its pose failed, m")
 

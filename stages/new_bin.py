@@ -26,11 +26,16 @@ class NewBinConfig:
     handling_jaws: str = field(
         "printed", "the UR10e's jaws: printed (3D-printed, for the bin-picking experiment alone) or vitac (a ViTac "
         "sensor in the left jaw, for a run that goes on to the handover)", "Sec. IV")
+    max_cables: int = field(200, "more cables than this are refused (settling time grows with the square of "
+                            "their number: 31 take ~20 s)", ge=1, limit=True)
 
 
 def new_bin(config: NewBinConfig, progress: Callable[[str], None] | None = None) -> World:
     if config.cables < 1:
         raise InputError(f"--cables must be at least 1, got {config.cables}")
+    if config.cables > config.max_cables:
+        raise InputError(f"--cables {config.cables} is more than max_cables {config.max_cables} (raise it with "
+                         "--set max_cables=N)")
     if config.cable.length <= 0 or config.cable.diameter <= 0 or config.cable.mass <= 2 * config.cable.connector_mass:
         raise InputError("cable length, diameter and mass must be positive, and the mass above the connectors'")
     if config.handling_jaws not in ("printed", "vitac"):

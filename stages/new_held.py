@@ -40,7 +40,8 @@ class NewHeldConfig:
     tcp: tuple[float, float, float] = field(
         (0.80, -0.60, 0.55), "the UR10e's TCP in the handover area, world, m (under the inclined camera)")
     yaw: float = field(
-        0.0, "direction of the held cable in the XY plane, rad (0: along x, across the inclined camera's view)")
+        0.0, "direction of the held cable in the XY plane, rad (0: along x, across the inclined camera's view)",
+        signed=True)
     in_hand_centre: float = field(
         -0.005, "the cable is laid this far from the TCP along the fingers (negative: towards the palm), m: "
         "under pybullet's friction a squeezed cable creeps towards the fingertips while it settles (by 5.2 mm on "

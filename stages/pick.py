@@ -33,7 +33,7 @@ def pick(world: World, grasp: Grasp, config: PickConfig, world_hash: str, grasp_
     from dlo.sim.cell import SimCell
 
     if config.end not in ("place", "hold"):
-        raise ActionError(f"pick end {config.end!r}: expected place or hold")
+        raise InputError(f"pick end {config.end!r}: expected place or hold")
     spec = world.robot(robot)
     if spec.gripper is None or spec.ft_sensor is None:
         raise ActionError(f"robot {robot!r} has no gripper and wrist F/T sensor to pick with")

@@ -59,6 +59,12 @@ def segment(rgb: np.ndarray, depth: np.ndarray | None, intrinsics: Intrinsics, c
 
     segmenter.check_image(rgb, depth)
     H, W = rgb.shape[:2]
+    if H * W > config.max_pixels:
+        raise InputError(f"the image is {W}x{H}, more than max_pixels {config.max_pixels} (raise it with "
+                         "--set max_pixels=N)")
+    if config.n_prompts > config.max_prompts:
+        raise InputError(f"n_prompts {config.n_prompts} is more than max_prompts {config.max_prompts} (raise it "
+                         "with --set max_prompts=N)")
     sam = segmenter.load_sam2(config)  # first: a missing checkpoint fails before any work
     a_px = config.a_threshold_px(W, H)
     # Work on the workspace's bounding box (plus a margin for cables that rise out of it): the

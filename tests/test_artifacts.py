@@ -16,7 +16,7 @@ class Sample(Artifact):
 
     name: str
     values: list[float]
-    image: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0,)))
+    image: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 0)))
 
 
 def _save(tmp_path, **prov):

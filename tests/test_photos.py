@@ -121,7 +121,7 @@ def test_bad_input_exits_2_and_writes_nothing(tmp_path):
     blocker = tmp_path / "file"
     blocker.write_text("x")
     r = run_dlo("sim", "new-photos", "--count", 1, "--out", blocker / "set")
-    assert _one_line_error(r) and "cannot write" in r.stderr
+    assert _one_line_error(r) and "not a folder" in r.stderr
     r = run_dlo("sim", "new-photos", "--count", 1, "--out", tmp_path / "b", "--set", "cables=[0, 2]")
     assert _one_line_error(r) and not (tmp_path / "b").exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["file", "taken"]

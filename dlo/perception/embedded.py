@@ -72,7 +72,7 @@ class EmbeddedConfig:
     cable_length: float = field(0.0, "length of the cables, m, where known (0: unknown, the default). With depth it "
                                 "refines a walk's score by the share of it seen, lowering it by at most a quarter; "
                                 "whether a mask survives rests on how its walk ended, never on this")
-    step: float = field(3.0, "walking step, px")
+    step: float = field(3.0, "walking step, px", gt=0)
     max_shift: float = field(1.5, "largest sideways correction per step, px (bounds the turn per step)")
     dz_step: float = field(0.003, "largest deviation of the cable's top surface from its predicted height per step, m")
     max_slope: float = field(0.7, "steepest slope the walk follows (rise over run; 0.7 = 35 deg)")

@@ -26,18 +26,19 @@ from dlo.schema import GraspCandidate, World
 @dataclasses.dataclass
 class PlanHandoverConfig:
     robot: str = field("panda_a", "the mounting robot that takes the cable over")
-    l_g: float = field(0.10, "the co-grasp's offset along the shape from the holding grasp, m", "Sec. IV-B: 0.08-0.15")
+    l_g: float = field(0.10, "the co-grasp's offset along the shape from the holding grasp, m", "Sec. IV-B: 0.08-0.15",
+                       gt=0)
     toward: str = field("longer", "which way along the shape: towards its longer free end (longer), first or last")
     rolls_deg: tuple[float, ...] = field((-60.0, -30.0, 0.0, 30.0, 60.0), "rolls of the normal about the tangent, "
                                          "deg (each with the tangent both ways: both sides of the cable)")
     pregrasp: float = field(0.08, "the pre-grasp backs off this far along the approach, m")
     planner: str = field("RRTConnect", "OMPL planner (RRTConnect, RRT, RRTstar, PRM, BITstar, AORRTC, KPIECE1)")
-    time_limit: float = field(0.5, "planner time per candidate, s")
+    time_limit: float = field(0.5, "planner time per candidate, s", gt=0)
     resolution: float = field(0.01, "motions are checked for collision every this much joint-space distance, rad")
     ik_restarts: int = field(8, "random restarts of the pre-grasp's IK (the Panda's redundancy needs them)")
     keep_clear: float = field(0.03, "the cable within this of the grasp point is not an obstacle, m")
     cable_margin: float = field(0.005, "the cable's capsules are this much thicker than the cable, m")
-    joint_speed: float = field(1.0, "the fastest joint's mean speed along each leg, rad/s (peak: pi/2 of it)")
+    joint_speed: float = field(1.0, "the fastest joint's mean speed along each leg, rad/s (peak: pi/2 of it)", gt=0)
     seed: int = field(0, "seed of the IK restarts and the planner")
 
 

@@ -68,7 +68,7 @@ class PhotoConfig:
     size: tuple[int, int] = field((896, 672), "image width, height, px")
     camera_height: float = field(
         0.45, "camera above the cloth, m, looking straight down with a 60 deg horizontal field of view (the "
-        "intrinsics ``dlo segment --rgb`` assumes for a photo): at 896 px wide, ~1700 px per m on the cloth")
+        "intrinsics ``dlo segment --rgb`` assumes for a photo): at 896 px wide, ~1700 px per m on the cloth", gt=0)
     cables: tuple[int, int] = field((1, 4), "number of cables (inclusive range)")
     diameter_px: Range = field((8.0, 22.0), "cable diameter as it appears on the image, px (one per image)")
     length_px: Range = field((1000.0, 2400.0), "length of each cable, px on the image (the diagonal is 1120)")
