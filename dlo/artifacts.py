@@ -22,6 +22,7 @@ import dataclasses
 import datetime as _dt
 import functools
 import hashlib
+import importlib
 import io
 import json
 import os
@@ -312,7 +313,7 @@ def from_dict(cls: type, data: dict[str, Any], where: str) -> Any:
 
 def artifact_class(kind: str) -> type[Artifact]:
     """The class of artifacts of ``kind`` (every artifact class is defined in dlo.schema)."""
-    import dlo.schema  # noqa: F401  (defines them)
+    importlib.import_module("dlo.schema")  # defines them
 
     found, todo = {}, [Artifact]
     while todo:

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from dlo.errors import ActionError
+from dlo.errors import ActionError, InputError
 from dlo.params import PickConfig
 from dlo.schema import Grasp, PickLog, PickTruth, Transition, World
 
