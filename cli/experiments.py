@@ -48,7 +48,8 @@ def segment_on_bins(bins: int, cables: int, seed: int, out: Path | None, segment
            f"{sum(sc['top_layer_hit'] for sc in scenes)}/{bins}, segment {np.mean([sc['segment_s'] for sc in scenes]):.3f} s/frame")
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
-        (out / "segment_experiment.json").write_text(json.dumps({"summary": total, "scenes": scenes}, indent=1))
+        artifacts.write_bytes_atomic(out / "segment_experiment.json",
+                                     json.dumps({"summary": total, "scenes": scenes}, indent=1).encode())
 
 
 def dataset_scenes(folder: Path, limit: int | None) -> Iterator[tuple[Path, np.ndarray, np.ndarray]]:
@@ -454,7 +455,8 @@ def select_grasp_on_depth_images(folder: Path, out: Path, import_options: dict, 
                f"  {below_mm}  {'yes' if ok else 'NO'}")
     summary = {"images": len(images), "grasps": done, "on_top": passed, "jaw_length_m": jaw,
                "cable_diameter_m": grasp_config.cable_diameter}
-    (out / "depth_folder.json").write_text(json.dumps({"summary": summary, "rows": rows}, indent=1))
+    artifacts.write_bytes_atomic(out / "depth_folder.json",
+                                 json.dumps({"summary": summary, "rows": rows}, indent=1).encode())
     yield (f"all  {done}/{len(images)} images with a grasp, {passed}/{len(images)} on top (the surface at p_g "
            f"within {1000 * grasp_config.cable_diameter:.0f} mm of the highest within {1000 * jaw:.0f} mm); "
            f"overlays in {out}")

@@ -168,8 +168,10 @@ def _read_depth(path: Path, scale: float, encoding: str = "distance", camera_hei
     if path.suffix == ".npy":
         try:
             return np.load(path, allow_pickle=False).astype(np.float32)
-        except (OSError, ValueError) as e:
-            raise InputError(f"{path}: cannot read depth ({e})") from None
+        except FileNotFoundError:
+            raise InputError(f"{path}: no such depth file") from None
+        except Exception as e:  # a corrupt .npy fails in numpy's header parser with whatever it raises
+            raise InputError(f"{path}: cannot read depth ({type(e).__name__}: {e})") from None
     raw = read_image(path)
     if raw.ndim == 3:  # a grey image saved with colour channels
         if not all(np.array_equal(raw[..., 0], raw[..., c]) for c in range(1, min(3, raw.shape[2]))):

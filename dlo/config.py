@@ -193,6 +193,12 @@ def load_config(cls: type[C], path: str | Path | None = None, overrides: list[st
             data = tomllib.loads(p.read_text())
         except FileNotFoundError:
             raise InputError(f"{p}: no such config file") from None
+        except IsADirectoryError:
+            raise InputError(f"{p}: is a folder, not a config file") from None
+        except OSError as e:
+            raise InputError(f"{p}: cannot read the config ({e.strerror})") from None
+        except UnicodeDecodeError:
+            raise InputError(f"{p}: not a text file (a TOML config is expected)") from None
         except tomllib.TOMLDecodeError as e:
             raise InputError(f"{p}: invalid TOML ({e})") from None
     for text in overrides:

@@ -121,42 +121,106 @@ def _segment_args(tmp_path, *extra):
     return ["segment", "--frame", FRAME, "--out", tmp_path / "seg", "--overlay", tmp_path / "seg.png", *extra]
 
 
-# a segmentation's three files: 3 temporaries and 1 journal written, 1 journal and 3 files renamed
-@pytest.mark.parametrize("kind,k", [("write", k) for k in range(1, 5)] + [("replace", k) for k in range(1, 5)])
-def test_a_kill_at_any_write_leaves_one_whole_state(tmp_path, kind, k):
-    assert _segment(tmp_path).returncode == 0
-    old = _state(tmp_path)
-
-    def kill(what, n):
-        if what == kind and n == k:
-            os._exit(137)  # as kill -9: no clean-up runs
-
-    assert _run_in_child(_segment_args(tmp_path, "--set", "n_prompts=5"), kill) == 137
-    # the next reader sees one whole state: the previous one before the commit point (the journal
-    # renamed into place), the new one after it
-    state = _state(tmp_path)
-    committed = kind == "replace" and k >= 2
-    if committed:
-        assert state[0] != old[0] and state[1] != old[1]
-    else:
-        assert state == old
-    # the next run on that output leaves no temporary behind
-    assert _segment(tmp_path, "--set", "n_prompts=6").returncode == 0
-    assert _leftovers(tmp_path) == []
+# Three stages that write several files: (arguments, a setting that changes every output)
+STAGES = {
+    "segment": (lambda d: _segment_args(d), "n_prompts=5"),
+    "capture": (lambda d: ["capture", "--world", SCENES / "small" / "world", "--out", d / "top", "--truth",
+                           d / "top.truth", "--overlay", d / "top.png"], "noise_scale=0.5"),
+    "select-grasp": (lambda d: ["select-grasp", "--seg", SCENES / "small" / "seg", "--frame", FRAME, "--out",
+                                d / "grasp", "--overlay", d / "grasp.png"], "r=0.3"),
+}
 
 
-@pytest.mark.parametrize("kind,k", [("write", k) for k in range(1, 5)] + [("replace", 1)])
-def test_an_io_error_at_any_write_before_the_commit_keeps_the_previous_state(tmp_path, kind, k):
-    assert _segment(tmp_path).returncode == 0
-    old = _state(tmp_path)
+def _outputs(folder):
+    """Each output's version: an artifact's content hash (its JSON and NPZ loaded together), a
+    PNG's bytes."""
+    outputs.recover(folder)  # as the next reader would
+    out = {}
+    for p in sorted(folder.iterdir()):
+        if p.name.startswith("."):
+            continue
+        if p.suffix == ".json":
+            artifacts.verify(p)
+            out[p.name] = artifacts.content_hash(p)
+        elif p.suffix == ".png":
+            out[p.name] = p.read_bytes()
+    return out
 
-    def fail(what, n):
-        if what == kind and n == k:
-            raise OSError(5, "Input/output error")
 
-    assert _run_in_child(_segment_args(tmp_path, "--set", "n_prompts=5"), fail) == 2
-    assert _state(tmp_path) == old
-    assert _leftovers(tmp_path) == []
+def _count_writes(args):
+    """How many files the command writes (a run in a child that counts them)."""
+    r, w = os.pipe()
+
+    def count(what, n):
+        os.write(w, what[0].encode())
+
+    assert _run_in_child(args, count) == 0
+    os.close(w)
+    seen = os.read(r, 1000).decode()
+    os.close(r)
+    return seen.count("w"), seen.count("r")
+
+
+@pytest.fixture(scope="module", params=sorted(STAGES))
+def stage(request, tmp_path_factory):
+    """A stage, the versions of its outputs before (its defaults) and after (the setting), and the
+    number of its writes and renames."""
+    if request.param == "select-grasp" and not (SCENES / "small" / "seg.json").exists():
+        seg = tmp_path_factory.mktemp("seg")
+        assert run_dlo(*_segment_args(seg)).returncode == 0
+        STAGES["select-grasp"] = (lambda d, s=seg: ["select-grasp", "--seg", s / "seg", "--frame", FRAME, "--out",
+                                                     d / "grasp", "--overlay", d / "grasp.png"], "r=0.3")
+    args, setting = STAGES[request.param]
+    old, new = tmp_path_factory.mktemp("old"), tmp_path_factory.mktemp("new")
+    assert run_dlo(*args(old)).returncode == 0
+    assert run_dlo(*args(new), "--set", setting).returncode == 0
+    before, after = _outputs(old), _outputs(new)
+    assert all(before[k] != after[k] for k in before), "the setting must change every output"
+    writes, renames = _count_writes([*args(new), "--set", setting])
+    return args, setting, before, after, writes, renames
+
+
+def _fresh_previous(stage, tmp_path):
+    args, *_ = stage
+    assert run_dlo(*args(tmp_path)).returncode == 0
+
+
+@pytest.mark.parametrize("kind", ["write", "replace"])
+def test_a_kill_at_any_write_of_a_stage_leaves_one_whole_state(stage, tmp_path, kind):
+    args, setting, before, after, writes, renames = stage
+    for k in range(1, (writes if kind == "write" else renames) + 1):
+        folder = tmp_path / f"{kind}{k}"
+        folder.mkdir()
+        _fresh_previous(stage, folder)
+
+        def kill(what, n, k=k):
+            if what == kind and n == k:
+                os._exit(137)  # as kill -9: no clean-up runs
+
+        assert _run_in_child([*args(folder), "--set", setting], kill) == 137
+        # the next reader sees one whole state: the previous one before the commit point (the
+        # journal renamed into place), the new one after it
+        state = _outputs(folder)
+        assert state == (after if kind == "replace" and k >= 2 else before), (kind, k)
+        # the next run on that output leaves no temporary behind
+        assert run_dlo(*args(folder)).returncode == 0
+        assert _leftovers(folder) == [], (kind, k)
+
+
+def test_an_io_error_at_any_write_of_a_stage_before_the_commit_keeps_the_previous_state(stage, tmp_path):
+    args, setting, before, after, writes, renames = stage
+    for kind, k in [("write", k) for k in range(1, writes + 1)] + [("replace", 1)]:
+        folder = tmp_path / f"{kind}{k}"
+        folder.mkdir()
+        _fresh_previous(stage, folder)
+
+        def fail(what, n, kind=kind, k=k):
+            if what == kind and n == k:
+                raise OSError(5, "Input/output error")
+
+        assert _run_in_child([*args(folder), "--set", setting], fail) == 2, (kind, k)
+        assert _outputs(folder) == before, (kind, k)
+        assert _leftovers(folder) == [], (kind, k)
 
 
 def test_two_writers_on_one_output_end_in_one_whole_pair(tmp_path):
