@@ -148,3 +148,15 @@ def test_a_thick_cable_with_two_loops_in_a_row_is_one_mask():
     rgb, truth, _ = render_photo(1039, PhotoConfig())
     seg = segment(rgb, None, Intrinsics.centred(rgb.shape[1], rgb.shape[0]), SegmentConfig())
     assert matched_scores(seg.masks, truth)["iou"].min() >= 0.9
+
+
+def test_a_loop_whose_way_back_lies_on_its_way_in_is_one_mask():
+    # Development photo 1029: a 20 px cable loops and comes back along the stretch it went in by,
+    # on top of it, so that the skeleton has two three-branch nodes joined by two branches, the
+    # shorter no wider than one cable. It came back as a ring and a through-cable (IoU 0.60).
+    from dlo.perception.evaluate import matched_scores
+    from dlo.sim.photos import PhotoConfig, render_photo
+
+    rgb, truth, _ = render_photo(1029, PhotoConfig())
+    seg = segment(rgb, None, Intrinsics.centred(rgb.shape[1], rgb.shape[0]), SegmentConfig())
+    assert matched_scores(seg.masks, truth)["iou"].min() >= 0.9

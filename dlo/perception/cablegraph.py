@@ -70,7 +70,6 @@ class GraphConfig:
                            "cables side by side")
     near: float = field(0.75, "branch ends closer than this many widths are paired by their directions alone, "
                         "farther ones by the turns onto and off the chord between them")
-    doubled_beside_loop: float = field(1.1, "... or this many, where it runs beside a loop between the same two nodes")
     off_foreground: float = field(20.0, "pairing cost per share of the chord between two branch ends that lies "
                                   "outside the foreground")
     width_weight: float = field(1.0, "pairing cost per relative difference of width between two branches")
@@ -337,9 +336,9 @@ class _SkeletonGraph:
         cable that enters it can leave it on its own side.
 
         Two nodes of three branches each, joined by two of them, are a loop whose way out runs
-        beside its way in: one cable can pass them only along the shorter branch twice, so that
-        branch is two strands already when it is a little wider than one cable (the two lie
-        partly on each other)."""
+        beside its way in, or on it: one cable can pass them only along the shorter branch twice
+        (four odd ends cannot be one path otherwise), so that branch is two strands however wide
+        it is (the two may lie right on each other)."""
         for b in list(self.branches):
             a, z = self.end_node[b]
             p = self.branches[b]
@@ -349,7 +348,7 @@ class _SkeletonGraph:
             twins = [bb for bb, _ in self.ends_at(a) if bb != b and sorted(self.end_node[bb]) == sorted((a, z))]
             loop_beside = (len(self.at[a]) == 3 and len(self.at[z]) == 3 and len(twins) == 1
                            and self.length(twins[0]) > self.length(b))
-            if r < (self.cfg.doubled_beside_loop if loop_beside else self.cfg.doubled) * 0.5 * self.w:
+            if not loop_beside and r < self.cfg.doubled * 0.5 * self.w:
                 continue
             t = np.gradient(p, axis=0)
             t = np.apply_along_axis(lambda v: np.convolve(v, np.ones(5) / 5, mode="same"), 0, t)
