@@ -62,6 +62,8 @@ class Artifact:
     VERSION: ClassVar[tuple[int, int]] = (1, 0)
     # Checked on load, with each array's rank, fixed sizes and dtype kind taken from its default:
     NAN_OK: ClassVar[tuple[str, ...]] = ()  # float arrays where NaN means "no data" (inf never does)
+    # data that says how fast it was computed (dotted, name[] for a list's items): not in the content hash
+    VOLATILE: ClassVar[tuple[str, ...]] = ()
     SAME: ClassVar[tuple[tuple[str, ...], ...]] = ()  # groups of "array.axis" whose sizes agree
 
     def check(self) -> str | None:
@@ -185,7 +187,28 @@ def content_hash_of_document(doc: dict[str, Any]) -> str:
     doc = json.loads(json.dumps(doc))
     for key in VOLATILE_PROVENANCE:
         doc.get("provenance", {}).pop(key, None)
+    try:
+        volatile = artifact_class(_parse_schema(doc.get("schema", ""), Path("?"))[0]).VOLATILE
+    except InputError:
+        volatile = ()
+    for path in volatile:
+        _drop(doc.get("data", {}), path.split("."))
     return sha256_bytes(_canonical(doc))
+
+
+def _drop(node: Any, keys: list[str]) -> None:
+    """Remove ``keys`` (a dotted path, ``name[]`` for each item of a list) from ``node``."""
+    key, rest = keys[0], keys[1:]
+    items = node.get(key[:-2], []) if key.endswith("[]") else None
+    if items is not None:
+        for item in items if isinstance(items, list) else []:
+            if isinstance(item, dict) and rest:
+                _drop(item, rest)
+    elif isinstance(node, dict):
+        if rest:
+            _drop(node.get(key, {}), rest)
+        else:
+            node.pop(key, None)
 
 
 def save(artifact: Artifact, path: str | os.PathLike, provenance: Provenance) -> Path:

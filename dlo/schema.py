@@ -318,6 +318,7 @@ class HandoverPlan(Artifact):
 
     KIND = "handover_plan"
     VERSION = (1, 0)
+    VOLATILE = ("planning_s", "candidates[].plan_s")
 
     robot: str
     shape_hash: str | None

@@ -117,3 +117,18 @@ def test_failed_write_leaves_no_output_and_keeps_the_old(tmp_path):
     with pytest.raises(ValueError):
         artifacts.save(bad, tmp_path / "fresh", Provenance("t"))
     assert not (tmp_path / "fresh.json").exists()
+
+
+def test_how_long_planning_took_is_left_out_of_the_content_hash():
+    # plan-handover records its planning time in the plan: two runs of `make run` had different
+    # plan hashes, and so different hashes for every artifact after it
+    from tests.conftest import ROOT
+
+    doc = json.loads((ROOT / "fixtures" / "handovers" / "beyond-the-fingertips" / "plan.json").read_text())
+    other = json.loads(json.dumps(doc))
+    other["data"]["planning_s"] += 1.0
+    for c in other["data"]["candidates"]:
+        c["plan_s"] += 0.5
+    assert artifacts.content_hash_of_document(doc) == artifacts.content_hash_of_document(other)
+    other["data"]["cost"] += 0.1
+    assert artifacts.content_hash_of_document(doc) != artifacts.content_hash_of_document(other)
