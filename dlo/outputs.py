@@ -52,6 +52,9 @@ def check_output(path: Path | str, kind: str = "file") -> Path:
         raise InputError("output path is empty")
     if kind != "folder" and (p.name in ("", ".", "..") or text.endswith(os.sep)):
         raise InputError(f"{text}: output is a folder, expected a file name")
+    for part in p.parts[:-1]:
+        if len(part.encode()) > 255:
+            raise InputError(f"{text}: a folder name in the path is {len(part.encode())} bytes long (at most 255)")
     names = [p.name + s for s in _SUFFIXES[kind]] if kind != "folder" else []
     for name in names + ([p.name] if kind == "folder" else []):
         if len(name.encode()) > _NAME_MAX:
