@@ -49,8 +49,8 @@ def one_run(cfg: AssemblyExperimentConfig, i: int, out: Path | None) -> dict:
     from dlo.config import load_config
     from dlo.holding import holders
     from dlo.params import CorrectConfig, PickConfig, ReconstructConfig, SegmentConfig, SelectGraspConfig
-    from dlo.planning.kinematics import top_down_tcp
-    from dlo.sim.cable import world_centrelines
+    from dlo.model.kinematics import top_down_tcp
+    from dlo.model.cable import world_centrelines
     from stages.capture import CaptureConfig, capture
     from stages.capture_tactile import TactileCaptureConfig, capture_tactile
     from stages.correct import correct

@@ -74,7 +74,7 @@ def move(
     """Move a robot to a TCP position or joint target: checked, printed, and sent only with --execute."""
     import numpy as np
 
-    from dlo.planning.kinematics import top_down_tcp
+    from dlo.model.kinematics import top_down_tcp
     from dlo.real.cell import move_tcp
 
     if (to is None) == (q is None):

@@ -653,7 +653,7 @@ def _one_bin(b: int, bins: int, s: int, cables: int, out: Path | None, pick_conf
 
 def _in_bin(world) -> list[int]:
     """The cables still in the bin: not placed on the table, not out of the bin."""
-    from dlo.sim.cable import world_centrelines
+    from dlo.model.cable import world_centrelines
     from dlo.sim.truth import out_of_bin
 
     out = set(out_of_bin(world.bin, world_centrelines(world))) | set(world.removed)

@@ -46,7 +46,7 @@ def move_cmd(
 ) -> None:
     """Move the UR10e's TCP (top-down) to a pose, carrying what it holds (exit 1: out of reach)."""
     from dlo import artifacts
-    from dlo.planning.kinematics import top_down_tcp
+    from dlo.model.kinematics import top_down_tcp
     from dlo.schema import World
     from stages.move import MoveConfig, move
 
@@ -138,7 +138,7 @@ def reconstruct_cmd(
         raise InputError(f"{frame} and {tactile} were taken in different worlds")
     result = reconstruct(f, tf, cfg, frame_hash=artifacts.content_hash(frame))
     path = artifacts.save(result.shape, out, provenance("reconstruct", cfg, inputs={"frame": frame, "tactile": tactile},
-                                                        t0=t0))
+                                                        t0=t0, lineage={"world": f.world_hash or tf.world_hash}))
     if overlay is not None:
         from dlo.viz import held_shape_overlay, save_png
 
@@ -172,11 +172,12 @@ def correct_cmd(
     saved = artifacts.load_with_provenance(HeldShape, shape)
     s = saved.artifact
     tf = artifacts.load(TactileFrame, tactile)
-    tactile_hash = artifacts.content_hash(tactile)
-    used = saved.provenance.inputs.get("tactile")
-    if used and used != tactile_hash:
-        raise InputError(f"{shape} was reconstructed with another tactile frame than {tactile}")
-    result = correct(s, tf, cfg, tactile_hash=tactile_hash)
+    world = saved.provenance.inputs.get("world")
+    if world and tf.world_hash and tf.world_hash != world:
+        raise InputError(f"{tactile} was taken in another world than the one {shape} was seen in")
+    if tf.robot != s.robot:
+        raise InputError(f"{tactile} is the {tf.robot}'s, but the {s.robot} holds the cable of {shape}")
+    result = correct(s, tf, cfg, tactile_hash=artifacts.content_hash(tactile))
     path = artifacts.save(result, out, provenance("correct", cfg, inputs={"shape": shape, "tactile": tactile}, t0=t0))
     if overlay is not None:
         from dlo.viz import save_png, shape_views
@@ -277,7 +278,7 @@ def plan_handover_cmd(
 def _plan_png(path: Path, world, shape, plan) -> None:
     import numpy as np
 
-    from dlo.planning.kinematics import Arm
+    from dlo.model.kinematics import Arm
     from dlo.viz import save_png, shape_views
 
     spec = world.robot(plan.robot)

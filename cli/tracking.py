@@ -34,7 +34,7 @@ class TrackingConfig:
 def random_pose(rng: np.random.Generator, centre, cfg: TrackingConfig) -> np.ndarray:
     from scipy.spatial.transform import Rotation
 
-    from dlo.planning.kinematics import top_down_tcp
+    from dlo.model.kinematics import top_down_tcp
 
     p = np.asarray(centre, float) + rng.uniform(-1, 1, 3) * np.asarray(cfg.box)
     T = top_down_tcp(p, rng.uniform(-cfg.yaw, cfg.yaw))

@@ -76,7 +76,7 @@ def shift_onto_tops(frame, tops: list[tuple[np.ndarray, float, np.ndarray]], *, 
     plane) what is left of a calibration error is that shift and a turn about the vertical, here
     taken as the shift alone (0.3 deg at 1.3 m: ~7 mm at the view's far side, the shift ~1 cm).
     ``tops``: per fixture, a world point at the centre of its flat top face (its xy is used), the
-    top's height and its half extents in xy (a box around the centre, world axes: dlo/sim/clips.py
+    top's height and its half extents in xy (a box around the centre, world axes: dlo/model/clips.py
     ``top_face``); the points within ``band`` of the top's
     height inside that box grown by 2 cm are the top face seen, their centroid is where the view
     puts the face's centre (the face is seen whole from above: the centroid of what is seen is

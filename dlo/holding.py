@@ -27,8 +27,8 @@ def holders(world: World) -> dict[str, int]:
         return {spec.name: 0 for spec in closed
                 if world.gripper_opening.get(spec.name, 0.0) > EMPTY_FRACTION * diameter}
     from dlo.geometry import distance_to_polyline
-    from dlo.planning.kinematics import Arm
-    from dlo.sim.cable import world_centrelines
+    from dlo.model.kinematics import Arm
+    from dlo.model.cable import world_centrelines
 
     lines = world_centrelines(world)
     out = {}

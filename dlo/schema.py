@@ -244,7 +244,7 @@ class TactileFrame(Artifact):
     gripper: GripperSpec  # its geometry, and its ViTac sensor (``gripper.vitac``)
     opening: float  # jaw opening, m, from the finger joints
     T_world_tcp: list[list[float]]  # from the joint encoders through the kinematic model
-    T_tcp_gel: list[list[float]]  # the gel frame (dlo/sim/tactile.py) in the TCP frame
+    T_tcp_gel: list[list[float]]  # the gel frame (dlo/model/gel.py) in the TCP frame
     source: str  # "sim", "real" or "bag"
     world_hash: str | None = None
     stamp: float = 0.0
@@ -425,7 +425,7 @@ class MountLog(Artifact):
 @dataclass
 class MountTruth(Artifact):
     """What only the simulator knows about a mount: where the cable lies in each clip after both
-    robots let go (dlo/sim/clips.py), and every contact not part of the task."""
+    robots let go (dlo/model/clips.py), and every contact not part of the task."""
 
     KIND = "mount_truth"
     VERSION = (1, 1)

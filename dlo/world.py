@@ -169,7 +169,7 @@ class RobotSpec:
 
 @dataclass
 class ClipSpec:
-    """A snap-fit cable clip on the board (built and checked by dlo/sim/clips.py). Clip frame: origin
+    """A snap-fit cable clip on the board (its geometry and seat check: dlo/model/clips.py; built by dlo/sim/clips.py). Clip frame: origin
     on the board's top at the clip's centre, x across the slot, y along the cable, z up. Two posts
     stand on a base plate, each with a lip at its top on the inner side: a cable pushed onto the
     lips squeezes through the entrance between them and is held in the pocket underneath."""

@@ -63,7 +63,7 @@ def handover(world: World, plan: HandoverPlan, config: HandoverConfig, holder: s
     from dlo.control.vitac_grasp import searching_grasp
     from dlo.geometry import backed_off
     from dlo.holding import holders
-    from dlo.planning.kinematics import Arm
+    from dlo.model.kinematics import Arm
     from dlo.sim.cell import SimCell
 
     spec = world.robot(plan.robot)

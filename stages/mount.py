@@ -50,7 +50,7 @@ segment into the clip; then the helper walks on from clip to clip.
 6. **release**: after the last clip the hand opens and backs off; the cable must stay in the clips.
 
 The simulator's truth (``MountTruth``): for each clip whether the cable's true centreline lies in
-its pocket after the robots let go (dlo/sim/clips.py), the true gaps of every grasp, and every
+its pocket after the robots let go (dlo/model/clips.py), the true gaps of every grasp, and every
 contact of either Panda that is not part of the task (dlo/sim/contacts.py). On the real cell
 (``cell``) the same steps run on the drivers, judged by the robots' own seat checks only.
 """
@@ -348,7 +348,7 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
           cell=None) -> tuple[World, MountLog, MountTruth | None]:
     from dlo.control.vitac_grasp import in_hand, searching_grasp
     from dlo.holding import holders
-    from dlo.planning.kinematics import Arm
+    from dlo.model.kinematics import Arm
     from dlo.planning.scene import PlanningScene
     from dlo.sim.cell import SimCell
 
@@ -898,7 +898,7 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
             if method == "slab":
                 from dlo.calibration import shift_onto_tops
                 from dlo.perception.held import free_part_at
-                from dlo.sim.clips import clip_boxes, top_face
+                from dlo.model.clips import clip_boxes, top_face
 
                 frame, shifted = shift_onto_tops(frame, [top_face(c) for c in world.clips])
                 grow = config.sight.clip_margin

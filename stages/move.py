@@ -23,7 +23,7 @@ class MoveConfig:
 
 
 def move(world: World, robot: str, T_world_tcp, config: MoveConfig, cell=None) -> World:
-    from dlo.planning.kinematics import Arm
+    from dlo.model.kinematics import Arm
     from dlo.sim.cell import SimCell
 
     T = np.asarray(T_world_tcp, float)

@@ -62,7 +62,7 @@ class NewHeldConfig:
 
 
 def new_held(config: NewHeldConfig, progress: Callable[[str], None] | None = None) -> World:
-    from dlo.planning.kinematics import Arm, top_down_tcp
+    from dlo.model.kinematics import Arm, top_down_tcp
     from dlo.sim.cell import SimCell
     from dlo.sim.robot import SimArm
 

@@ -29,7 +29,7 @@ RAISED = 0.05  # truth: a cable with a node this far above the rim was lifted of
 
 def pick(world: World, grasp: Grasp, config: PickConfig, world_hash: str, grasp_hash: str | None = None,
          robot: str = "ur10e", cell=None) -> tuple[World, PickLog, PickTruth | None]:
-    from dlo.planning.kinematics import Arm, top_down_tcp
+    from dlo.model.kinematics import Arm, top_down_tcp
     from dlo.sim.cell import SimCell
 
     if config.end not in ("place", "hold"):

@@ -21,7 +21,7 @@ __all__ = ["PlanHandoverConfig", "plan_handover"]
 def plan_handover(world: World, shape: HeldShape, config: PlanHandoverConfig, holder: str = "ur10e",
                   shape_hash: str | None = None, world_hash: str | None = None) -> HandoverPlan:
     from dlo.planning import cograsp, handover, motion
-    from dlo.planning.kinematics import Arm
+    from dlo.model.kinematics import Arm
 
     t0 = time.perf_counter()
     if config.planner not in motion.PLANNERS:

@@ -15,7 +15,7 @@ import pytest
 from dlo import artifacts
 from dlo.geometry import apply, matrix_to_quat
 from dlo.schema import World
-from dlo.sim import clips
+from dlo.model import clips
 from dlo.sim.cell import SimCell
 from dlo.world import BinSpec, CableSpec, SimParams, default_cell, FULL_RUN_CABLE_DIAMETER
 from tests.conftest import SCENES

@@ -339,17 +339,18 @@ def test_a_handover_is_not_planned_on_a_world_where_the_holder_holds_nothing(tmp
     assert "holds no cable" in err
 
 
-def test_correct_refuses_a_tactile_frame_other_than_the_one_the_shape_was_made_with(tmp_path):
+def test_correct_refuses_a_tactile_frame_of_another_world(tmp_path):
     from dlo.schema import TactileFrame
     from dlo.world import GripperSpec
 
-    _held_shape(tmp_path / "held", provenance_inputs={"tactile": "0" * 64})
+    _held_shape(tmp_path / "held", provenance_inputs={"world": "0" * 64})
     eye = np.eye(4).tolist()
     tf = TactileFrame(robot="ur10e", gripper=GripperSpec(), opening=0.01, T_world_tcp=eye, T_tcp_gel=eye,
-                      source="sim", image=np.zeros((8, 8, 3), np.uint8), reference=np.zeros((8, 8, 3), np.uint8))
+                      source="sim", world_hash="1" * 64, image=np.zeros((8, 8, 3), np.uint8),
+                      reference=np.zeros((8, 8, 3), np.uint8))
     artifacts.save(tf, tmp_path / "tactile", artifacts.Provenance(stage="test"))
     before = _snapshot(tmp_path)
     code, err = dlo("correct", "--shape", tmp_path / "held", "--tactile", tmp_path / "tactile",
                     "--out", tmp_path / "corrected")
     _assert_refused(code, err, before, tmp_path)
-    assert "another tactile frame" in err
+    assert "another world" in err

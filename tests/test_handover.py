@@ -9,7 +9,7 @@ import pytest
 
 from dlo.errors import InputError
 from dlo.params import CorrectConfig, ReconstructConfig
-from dlo.planning.kinematics import Arm
+from dlo.model.kinematics import Arm
 from dlo.sim.cell import SimCell
 from dlo.sim.contacts import ContactWatch
 from dlo.sim.robot import SimArm

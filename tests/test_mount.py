@@ -10,8 +10,8 @@ import pytest
 from dlo import artifacts
 from dlo.errors import ActionError, InputError
 from dlo.schema import World
-from dlo.sim import clips
-from dlo.sim.cable import world_centrelines
+from dlo.model import clips
+from dlo.model.cable import world_centrelines
 from dlo.world import CableSpec, FULL_RUN_CABLE_DIAMETER
 from dlo.holding import holders
 from stages.mount import (MountConfig, axis_onto, free_cable, heavier_side, look_until_still, mount,
@@ -189,7 +189,7 @@ def test_the_heavier_side_of_a_grasp_from_the_wrench_felt():
 def test_the_carrier_feels_which_side_of_its_grasp_is_longer(grasp_at):
     """In the simulator: panda_a holds the full-run cable 18 cm from one end, the joint torques'
     wrench says the 42 cm side, whichever it is."""
-    from dlo.planning.kinematics import Arm
+    from dlo.model.kinematics import Arm
     from dlo.sim.cell import SimCell
 
     world = new_held(NewHeldConfig(robot="panda_a", cable=FULL_RUN_CABLE, grasp_at=grasp_at, tcp=(0.88, -0.60, 0.50)))

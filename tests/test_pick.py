@@ -5,9 +5,9 @@ import numpy as np
 import pytest
 
 from dlo import artifacts
-from dlo.planning.kinematics import Arm, top_down_tcp
+from dlo.model.kinematics import Arm, top_down_tcp
 from dlo.schema import Grasp, GraspPose, PickLog, PickTruth, World
-from dlo.sim.cable import world_centrelines
+from dlo.model.cable import world_centrelines
 from stages.select_grasp import grasp_frame
 from tests.conftest import SCENES, run_dlo
 

@@ -10,7 +10,7 @@ from dlo.errors import ActionError, InputError
 from dlo.geometry import arc_length, tangents
 from dlo.params import CorrectConfig, ReconstructConfig
 from dlo.planning import motion
-from dlo.planning.kinematics import Arm
+from dlo.model.kinematics import Arm
 from dlo.planning.scene import PlanningScene
 from stages.capture import CaptureConfig, capture
 from stages.capture_tactile import TactileCaptureConfig, capture_tactile

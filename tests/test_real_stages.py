@@ -22,7 +22,7 @@ from dlo import artifacts
 from dlo.errors import DryRun, InputError
 from dlo.holding import holders
 from dlo.params import PickConfig
-from dlo.planning.kinematics import Arm
+from dlo.model.kinematics import Arm
 from dlo.real.cell import RealCell, calibration_world
 from dlo.real.config import CellConfig, PandaConfig, SafetyConfig, URConfig
 from dlo.real.safety import Gate, Refused
@@ -174,7 +174,7 @@ def test_a_robot_standing_elsewhere_than_the_world_says_is_refused(real_world):
 
 
 def test_the_carry_moves_the_real_arm_and_records_where_it_stopped(real_world):
-    from dlo.planning.kinematics import top_down_tcp
+    from dlo.model.kinematics import top_down_tcp
     from stages.move import MoveConfig, move
 
     cell, log, ur, _ = _ur_cell(real_world, execute=True)
@@ -297,7 +297,7 @@ def test_the_pendular_motion_is_refused_at_the_example_cells_speed_limit(real_wo
     """The paper's swing (0.12 m, 0.9 s, 18 waypoints a period): its waypoints lie up to 0.067 rad
     apart (the example's max_line_step: 0.05), and allowed that, its TCP would move at 0.21 m/s even
     slowed by the speed scale (0.25; max_tcp_speed 0.10): refused, nothing sent."""
-    from dlo.planning.kinematics import top_down_tcp
+    from dlo.model.kinematics import top_down_tcp
     from dlo.real.config import load_cell
     from stages.pick import _pendulum
 

@@ -201,10 +201,10 @@ def test_tracking_experiment_small(tmp_path):
 def test_move_carries_the_held_cable(tmp_path):
     """move: the TCP ends at the pose, the cable still in the jaws and moved along; a pose out of
     reach is exit 1 with nothing written."""
-    from dlo.planning.kinematics import Arm
+    from dlo.model.kinematics import Arm
     from dlo.schema import World
     from dlo.geometry import resample
-    from dlo.sim.cable import world_centrelines
+    from dlo.model.cable import world_centrelines
 
     r = run_dlo("sim", "new-held", "--out", tmp_path / "h", "--seed", "1")
     assert r.returncode == 0, r.stderr

@@ -107,7 +107,7 @@ def test_visible_centreline_lies_in_its_own_mask(scenes, name):
 
 
 def test_ur10e_forward_kinematics_match_published_dh():
-    from dlo.sim.assets import UR10E_DH as dh
+    from dlo.model.robots import UR10E_DH as dh
 
     world = empty_world()
     rng = np.random.default_rng(0)

@@ -28,7 +28,7 @@ from dlo.errors import InputError
 from dlo.holding import EMPTY_FRACTION
 from dlo.perception.tactile import TactileConfig
 from dlo.schema import GraspTry
-from dlo.sim.tactile import TactileCaptureConfig
+from dlo.model.gel import TactileCaptureConfig
 
 HANDOVER_GAP = 0.0093  # m: half the GelSight Mini's long side, the paper's success gap (Sec. IV-B)
 

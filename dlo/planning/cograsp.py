@@ -48,9 +48,9 @@ def plan_cograsp(world: World, points: np.ndarray, diameter: float, k: int, conf
     chosen candidate, cost, planner, candidates, stats, waypoints, times); exit 1 (ActionError)
     when no candidate is reachable or no path is found."""
     from dlo.planning import handover, motion
-    from dlo.planning.kinematics import Arm
+    from dlo.model.kinematics import Arm
     from dlo.planning.scene import PlanningScene
-    from dlo.sim import assets
+    from dlo.model import robots
 
     spec = world.robot(config.robot)
     shape_points = np.asarray(points, float)
@@ -63,7 +63,7 @@ def plan_cograsp(world: World, points: np.ndarray, diameter: float, k: int, conf
     kin = Arm.for_robot(spec)
     rolls = [np.radians(r) for r in config.rolls_deg]
     candidates, feasible = [], []
-    closing = assets.closing_axis(spec)
+    closing = robots.closing_axis(spec)
     for i, (T_eq3, roll, sign) in enumerate(handover.candidate_poses(shape_points, k, rolls)):
         T = handover.tcp_pose(T_eq3, closing)
         pre = backed_off(T, config.pregrasp)

@@ -1,6 +1,6 @@
 """A robot's collision model in the cell, for planning (pinocchio + coal).
 
-The planning robot is built from the very URDF text the simulated cell loads (dlo/sim/assets.py),
+The planning robot is built from the very URDF text the simulated cell loads (dlo/model/robots.py),
 its fingers locked open, its self-collision pairs filtered by example-robot-data's SRDF (links
 that touch by design). The rest of the cell enters as fixed obstacles, in the robot's base frame:
 the workbench, the board and its clips, the bin, every other robot at its present joint angles
@@ -35,10 +35,10 @@ def robot_models(spec, world: World):
     """(pinocchio model with the fingers locked, collision model, URDF text) of a robot of the cell."""
     import pinocchio as pin
 
-    from dlo.sim import assets
+    from dlo.model import robots
 
-    text = assets.robot_urdf(spec)
-    path = assets.urdf_file(text, spec.model)
+    text = robots.robot_urdf(spec)
+    path = robots.urdf_file(text, spec.model)
     model, collision, _ = pin.buildModelsFromUrdf(str(path), geometry_types=[pin.GeometryType.COLLISION,
                                                                              pin.GeometryType.VISUAL])
     n_arm = len(spec.home)
@@ -64,7 +64,7 @@ class PlanningScene:
         import coal
         import pinocchio as pin
 
-        from dlo.sim import assets
+        from dlo.model import robots
 
         self.spec = world.robot(robot)
         self.model, self.collision, _ = robot_models(self.spec, world)
@@ -73,7 +73,7 @@ class PlanningScene:
         T_base_world = invert(self.T_world_base)
         own = len(self.collision.geometryObjects)
         self.collision.addAllCollisionPairs()
-        srdf = assets.srdf_text(self.spec)
+        srdf = robots.srdf_text(self.spec)
         if srdf is not None:
             pin.removeCollisionPairsFromXML(self.model, self.collision, srdf)
         self_pairs = [(p.first, p.second) for p in self.collision.collisionPairs]
@@ -100,7 +100,7 @@ class PlanningScene:
         add("bench", coal.Box(3.2, 2.8, 0.1), transform(None, [0.6, -0.5, -0.05]))
         sx, sy, sz = world.board.size
         add("board", coal.Box(sx, sy, sz), np.asarray(world.board.T_world_board, float))
-        from dlo.sim.clips import clip_boxes  # the same boxes the simulated clip is made of
+        from dlo.model.clips import clip_boxes  # the same boxes the simulated clip is made of
 
         for clip in world.clips:
             T = np.asarray(clip.T_world_clip, float)

@@ -134,7 +134,7 @@ class RealCell:
     def tactile_frame(self, robot: str, sensing=None) -> TactileFrame:
         """The finger's ViTac image against its recorded reference, the jaws and the TCP from the
         encoders at the same moment; ``sensing`` is the simulated sensor's model, unused here."""
-        from dlo.sim.tactile import gel_pose
+        from dlo.model.gel import gel_pose
 
         self.gate.reading(f"the {robot}'s ViTac image")
         spec = self.world.robot(robot)

@@ -54,7 +54,7 @@ class PandaArm(GatedArm):
         super().__init__()
         self.name, self.spec, self.cfg, self.gate = spec.name, spec, cfg, gate
         if kinematics is None:
-            from dlo.planning.kinematics import Arm
+            from dlo.model.kinematics import Arm
 
             kinematics = Arm.for_robot(spec)
         self.kin = kinematics

@@ -16,12 +16,13 @@ import numpy as np
 
 from dlo.errors import InputError
 from dlo.geometry import matrix_to_quat
-from dlo.sim import assets, clips
+from dlo.model import robots
+from dlo.sim import clips
 from dlo.sim.quiet import c_stdout_silenced
-from dlo.sim.cable import (
-    CONNECTOR_COLOUR, SegmentGeometry, SpringNetwork, centreline, segment_ends, segment_frames, segment_geometry,
-    tube_mesh, world_centrelines,
+from dlo.model.cable import (
+    SegmentGeometry, centreline, segment_ends, segment_frames, segment_geometry, world_centrelines,
 )
+from dlo.sim.cable import CONNECTOR_COLOUR, SpringNetwork, tube_mesh
 from dlo.schema import World
 
 BIN_COLOUR = (0.20, 0.33, 0.55, 1.0)
@@ -139,7 +140,7 @@ class SimCell:
     def _build_robots(self) -> None:
         p, kw = self.p, self._kw
         for spec in self.world.robots:
-            path = assets.urdf_file(assets.robot_urdf(spec), spec.model)
+            path = robots.urdf_file(robots.robot_urdf(spec), spec.model)
             T = np.asarray(spec.T_world_base)
             body = p.loadURDF(
                 str(path), T[:3, 3].tolist(), matrix_to_quat(T[:3, :3]).tolist(), useFixedBase=True, **kw
@@ -426,7 +427,7 @@ class SimCell:
 
     def arm(self, robot: str, rng: np.random.Generator, joint_speed: float = 1.2, linear_speed: float = 0.25,
             kinematics=None):
-        from dlo.planning.kinematics import Arm
+        from dlo.model.kinematics import Arm
         from dlo.sim.robot import SimArm
 
         kin = kinematics or Arm.for_robot(self.world.robot(robot))

@@ -21,12 +21,10 @@ Image formation, from the contact between cable and gel:
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 
-from dlo.config import field
 from dlo.errors import ActionError
+from dlo.model.gel import TactileCaptureConfig, TactileNoise, gel_pose
 from dlo.perception.tactile import gel_pitch, gel_xy
 from dlo.schema import TactileFrame, TactileTruth, World
 from dlo.world import TactileSpec
@@ -36,26 +34,6 @@ LIGHTS = np.array([  # unit directions towards the lights, gel frame (z into the
     [-0.40, 0.69, -0.60],  # green: from the lower left
     [-0.40, -0.69, -0.60],  # blue: from the upper left
 ])
-
-
-@dataclasses.dataclass
-class TactileNoise:
-    noise_sigma: float = field(2.0, "image noise, grey levels (one sigma per pixel and channel)")
-    shading_gain: float = field(220.0, "grey levels per unit change of n . l (the lights' strength)")
-    indentation: float = field(0.0006, "how deep a grasped cable presses into the gel, m")
-    contact_gap: float = field(0.001, "the cable touches the gel where its surface is this close to the pad, m")
-    marker_pitch: float = field(0.0020, "marker grid pitch on the gel, m (0: a gel without markers)")
-    marker_radius: float = field(0.00018, "marker radius, m")
-
-
-def gel_pose(spec: TactileSpec, opening: float) -> np.ndarray:
-    """T_tcp_gel for a jaw opening (m)."""
-    T = np.eye(4)
-    T[:3, 0] = [0.0, 1.0, 0.0]
-    T[:3, 1] = [0.0, 0.0, 1.0]
-    T[:3, 2] = [1.0, 0.0, 0.0]
-    T[:3, 3] = [opening / 2, 0.0, spec.centre_below_tcp]
-    return T
 
 
 def pixel_grid(spec: TactileSpec) -> tuple[np.ndarray, np.ndarray]:
@@ -159,16 +137,6 @@ def contact_centre(spec: TactileSpec, height: np.ndarray) -> np.ndarray | None:
 
 
 # -- a reading of a robot's ViTac finger in a world ------------------------------------------------
-
-@dataclasses.dataclass
-class TactileCaptureConfig:
-    seed: int = field(0, "seed of the image noise and the joint reading noise (combined with the world's)")
-    noise: TactileNoise = field(TactileNoise(), "the ViTac image model")
-    joint_offset_sigma: float = field(
-        0.0002, "joint calibration offset, rad, one sigma per joint (0.2 mrad: ~0.3 mm at the UR10e's reach)")
-    joint_noise_sigma: float = field(0.00002, "joint reading noise, rad, one sigma per joint and reading")
-
-
 def joint_reading(world: World, robot: str, config: TactileCaptureConfig) -> np.ndarray:
     """The joint angles as the encoders report them."""
     q = np.asarray(world.robot_q.get(robot, world.robot(robot).home), float)
@@ -180,8 +148,8 @@ def joint_reading(world: World, robot: str, config: TactileCaptureConfig) -> np.
 
 def sense(world: World, robot: str, config: TactileCaptureConfig,
           world_hash: str | None = None) -> tuple[TactileFrame, TactileTruth]:
-    from dlo.planning.kinematics import Arm
-    from dlo.sim.cable import world_centrelines
+    from dlo.model.kinematics import Arm
+    from dlo.model.cable import world_centrelines
 
     spec = world.robot(robot)
     if spec.gripper is None or not spec.gripper.vitac_finger:

@@ -1,6 +1,6 @@
 """Arm kinematics on the simulation's own robot descriptions (pinocchio).
 
-The model is built from the very URDF text the simulated cell loads (dlo/sim/assets.py), placed
+The model is built from the very URDF text the simulated cell loads (dlo/model/robots.py), placed
 at the robot's base pose from the world, with the gripper's finger joints locked: the forward
 kinematics of the planner and of the simulation agree to numerical precision (tested).
 
@@ -43,9 +43,9 @@ class Arm:
     @classmethod
     def for_robot(cls, spec) -> "Arm":
         """The arm of a robot of the world, on the URDF the simulated cell loads, placed at its base."""
-        from dlo.sim import assets
+        from dlo.model import robots
 
-        return cls(assets.robot_urdf(spec), spec.T_world_base, len(spec.home), tcp_frame=assets.tcp_frame(spec))
+        return cls(robots.robot_urdf(spec), spec.T_world_base, len(spec.home), tcp_frame=robots.tcp_frame(spec))
 
     def fk(self, q) -> np.ndarray:
         """T_world_tcp."""
