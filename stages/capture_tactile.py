@@ -11,7 +11,8 @@ GelSight's image against its recorded reference, and the TCP from the robot's en
 from __future__ import annotations
 
 from dlo.schema import TactileFrame, TactileTruth, World
-from dlo.sim.tactile import TactileCaptureConfig, sense
+from dlo.model.gel import TactileCaptureConfig
+from dlo.sim.tactile import sense
 
 __all__ = ["TactileCaptureConfig", "capture_tactile"]
 

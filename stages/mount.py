@@ -490,7 +490,7 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
             """The simulator's truth of which clips pushed so far hold the cable now, for the record:
             it tells a clip that the cable never entered from one that a later step pulled it out of."""
             if cell.simulated:
-                from dlo.sim import clips as clip_model
+                from dlo.model import clips as clip_model
 
                 nodes = axis_now()
                 seats = {p.clip: clip_model.seat(nodes, by_name[p.clip]) for p in log.pushes if p.pushes}
@@ -1222,7 +1222,7 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
             log.failure = str(e)
             note("failed", str(e))
         if cell.simulated:
-            from dlo.sim import clips as clip_model
+            from dlo.model import clips as clip_model
 
             nodes = axis_now()
             for clip in fixtures:

@@ -8,6 +8,7 @@ import pytest
 from dlo.errors import InputError
 from dlo.geometry import is_rigid
 from dlo.perception.tactile import TactileConfig, find_contact, grasp_centre_in_tcp
+from dlo.model import gel
 from dlo.sim import tactile
 from dlo.world import TactileSpec
 
@@ -26,7 +27,7 @@ def cable_axis(centre_xy, angle, depth=R - 0.0002):
 @pytest.mark.parametrize("centre, angle", [((0.0, 0.0), 0.0), ((0.001, 0.004), 0.3), ((-0.002, -0.006), -0.5),
                                            ((0.0, 0.008), 0.1), ((0.003, -0.003), 1.2)])
 def test_centre_on_rendered_images_within_1_mm(centre, angle):
-    noise = tactile.TactileNoise()
+    noise = gel.TactileNoise()
     rng = np.random.default_rng(1)
     height = tactile.imprint(SPEC, np.eye(4), cable_axis(centre, angle), R, noise)
     assert height.any()
@@ -85,7 +86,7 @@ def test_centre_on_a_photo_like_gel_image(centre_px, angle):
 
 
 def test_no_contact_is_refused():
-    noise = tactile.TactileNoise()
+    noise = gel.TactileNoise()
     rng = np.random.default_rng(2)
     ref = tactile.render(SPEC, noise, None, rng)
     img = tactile.render(SPEC, noise, None, rng)
@@ -106,7 +107,7 @@ def test_grasp_centre_lies_midway_between_the_jaws():
     from dlo.perception.tactile import Contact
 
     contact = Contact(np.array([0.002, -0.003]), np.array([1.0, 0.0]), 0.1, np.zeros((2, 2), bool), 10.0)
-    T_tcp_gel = tactile.gel_pose(SPEC, 0.008)
+    T_tcp_gel = gel.gel_pose(SPEC, 0.008)
     p = grasp_centre_in_tcp(contact, T_tcp_gel)
     # gel x is the TCP's y (across the finger), gel y the TCP's z (down the finger)
     assert np.allclose(p, [0.0, 0.002, -0.003])
