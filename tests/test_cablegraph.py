@@ -160,3 +160,19 @@ def test_a_loop_whose_way_back_lies_on_its_way_in_is_one_mask():
     rgb, truth, _ = render_photo(1029, PhotoConfig())
     seg = segment(rgb, None, Intrinsics.centred(rgb.shape[1], rgb.shape[0]), SegmentConfig())
     assert matched_scores(seg.masks, truth)["iou"].min() >= 0.9
+
+
+def test_the_shaded_flank_of_a_cable_on_a_plain_cloth_is_foreground():
+    # Lit from one side, a cable's far flank is dim beside its highlight though still lighter than
+    # the dark cloth. With the edge at 0.35 of the contrast of the cable's highlight, the automatic
+    # foreground of these eight photos (the milder development kind) had a mean IoU of 0.862 with
+    # the true one, most of the loss along one side of each cable; at half the step it ends, 0.880.
+    from dlo.sim.photos import PhotoConfig, render_photo
+
+    config = PhotoConfig(length_px=(600.0, 1400.0), loops=(0, 1), ambient=(0.45, 0.65))
+    ious = []
+    for seed in range(2000, 2008):
+        rgb, truth, _ = render_photo(seed, config)
+        t, f = truth.any(0), prompts.foreground_auto(rgb)
+        ious.append((t & f).sum() / (t | f).sum())
+    assert np.mean(ious) >= 0.872, np.round(ious, 3)

@@ -83,7 +83,7 @@ def top_layer_from_depth(depth: np.ndarray, a_threshold: int, roi: np.ndarray | 
 
 
 def foreground_auto(rgb: np.ndarray, max_width: int = 21, min_contrast: float = 12.0,
-                    darker_weight: float = 0.3, half_contrast: float = 0.35, thick_widths: float = 2.5) -> np.ndarray:
+                    darker_weight: float = 0.3, edge_window: int = 7, thick_widths: float = 2.5) -> np.ndarray:
     """Cable pixels of an RGB image on a plain background (see the module docstring).
 
     The background is plain but may be shaded or made of a few panels, so its colour is taken
@@ -95,8 +95,10 @@ def foreground_auto(rgb: np.ndarray, max_width: int = 21, min_contrast: float = 
     local background (CIELAB distance above Otsu's threshold, and at least ``min_contrast``) are
     cable; a shadow darkens the background without changing its hue, so lightness below the
     background's counts ``darker_weight`` of itself. A cable's edge is where its contrast falls to
-    ``half_contrast`` of the cable's own (the local maximum across it): the edge of the blurred
-    image of a cable, wherever its contrast. Anything that survives a morphological opening
+    half of the contrast just inside it (the maximum within ``edge_window`` pixels): the middle of
+    the blurred step from cable to background, wherever its height. Measured against the cable's
+    brightest part instead (its highlight, across the whole cable), the edge left out the shaded
+    flank of a cable lit from one side. Anything that survives a morphological opening
     with a disk of ``max_width`` pixels (a table edge, a wooden border, a box) is no cable.
     """
     import cv2
@@ -125,10 +127,10 @@ def foreground_auto(rgb: np.ndarray, max_width: int = 21, min_contrast: float = 
         raise InputError("no foreground found in the image (is the background plain?)")
     level = max(_otsu_level(dist), min_contrast)
     core = dist > level
-    # the edge at half the cable's own contrast: the local maximum across a cable is its contrast
-    across = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (max_width, max_width))
-    local = cv2.dilate(dist, across)
-    fg = core | ((dist > half_contrast * local) & (dist > min_contrast)
+    # the edge at half the step it ends: the contrast just inside it is the local maximum
+    inside = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (edge_window, edge_window))
+    local = cv2.dilate(dist, inside)
+    fg = core | ((dist > 0.5 * local) & (dist > min_contrast)
                  & (cv2.dilate(core.astype(np.uint8), np.ones((5, 5), np.uint8)) > 0))
     fg = cv2.morphologyEx(fg.astype(np.uint8) * 255, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
     # Thick blobs, at half resolution (an opening costs a quarter there). Thick is relative to the
