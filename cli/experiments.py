@@ -78,7 +78,7 @@ def dataset_scenes(folder: Path, limit: int | None) -> Iterator[tuple[Path, np.n
 
 
 def segment_on_dataset(folder: Path, segment_config, limit: int | None, progress: Callable[[str], None],
-                       record: dict | None = None) -> Iterator[str]:
+                       record: dict | None = None, true_foreground: bool = False) -> Iterator[str]:
     """RGB-only segmentation of a dataset with per-cable masks (``dataset_scenes``), scored per
     true cable with its mask matched by the Hungarian method on IoU (``matched_scores``): IoU,
     DICE and boundary F-score at 2 px (0 for a cable without a mask), and per scene the IoU of
@@ -96,7 +96,8 @@ def segment_on_dataset(folder: Path, segment_config, limit: int | None, progress
     for path, rgb, truth in dataset_scenes(folder, limit):
         t0 = time.perf_counter()
         try:
-            seg = segment(rgb, None, Intrinsics.centred(rgb.shape[1], rgb.shape[0]), segment_config)
+            seg = segment(rgb, None, Intrinsics.centred(rgb.shape[1], rgb.shape[0]), segment_config,
+                          foreground=truth.any(0) if true_foreground else None)
             masks = seg.masks
         except DloError as e:  # a scene the segmenter cannot handle scores zero, and says why
             progress(f"{path.name}: {e}")

@@ -275,6 +275,9 @@ def eval_segment_cmd(
                                        "masks matched to cables by the Hungarian method on IoU: mean IoU, DICE "
                                        "and boundary F-score at 2 px per cable, foreground IoU per scene."),
     limit: int = NumOpt(None, "--limit", ge=1, help="With --dataset: only the first LIMIT scenes of each set."),
+    true_foreground: bool = typer.Option(False, "--true-foreground", help="With --dataset: segment with the "
+                                         "union of the true masks as the foreground, so that what is left is "
+                                         "how the cables are told apart."),
     out: Path = OutOpt(None, "--out", kind="file", help="Also write the scores as JSON."),
     config: Path = ConfigOpt,
     set_: list[str] = SetOpt,
@@ -297,7 +300,7 @@ def eval_segment_cmd(
         sets, table = [], []
         for d in dataset:
             sets.append({"folder": str(d)})
-            for line in segment_on_dataset(d, cfg, limit, say, sets[-1]):
+            for line in segment_on_dataset(d, cfg, limit, say, sets[-1], true_foreground):
                 print(line, flush=True)
                 table.append(line)
         if out is not None:  # at the end: a set that fails half-way leaves no file
