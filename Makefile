@@ -10,7 +10,7 @@ SEED   ?= 7
 SHELL := /bin/bash
 .SHELLFLAGS := -o pipefail -c
 .DELETE_ON_ERROR:
-.PHONY: setup setup-sam2 test run bench fixtures clean pipeline pipeline-sim pipeline-real
+.PHONY: setup setup-sam2 test test-fast run bench fixtures clean pipeline pipeline-sim pipeline-real
 
 # constraints.txt: the versions the tests passed on, so that a clean clone resolves the same set
 $(VENV)/.installed: pyproject.toml constraints.txt
@@ -34,6 +34,10 @@ setup-sam2: $(VENV)/.sam2
 # The tests cover the SAM2 backend too (a randomly initialised model, no download).
 test: setup setup-sam2
 	$(VENV)/bin/python -m pytest -q --durations=12
+
+# The tests that need no whole stage chain (markers in tests/conftest.py): a few minutes.
+test-fast: setup
+	$(VENV)/bin/python -m pytest -q -m "not slow and not long"
 
 # The main job on the simulated cell: the pipeline below on the embedded default, the full-run
 # scene (18 cables in the bin): every stage from the top camera to the handover, scored against
