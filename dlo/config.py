@@ -23,14 +23,17 @@ C = TypeVar("C")
 
 def field(default: Any, doc: str, paper: str | None = None, *, ge: float | None = None, gt: float | None = None,
           le: float | None = None, lt: float | None = None, ordered: bool = False, signed: bool = False,
-          limit: bool = False) -> Any:
+          limit: bool = False, choices: tuple[str, ...] | None = None) -> Any:
     """A config field with its documentation (and the paper section its default comes from).
 
     Its range: ``ge``/``gt``/``le``/``lt`` bound a number or each number of a list; ``ordered``:
     a list that must not decrease. A number whose default is not negative may not be negative
     either, unless ``signed`` (lengths, times, counts, weights: most of them). A ``limit`` (the
-    largest input a stage takes on) changes no result: it is left out of the provenance."""
+    largest input a stage takes on) changes no result: it is left out of the provenance. A string
+    with ``choices`` must be one of them."""
     meta: dict[str, Any] = {"doc": doc}
+    if choices:
+        meta["choices"] = tuple(choices)
     if limit:
         meta["limit"] = True
     if paper:
@@ -140,6 +143,8 @@ _BOUNDS = {"ge": (lambda v, b: v >= b, ">="), "gt": (lambda v, b: v > b, ">"),
 def _check_range(value: Any, meta: Any, key: str, label: str | None = None) -> None:
     """The field's range (``field``'s ge/gt/le/lt/ordered) on a number or each number of a list."""
     label = label or f"config key {key!r}"
+    if "choices" in meta and value not in meta["choices"]:
+        raise InputError(f"{label}: {value!r} is not one of {', '.join(meta['choices'])}")
     items = list(value) if isinstance(value, (list, tuple)) else [value]
     numbers = [v for v in items if isinstance(v, (int, float)) and not isinstance(v, bool)]
     for v in numbers:
@@ -164,6 +169,8 @@ def check_number(value: Any, label: str, **bounds: float) -> Any:
 def describe_range(meta: Any) -> str:
     """A field's range as text for `dlo config show` ("" where it has none)."""
     parts = [f"{_BOUNDS[k][1]} {v:g}" for k, v in meta.get("range", {}).items()]
+    if "choices" in meta:
+        parts.append("one of " + ", ".join(meta["choices"]))
     if meta.get("ordered"):
         parts.append("not decreasing")
     return ", ".join(parts)

@@ -52,7 +52,7 @@ class SegmentConfig:
     reuse_radius: float = field(
         1.0, "embedded: a prompt within this many px of an earlier walk's centre line reuses that walk (0: never)"
     )
-    backend: str = field("embedded", "segmenter: embedded (no weights, CPU) or sam2")
+    backend: str = field("embedded", "segmenter: embedded (no weights, CPU) or sam2", choices=("embedded", "sam2"))
     embedded: EmbeddedConfig = field(EmbeddedConfig(), "the embedded segmenter (dlo/perception/embedded.py)")
     sam2: Sam2Config = field(Sam2Config(), "the SAM2 segmenter (dlo/perception/sam2_backend.py)")
 
@@ -111,7 +111,8 @@ class PickConfig:
     eta_fz: float = field(1.175, "entanglement safety factor: T_Fz = m_DLO g eta_Fz", "Eq. 1, Fig. 3")
     cable_mass: float = field(0.13, "m_DLO: the mass of one cable, kg (a property of the product)", "Sec. IV-A")
     max_grasp_attempts: int = field(2, "a bin is done when no grasp pose is found after this many", "Sec. IV-A", ge=1)
-    end: str = field("place", "after isolating the cable: place it on the table (experiment) or hold it (pipeline)")
+    end: str = field("place", "after isolating the cable: place it on the table (experiment) or hold it (pipeline)",
+                     choices=("place", "hold"))
     approach_clearance: float = field(0.12, "the approach pose: TCP this far above the bin's rim, m")
     grasp_depth: float = field(
         -0.005, "the TCP goes this far below p_g (the cable's axis) to close, m; negative: above it. The 2F-85's "
@@ -208,7 +209,7 @@ class CorrectConfig:
         "auto", "p~_c on the bridged gap nearest p_c: auto, the point as far along the jaws' axis as the grasp in "
         "the camera's view (p_c + reconstruct's jaws offset; without one as below), gap-centre (its centre: the "
         "paper's 'nearest cluster centre among the missing segments'), or nearest (its point nearest p_c: blind "
-        "to a drift along the cable)", "Alg. 2, Sec. III-B")
+        "to a drift along the cable)", "Alg. 2, Sec. III-B", choices=("auto", "gap-centre", "nearest"))
     symmetric_gap: float = field(
         0.05, "auto without a jaws offset: the centre of a gap up to this long (the jaws' alone: 22 mm pads plus "
         "what the walks leave on each side), else its nearest point, m")
@@ -217,7 +218,8 @@ class CorrectConfig:
         "nearest point of S~ (the grasp was in view), m", gt=0)
     without_contact: str = field(
         "fail", "when the gel shows no imprint (the cable slid along the fingers): fail (exit 2), or keep the visual "
-        "shape, uncorrected (the full run: the handover's ViTac re-grasps then do the correcting)")
+        "shape, uncorrected (the full run: the handover's ViTac re-grasps then do the correcting)",
+        choices=("fail", "keep"))
     tactile: TactileConfig = field(TactileConfig(), "the contact in the ViTac image (dlo/perception/tactile.py)")
 
 

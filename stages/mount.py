@@ -116,7 +116,7 @@ class MountConfig:
                              "it turns ahead along the row: weight (the cable's weight moment about its grasp from "
                              "the joint torques, the cable hanging free where the handover left it; the shape where "
                              "the hand feels too little of the cable's weight or moment), shape (the longer side of "
-                             "the handover's shape, seen in part)")
+                             "the handover's shape, seen in part)", choices=("weight", "shape"))
     weigh_settle: float = field(0.3, "weight: the carrier holds still this long before it feels the cable, s")
     free_share: float = field(0.8, "weight: ... trusted where the hand feels at least this share of the cable's "
                               "weight (less: the cable rests on something)")

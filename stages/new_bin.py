@@ -25,7 +25,7 @@ class NewBinConfig:
     sim: SimParams = field(SimParams(), "physics engine settings")
     handling_jaws: str = field(
         "printed", "the UR10e's jaws: printed (3D-printed, for the bin-picking experiment alone) or vitac (a ViTac "
-        "sensor in the left jaw, for a run that goes on to the handover)", "Sec. IV")
+        "sensor in the left jaw, for a run that goes on to the handover)", "Sec. IV", choices=("printed", "vitac"))
     max_cables: int = field(200, "more cables than this are refused (settling time grows with the square of "
                             "their number: 31 take ~20 s)", ge=1, limit=True)
 

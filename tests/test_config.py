@@ -57,3 +57,13 @@ def test_bad_override():
         load_config(NewBinConfig, None, ["settle.nope=1"])
     with pytest.raises(InputError, match="expected key=value"):
         load_config(NewBinConfig, None, ["cables"])
+
+
+def test_a_setting_with_fixed_values_refuses_any_other():
+    from dlo.params import PickConfig, SegmentConfig
+
+    with pytest.raises(InputError, match="'end': 'bogus' is not one of place, hold"):
+        load_config(PickConfig, None, ['end="bogus"'])
+    with pytest.raises(InputError, match="not one of embedded, sam2"):
+        load_config(SegmentConfig, None, ["backend=torch"])
+    assert load_config(PickConfig, None, ["end=hold"]).end == "hold"

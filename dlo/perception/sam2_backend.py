@@ -35,7 +35,7 @@ IMAGENET_STD = (0.229, 0.224, 0.225)
 class Sam2Config:
     checkpoint: str = field("", "SAM2 checkpoint (.pt) — the user's file; nothing is downloaded")
     model_config: str = field("configs/sam2.1/sam2.1_hiera_t.yaml", "SAM2 model config matching the checkpoint")
-    device: str = field("auto", "auto (CUDA when present), cpu or cuda")
+    device: str = field("auto", "auto (CUDA when present), cpu or cuda", choices=("auto", "cpu", "cuda"))
     random_weights: bool = field(False, "build the model without weights (tests and benchmarks only)")
 
 

@@ -25,10 +25,11 @@ from dlo.schema import GraspCandidate, World
 
 @dataclasses.dataclass
 class PlanHandoverConfig:
-    robot: str = field("panda_a", "the mounting robot that takes the cable over")
+    robot: str = field("panda_a", "the mounting robot that takes the cable over", choices=("panda_a", "panda_b"))
     l_g: float = field(0.10, "the co-grasp's offset along the shape from the holding grasp, m", "Sec. IV-B: 0.08-0.15",
                        gt=0)
-    toward: str = field("longer", "which way along the shape: towards its longer free end (longer), first or last")
+    toward: str = field("longer", "which way along the shape: towards its longer free end (longer), first or last",
+                        choices=("longer", "first", "last"))
     rolls_deg: tuple[float, ...] = field((-60.0, -30.0, 0.0, 30.0, 60.0), "rolls of the normal about the tangent, "
                                          "deg (each with the tangent both ways: both sides of the cable)")
     pregrasp: float = field(0.08, "the pre-grasp backs off this far along the approach, m")
