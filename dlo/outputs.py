@@ -129,9 +129,6 @@ class Transaction:
             raise InputError(f"{target}: cannot write ({e.strerror or e})") from None
         self.staged[target] = tmp
 
-    def staged_path(self, target: Path) -> Path:
-        return self.staged.get(Path(target), Path(target))
-
     def _make_folder(self, folder: Path) -> None:
         missing = []
         f = folder
@@ -144,23 +141,32 @@ class Transaction:
             raise InputError(f"{folder}: cannot make the output folder ({e.strerror or e})") from None
         self.made.extend(reversed(missing))
 
+    def journal(self) -> tuple[list[Path], list[list[str]], bytes]:
+        """The folders involved, the (temporary, target) pairs, and the journal naming them."""
+        folders = sorted({t.parent.resolve() for t in self.staged})
+        pairs = [[str(tmp.resolve()), str(t.resolve())] for t, tmp in self.staged.items()]
+        return folders, pairs, json.dumps({"tx": self.tx, "folders": [str(f) for f in folders],
+                                           "pairs": pairs}).encode()
+
     def commit(self) -> None:
         if not self.staged:
             return
-        folders = sorted({t.parent.resolve() for t in self.staged})
-        pairs = [[str(tmp.resolve()), str(t.resolve())] for t, tmp in self.staged.items()]
-        journal = json.dumps({"tx": self.tx, "folders": [str(f) for f in folders], "pairs": pairs}).encode()
+        folders, pairs, journal = self.journal()
+        name = f".dlo-commit-{self.tx}.json"
         with _locked(folders):
             for f in folders:
                 _recover_locked(f)
             try:
                 for f in folders:
-                    name = f".dlo-commit-{self.tx}.json"
                     part = f / f".{name}.dlo-{self.tx}.tmp"  # a journal is whole or absent
                     _write_synced(part, journal)
                     os.replace(part, f / name)
             except OSError as e:
+                # before the commit point nothing was replaced: this transaction's files go
+                for f in folders:
+                    (f / f".{name}.dlo-{self.tx}.tmp").unlink(missing_ok=True)
                 self._remove_journals(folders)
+                self.rollback()
                 raise InputError(f"{folders[0]}: cannot write ({e.strerror or e})") from None
             # the commit point: every folder has the journal; from here on recovery rolls forward
             try:

@@ -219,8 +219,8 @@ def test_an_io_error_at_any_write_of_a_stage_before_the_commit_keeps_the_previou
                 raise OSError(5, "Input/output error")
 
         assert _run_in_child([*args(folder), "--set", setting], fail) == 2, (kind, k)
+        assert _leftovers(folder) == [], (kind, k)  # the failed command removed its own, no recovery needed
         assert _outputs(folder) == before, (kind, k)
-        assert _leftovers(folder) == [], (kind, k)
 
 
 def test_two_writers_on_one_output_end_in_one_whole_pair(tmp_path):
@@ -246,11 +246,7 @@ def test_recovery_rolls_a_passed_commit_forward_and_an_unfinished_one_back(tmp_p
     tx.stage(a / "x", b"new x")
     tx.stage(b / "y", b"new y")
     journal = f".dlo-commit-{tx.tx}.json"
-    import json
-
-    doc = json.dumps({"tx": tx.tx, "folders": [str(a.resolve()), str(b.resolve())],
-                      "pairs": [[str(t.resolve()), str(f.resolve())] for f, t in tx.staged.items()]})
-    (a / journal).write_text(doc)  # the journal reached one folder of two: not committed
+    (a / journal).write_bytes(tx.journal()[2])  # the journal reached one folder of two: not committed
     outputs.recover(a)
     assert (a / "x").read_bytes() == b"old x" and (b / "y").read_bytes() == b"old y"
     assert _leftovers(a) == [] and _leftovers(b) == []
@@ -259,10 +255,8 @@ def test_recovery_rolls_a_passed_commit_forward_and_an_unfinished_one_back(tmp_p
     tx.stage(a / "x", b"new x")
     tx.stage(b / "y", b"new y")
     journal = f".dlo-commit-{tx.tx}.json"
-    doc = json.dumps({"tx": tx.tx, "folders": [str(a.resolve()), str(b.resolve())],
-                      "pairs": [[str(t.resolve()), str(f.resolve())] for f, t in tx.staged.items()]})
-    (a / journal).write_text(doc)
-    (b / journal).write_text(doc)  # in every folder: committed, the renames are finished
+    for folder in (a, b):  # in every folder: committed, the renames are finished
+        (folder / journal).write_bytes(tx.journal()[2])
     os.replace(tx.staged[a / "x"], a / "x")  # one rename done before the kill
     outputs.recover(b)
     assert (a / "x").read_bytes() == b"new x" and (b / "y").read_bytes() == b"new y"
