@@ -96,8 +96,6 @@ def _check_value(value: Any, tp: Any, key: str) -> Any:
     if tp is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise InputError(f"config key {key!r}: expected a number, got {value!r}")
-        if not math.isfinite(value):
-            raise InputError(f"config key {key!r}: expected a finite number, got {value!r}")
         return float(value)
     if tp is str:
         if not isinstance(value, str):

@@ -440,11 +440,8 @@ class _SkeletonGraph:
             # inside a crossing a cable runs through the foreground: a chord across background
             # joins two cables that only meet at the crossing's far sides
             if not across_gap:
-                n = max(int(math.ceil(max(abs(dx), abs(dy)) * nd)), 1)
-                t = np.linspace(0.0, 1.0, n + 1)
-                xs = np.rint(pi[0] + (pj[0] - pi[0]) * t).astype(int)
-                ys = np.rint(pi[1] + (pj[1] - pi[1]) * t).astype(int)
-                bend += self.cfg.off_foreground * float(np.count_nonzero(self.dt[ys, xs] <= 0)) / len(t)
+                seg = np.round(_segment(pi, pj)).astype(int)
+                bend += self.cfg.off_foreground * float(np.count_nonzero(self.dt[seg[:, 1], seg[:, 0]] <= 0)) / len(seg)
         dc = math.hypot(float(ci[1] - cj[1]), float(ci[2] - cj[2]))
         return (bend + self.cfg.width_weight * abs(ri - rj) / max(ri, rj, 1e-6) + self.cfg.colour_weight * dc)
 
