@@ -45,24 +45,24 @@ class AssemblyExperimentConfig:
 
 
 def one_run(cfg: AssemblyExperimentConfig, i: int, out: Path | None) -> dict:
-    from cli.mount import overview_png
+    from dlo.cli.mount import overview_png
     from dlo.config import load_config
     from dlo.holding import holders
     from dlo.params import CorrectConfig, PickConfig, ReconstructConfig, SegmentConfig, SelectGraspConfig
     from dlo.model.kinematics import top_down_tcp
     from dlo.model.cable import world_centrelines
-    from stages.capture import CaptureConfig, capture
-    from stages.capture_tactile import TactileCaptureConfig, capture_tactile
-    from stages.correct import correct
-    from stages.handover import HandoverConfig, handover
-    from stages.mount import MountConfig, mount
-    from stages.move import MoveConfig, move
-    from stages.new_bin import NewBinConfig, new_bin
-    from stages.pick import pick
-    from stages.plan_handover import PlanHandoverConfig, plan_handover
-    from stages.reconstruct import reconstruct
-    from stages.segment import segment_frame
-    from stages.select_grasp import select_grasp
+    from dlo.stages.capture import CaptureConfig, capture
+    from dlo.stages.capture_tactile import TactileCaptureConfig, capture_tactile
+    from dlo.stages.correct import correct
+    from dlo.stages.handover import HandoverConfig, handover
+    from dlo.stages.mount import MountConfig, mount
+    from dlo.stages.move import MoveConfig, move
+    from dlo.stages.new_bin import NewBinConfig, new_bin
+    from dlo.stages.pick import pick
+    from dlo.stages.plan_handover import PlanHandoverConfig, plan_handover
+    from dlo.stages.reconstruct import reconstruct
+    from dlo.stages.segment import segment_frame
+    from dlo.stages.select_grasp import select_grasp
 
     conf = Path(cfg.configs)
     seed = cfg.seed + i
@@ -78,7 +78,7 @@ def one_run(cfg: AssemblyExperimentConfig, i: int, out: Path | None) -> dict:
     def keep(config, **saved) -> None:
         """With ``keep``: artifacts a stage of this run re-runs from, in <out>/run<i>/."""
         if cfg.keep and out is not None:
-            from cli.common import provenance
+            from dlo.cli.common import provenance
             from dlo import artifacts
 
             prov = provenance("experiment assembly", config, seed=seed)

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import typer
 
-from cli.common import ConfigOpt, NumOpt, OutOpt, SetOpt, config_for, say
+from dlo.cli.common import ConfigOpt, NumOpt, OutOpt, SetOpt, config_for, say
 from dlo.errors import InputError
 
 app = typer.Typer(help="ROS bags (ROS1 .bag files, ROS2 bag folders): recordings in, stage outputs out.",
@@ -42,7 +42,7 @@ def import_cmd(
     left out and counted."""
     from dlo import artifacts, bags
     from dlo.config import to_dict
-    from stages.bag_import import BagImportConfig, bag_import
+    from dlo.stages.bag_import import BagImportConfig, bag_import
 
     cfg = config_for(BagImportConfig, config, set_, world_frame=world_frame, camera_height=camera_height)
     t0 = time.perf_counter()
@@ -96,7 +96,7 @@ def export_cmd(
 
     from dlo import artifacts, bags
     from dlo.config import to_dict
-    from stages.bag_export import EXPORTED, BagExportConfig, bag_export
+    from dlo.stages.bag_export import EXPORTED, BagExportConfig, bag_export
 
     names = None if joint_names is None else [n.strip() for n in joint_names.split(",") if n.strip()]
     cfg = config_for(BagExportConfig, config, set_, prefix=prefix, stamp=stamp, joint_names=names)

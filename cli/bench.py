@@ -11,8 +11,8 @@ import numpy as np
 def bench_sim(sizes: list[int], seed: int, captures: int) -> Iterator[str]:
     from dlo.sim.camera import render
     from dlo.sim.cell import SimCell
-    from stages.capture import CaptureConfig, capture
-    from stages.new_bin import NewBinConfig, new_bin
+    from dlo.stages.capture import CaptureConfig, capture
+    from dlo.stages.new_bin import NewBinConfig, new_bin
 
     yield "cables  settle_wall_s  sim_s  steps  steps_per_s  stretch  capture_s(mean/max)  render_s  settled_steps_per_s"
     for n in sizes:
@@ -48,11 +48,11 @@ def bench_reconstruct(worlds: int, repeats: int) -> Iterator[str]:
     import cv2
 
     from dlo.params import CorrectConfig, ReconstructConfig
-    from stages.capture import CaptureConfig, capture
-    from stages.capture_tactile import TactileCaptureConfig, capture_tactile
-    from stages.correct import correct
-    from stages.new_held import NewHeldConfig, new_held
-    from stages.reconstruct import reconstruct
+    from dlo.stages.capture import CaptureConfig, capture
+    from dlo.stages.capture_tactile import TactileCaptureConfig, capture_tactile
+    from dlo.stages.correct import correct
+    from dlo.stages.new_held import NewHeldConfig, new_held
+    from dlo.stages.reconstruct import reconstruct
 
     cv2.setNumThreads(1)
     rec_cfg, cor_cfg = ReconstructConfig(), CorrectConfig()
@@ -83,12 +83,12 @@ def bench_plan_handover(worlds: int, offsets: list[float], planner: str) -> Iter
     from a captured frame; one line per plan and the median. Target (issue 7): median <= 1 s."""
     from dlo.errors import DloError
     from dlo.params import CorrectConfig, ReconstructConfig
-    from stages.capture import CaptureConfig, capture
-    from stages.capture_tactile import TactileCaptureConfig, capture_tactile
-    from stages.correct import correct
-    from stages.new_held import NewHeldConfig, new_held
-    from stages.plan_handover import PlanHandoverConfig, plan_handover
-    from stages.reconstruct import reconstruct
+    from dlo.stages.capture import CaptureConfig, capture
+    from dlo.stages.capture_tactile import TactileCaptureConfig, capture_tactile
+    from dlo.stages.correct import correct
+    from dlo.stages.new_held import NewHeldConfig, new_held
+    from dlo.stages.plan_handover import PlanHandoverConfig, plan_handover
+    from dlo.stages.reconstruct import reconstruct
 
     yield "cell  L_g_cm  planning_s  reachable  plans  collision_checks  planner     cost_rad"
     times = []

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import typer
 
-from cli.common import NumOpt, OutOpt, SetOpt, provenance, say
+from dlo.cli.common import NumOpt, OutOpt, SetOpt, provenance, say
 from dlo.errors import ActionError, InputError
 
 app = typer.Typer(help="The real cell: device check, guarded motions (see fixtures/cells/real-example.toml).",

@@ -16,9 +16,9 @@ def segment_on_bins(bins: int, cables: int, seed: int, out: Path | None, segment
     from dlo import artifacts
     from dlo.artifacts import Provenance
     from dlo.perception.evaluate import score_against_labels, summary
-    from stages.capture import CaptureConfig, capture
-    from stages.new_bin import NewBinConfig, new_bin
-    from stages.segment import segment_frame
+    from dlo.stages.capture import CaptureConfig, capture
+    from dlo.stages.new_bin import NewBinConfig, new_bin
+    from dlo.stages.segment import segment_frame
 
     rows, scenes = [], []
     yield "scene  seed  masks  pure(>=0.9)  mean_iou  top_hit  best_top_iou  segment_s"
@@ -88,7 +88,7 @@ def segment_on_dataset(folder: Path, segment_config, limit: int | None, progress
     from dlo.errors import DloError
     from dlo.geometry import Intrinsics
     from dlo.perception.evaluate import matched_scores
-    from stages.segment import segment
+    from dlo.stages.segment import segment
 
     cables = {"iou": [], "dice": [], "boundary_f": []}
     rows, times = [], []
@@ -161,7 +161,7 @@ def bench_segment(scenes_dir: Path, repeats: int, with_sam2: bool) -> Iterator[s
     from dlo.params import SegmentConfig
     from dlo.perception.sam2_backend import Sam2Config
     from dlo.schema import Frame
-    from stages.segment import segment_frame
+    from dlo.stages.segment import segment_frame
 
     def timed(frame, cfg):
         best = np.inf
@@ -213,7 +213,7 @@ def bench_segment_photos(folder: Path, count: int, repeats: int) -> Iterator[str
     from dlo.geometry import Intrinsics
     from dlo.images import read_rgb
     from dlo.params import SegmentConfig
-    from stages.segment import segment
+    from dlo.stages.segment import segment
 
     base = SegmentConfig()
     impls = [(name, dataclasses.replace(base, embedded=dataclasses.replace(base.embedded, graph=g)))
@@ -318,10 +318,10 @@ def select_grasp_on_bins(bins: int, cables: int, seed: int, frames: Path | None,
     from dlo.params import SegmentConfig
     from dlo.perception.evaluate import score_grasp
     from dlo.schema import Frame, FrameTruth
-    from stages.capture import CaptureConfig, capture
-    from stages.new_bin import NewBinConfig, new_bin
-    from stages.segment import segment_frame
-    from stages.select_grasp import select_grasp
+    from dlo.stages.capture import CaptureConfig, capture
+    from dlo.stages.new_bin import NewBinConfig, new_bin
+    from dlo.stages.segment import segment_frame
+    from dlo.stages.select_grasp import select_grasp
 
     rows = []
     yield "bin  seed  mask  cable  top  on_cable  p_g_mm  shape_mean_mm  shape_max_mm  o_gz_err_deg  grasp_ms"
@@ -369,8 +369,8 @@ def bench_select_grasp(scenes_dir: Path, repeats: int) -> Iterator[str]:
     from dlo import artifacts
     from dlo.params import SegmentConfig, SelectGraspConfig
     from dlo.schema import Frame
-    from stages.segment import segment_frame
-    from stages.select_grasp import select_grasp
+    from dlo.stages.segment import segment_frame
+    from dlo.stages.select_grasp import select_grasp
 
     yield "scene    cables  masks  select-grasp s/frame (best of %d)" % repeats
     for name, cables in (("small", 6), ("medium", 12), ("paper", 31)):
@@ -398,9 +398,9 @@ def select_grasp_on_depth_images(folder: Path, out: Path, import_options: dict, 
     from dlo.errors import DloError, InputError
     from dlo.perception.grasp import finger_rectangles
     from dlo.viz import background, grasp_overlay, save_png, segmentation_overlay
-    from stages.frame_import import frame_from_images
-    from stages.segment import segment_frame
-    from stages.select_grasp import select_grasp
+    from dlo.stages.frame_import import frame_from_images
+    from dlo.stages.segment import segment_frame
+    from dlo.stages.select_grasp import select_grasp
 
     images = sorted((p for p in folder.iterdir() if p.suffix.lower() in (".png", ".npy")),
                     key=lambda p: (len(p.stem), p.stem))
@@ -511,7 +511,7 @@ def _avoiding(grasp, missed: list, radius: float = 0.02):
         if all(np.linalg.norm(np.asarray(pose.position) - m) >= radius for m in missed):
             if pose is grasp.chosen:
                 return grasp
-            from stages.select_grasp import grasp_frame
+            from dlo.stages.select_grasp import grasp_frame
 
             return dataclasses.replace(grasp, chosen=pose, T_world_grasp=grasp_frame(
                 np.asarray(pose.position), pose.yaw).round(12).tolist())
@@ -566,11 +566,11 @@ def _one_bin(b: int, bins: int, s: int, cables: int, out: Path | None, pick_conf
     from dlo.artifacts import Provenance
     from dlo.errors import ActionError, DloError
     from dlo.params import SegmentConfig, SelectGraspConfig
-    from stages.capture import CaptureConfig, capture
-    from stages.new_bin import NewBinConfig, new_bin
-    from stages.pick import pick
-    from stages.segment import segment_frame
-    from stages.select_grasp import select_grasp
+    from dlo.stages.capture import CaptureConfig, capture
+    from dlo.stages.new_bin import NewBinConfig, new_bin
+    from dlo.stages.pick import pick
+    from dlo.stages.segment import segment_frame
+    from dlo.stages.select_grasp import select_grasp
 
     picks = []
     progress(f"bin {b + 1}/{bins} (seed {s}): settling {cables} cables")

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import typer
 
-from cli.common import CellOpt, ConfigOpt, ExecuteOpt, NumOpt, OutOpt, SetOpt, config_for, open_cell, provenance, say
+from dlo.cli.common import CellOpt, ConfigOpt, ExecuteOpt, NumOpt, OutOpt, SetOpt, config_for, open_cell, provenance, say
 from dlo.errors import InputError
 
 
@@ -23,7 +23,7 @@ def sim_new_held(
     """A cell in which one robot holds one cable, settled: the UR10e in the handover area (ViTac finger on),
     or a Panda (--set robot=panda_a) as a handover leaves it."""
     from dlo import artifacts
-    from stages.new_held import NewHeldConfig, new_held
+    from dlo.stages.new_held import NewHeldConfig, new_held
 
     cfg = config_for(NewHeldConfig, config, set_, seed=seed)
     t0 = time.perf_counter()
@@ -48,7 +48,7 @@ def move_cmd(
     from dlo import artifacts
     from dlo.model.kinematics import top_down_tcp
     from dlo.schema import World
-    from stages.move import MoveConfig, move
+    from dlo.stages.move import MoveConfig, move
 
     cfg = config_for(MoveConfig, config, set_)
     t0 = time.perf_counter()
@@ -74,7 +74,7 @@ def capture_tactile_cmd(
 
     from dlo import artifacts
     from dlo.schema import World
-    from stages.capture_tactile import TactileCaptureConfig, capture_tactile
+    from dlo.stages.capture_tactile import TactileCaptureConfig, capture_tactile
 
     cfg = config_for(TactileCaptureConfig, config, set_, seed=seed)
     t0 = time.perf_counter()
@@ -128,7 +128,7 @@ def reconstruct_cmd(
     from dlo import artifacts
     from dlo.params import ReconstructConfig
     from dlo.schema import Frame, TactileFrame
-    from stages.reconstruct import reconstruct
+    from dlo.stages.reconstruct import reconstruct
 
     cfg = config_for(ReconstructConfig, config, set_)
     t0 = time.perf_counter()
@@ -165,7 +165,7 @@ def correct_cmd(
     from dlo import artifacts
     from dlo.params import CorrectConfig
     from dlo.schema import HeldShape, TactileFrame
-    from stages.correct import correct
+    from dlo.stages.correct import correct
 
     cfg = config_for(CorrectConfig, config, set_)
     t0 = time.perf_counter()
@@ -253,7 +253,7 @@ def plan_handover_cmd(
 
     from dlo import artifacts
     from dlo.schema import HeldShape, World
-    from stages.plan_handover import PlanHandoverConfig, plan_handover
+    from dlo.stages.plan_handover import PlanHandoverConfig, plan_handover
 
     cfg = config_for(PlanHandoverConfig, config, set_, l_g=l_g, planner=planner, time_limit=time_limit)
     t0 = time.perf_counter()
@@ -308,7 +308,7 @@ def handover_cmd(
     while the gap exceeds 0.93 cm (up to 3), then the holder lets go."""
     from dlo import artifacts
     from dlo.schema import HandoverPlan, World
-    from stages.handover import HandoverConfig, handover
+    from dlo.stages.handover import HandoverConfig, handover
 
     cfg = config_for(HandoverConfig, config, set_ + (["grasp.correction=false"] if no_correction else []), seed=seed)
     t0 = time.perf_counter()

@@ -38,16 +38,16 @@ class HandoverExperimentConfig:
 
 
 def run(cfg: HandoverExperimentConfig, out: Path | None) -> list[str]:
-    from cli.common import progress_bar
+    from dlo.cli.common import progress_bar
     from dlo.params import CorrectConfig, ReconstructConfig
-    from stages.capture import CaptureConfig, capture
-    from stages.capture_tactile import TactileCaptureConfig, capture_tactile
-    from stages.correct import correct
+    from dlo.stages.capture import CaptureConfig, capture
+    from dlo.stages.capture_tactile import TactileCaptureConfig, capture_tactile
+    from dlo.stages.correct import correct
     from dlo.control.vitac_grasp import VitacGraspConfig
-    from stages.handover import HandoverConfig, handover
-    from stages.new_held import NewHeldConfig, new_held
-    from stages.plan_handover import PlanHandoverConfig, plan_handover
-    from stages.reconstruct import reconstruct
+    from dlo.stages.handover import HandoverConfig, handover
+    from dlo.stages.new_held import NewHeldConfig, new_held
+    from dlo.stages.plan_handover import PlanHandoverConfig, plan_handover
+    from dlo.stages.reconstruct import reconstruct
 
     rows = []
     total = 2 * len(cfg.configurations) * len(cfg.l_gs)

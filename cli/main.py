@@ -9,10 +9,10 @@ from pathlib import Path
 
 import typer
 
-from cli import bag
-from cli import cell
-from cli import handover, mount
-from cli.common import CellOpt, ConfigOpt, ExecuteOpt, NumOpt, OutOpt, SetOpt, config_for, open_cell, provenance, say
+from dlo.cli import bag
+from dlo.cli import cell
+from dlo.cli import handover, mount
+from dlo.cli.common import CellOpt, ConfigOpt, ExecuteOpt, NumOpt, OutOpt, SetOpt, config_for, open_cell, provenance, say
 from dlo.errors import ActionError, DloError, DryRun, InputError
 
 app = typer.Typer(
@@ -35,16 +35,16 @@ app.add_typer(cell.app, name="cell")
 
 def _stage_configs() -> dict[str, type]:
     from dlo.params import CorrectConfig, PickConfig, ReconstructConfig, SegmentConfig, SelectGraspConfig
-    from stages.bag_export import BagExportConfig
-    from stages.bag_import import BagImportConfig
-    from stages.capture import CaptureConfig
-    from stages.capture_tactile import TactileCaptureConfig
-    from stages.handover import HandoverConfig
-    from stages.move import MoveConfig
-    from stages.new_bin import NewBinConfig
-    from stages.new_held import NewHeldConfig
-    from stages.mount import MountConfig
-    from stages.plan_handover import PlanHandoverConfig
+    from dlo.stages.bag_export import BagExportConfig
+    from dlo.stages.bag_import import BagImportConfig
+    from dlo.stages.capture import CaptureConfig
+    from dlo.stages.capture_tactile import TactileCaptureConfig
+    from dlo.stages.handover import HandoverConfig
+    from dlo.stages.move import MoveConfig
+    from dlo.stages.new_bin import NewBinConfig
+    from dlo.stages.new_held import NewHeldConfig
+    from dlo.stages.mount import MountConfig
+    from dlo.stages.plan_handover import PlanHandoverConfig
 
     return {"new-bin": NewBinConfig, "new-held": NewHeldConfig, "move": MoveConfig, "capture": CaptureConfig,
             "capture-tactile": TactileCaptureConfig, "segment": SegmentConfig, "select-grasp": SelectGraspConfig,
@@ -64,7 +64,7 @@ def sim_new_bin(
 ) -> None:
     """Fill a small-load carrier with cables dropped from random poses, and settle it."""
     from dlo import artifacts
-    from stages.new_bin import NewBinConfig, new_bin
+    from dlo.stages.new_bin import NewBinConfig, new_bin
 
     cfg = config_for(NewBinConfig, config, set_, cables=cables, seed=seed)
     if cfg.cables < 1:
@@ -89,7 +89,7 @@ def sim_new_photos(
     set_: list[str] = SetOpt,
 ) -> None:
     """Render photo-like top views of 1-4 cables on a dark cloth, with each cable's mask and centreline."""
-    from cli.common import progress_bar
+    from dlo.cli.common import progress_bar
     from dlo.sim.photos import PhotoConfig, write_dataset
 
     cfg = config_for(PhotoConfig, config, set_)
@@ -115,7 +115,7 @@ def capture_cmd(
 
     from dlo import artifacts
     from dlo.schema import World
-    from stages.capture import CaptureConfig, capture
+    from dlo.stages.capture import CaptureConfig, capture
 
     cfg = config_for(CaptureConfig, config, set_, seed=seed)
     t0 = time.perf_counter()
@@ -228,7 +228,7 @@ def segment_cmd(
     from dlo.geometry import Intrinsics
     from dlo.params import SegmentConfig
     from dlo.schema import Frame
-    from stages.segment import segment, segment_frame
+    from dlo.stages.segment import segment, segment_frame
 
     explicit = [f'backend="{backend}"'] if backend else []
     explicit += [f'sam2.checkpoint="{checkpoint}"'] if checkpoint else []
@@ -290,7 +290,7 @@ def eval_segment_cmd(
     from dlo.schema import FrameTruth, Segmentation
 
     if dataset:
-        from cli.experiments import segment_on_dataset
+        from dlo.cli.experiments import segment_on_dataset
         from dlo.params import SegmentConfig
 
         for d in dataset:
@@ -338,7 +338,7 @@ def experiment_segment(
     set_: list[str] = SetOpt,
 ) -> None:
     """Segment seeded bins of identical cables and score every kept mask against the truth."""
-    from cli.experiments import segment_on_bins
+    from dlo.cli.experiments import segment_on_bins
     from dlo.params import SegmentConfig
 
     if bins < 1 or cables < 1:
@@ -371,7 +371,7 @@ def frame_import_cmd(
     Without calibration the camera looks straight down from --camera-height (default 1 m) over the
     world origin, principal point at the image centre, square pixels."""
     from dlo import artifacts
-    from stages.frame_import import frame_from_images
+    from dlo.stages.frame_import import frame_from_images
 
     t0 = time.perf_counter()
     dep = None if depth is None else _read_depth(depth, depth_scale, depth_encoding, camera_height)
@@ -409,7 +409,7 @@ def select_grasp_cmd(
     from dlo import artifacts
     from dlo.params import SelectGraspConfig
     from dlo.schema import Frame, Segmentation
-    from stages.select_grasp import select_grasp
+    from dlo.stages.select_grasp import select_grasp
 
     cfg = config_for(SelectGraspConfig, config, set_, r=r)
     if not 0.0 <= cfg.r <= 1.0:
@@ -457,7 +457,7 @@ def pick_cmd(
     from dlo import artifacts
     from dlo.params import PickConfig
     from dlo.schema import Grasp, World
-    from stages.pick import pick
+    from dlo.stages.pick import pick
 
     cfg = config_for(PickConfig, config, set_, end=end)
     t0 = time.perf_counter()
@@ -492,7 +492,7 @@ def eval_labels_cmd(
     out: Path = OutOpt(None, "--out", kind="file", help="Also write the table as JSON."),
 ) -> None:
     """How far a dataset's labels lie from its cables, and so what an exact segmentation scores there."""
-    from cli.experiments import labels_on_dataset
+    from dlo.cli.experiments import labels_on_dataset
 
     if not dataset.is_dir():
         raise InputError(f"{dataset}: no such folder")
@@ -554,7 +554,7 @@ def experiment_select_grasp(
     set_: list[str] = SetOpt,
 ) -> None:
     """Segment + select-grasp on seeded bins, each grasp scored against the truth."""
-    from cli.experiments import select_grasp_on_bins
+    from dlo.cli.experiments import select_grasp_on_bins
     from dlo.params import SelectGraspConfig
 
     if bins < 1 or cables < 1:
@@ -573,7 +573,7 @@ def experiment_tracking(
 ) -> None:
     """The tracking experiment (Sec. IV-B): a held soft cable moved at random, reconstructed and
     corrected every frame, scored against the truth."""
-    from cli.tracking import TrackingConfig, run
+    from dlo.cli.tracking import TrackingConfig, run
 
     if trials < 1 or frames < 1:
         raise InputError("--trials and --frames must be at least 1")
@@ -594,7 +594,7 @@ def experiment_handover(
 
     import numpy as np
 
-    from cli.handover_experiment import HandoverExperimentConfig, run
+    from dlo.cli.handover_experiment import HandoverExperimentConfig, run
 
     if trials < 1 or not 1 <= configurations <= 4:
         raise InputError("--trials must be at least 1 and --configurations 1 to 4")
@@ -619,8 +619,8 @@ def experiment_assembly(
 ) -> None:
     """The full assembly (Sec. IV-C, Fig. 5): bin picking, handover and mounting into three clips,
     N runs; per-stage and overall success, every failure classified (minutes per run)."""
-    from cli.assembly_experiment import AssemblyExperimentConfig, run
-    from cli.common import progress_bar
+    from dlo.cli.assembly_experiment import AssemblyExperimentConfig, run
+    from dlo.cli.common import progress_bar
 
     if runs < 1 or jobs < 1:
         raise InputError("--runs and --jobs must be at least 1")
@@ -646,8 +646,8 @@ def experiment_bin_picking(
     set_: list[str] = SetOpt,
 ) -> None:
     """The paper's bin-picking experiment (Table I): pick every cable out of seeded bins."""
-    from cli.common import progress_bar
-    from cli.experiments import bin_picking
+    from dlo.cli.common import progress_bar
+    from dlo.cli.experiments import bin_picking
     from dlo.params import PickConfig
 
     if bins < 1 or cables < 1 or jobs < 1:
@@ -676,7 +676,7 @@ def experiment_depth_folder(
     the overlays are for a person to judge, and each grasp is checked to lie on top (the surface at
     p_g within one cable diameter of the highest within the fingers' length); rows and counts also
     in OUT/depth_folder.json. --config/--set apply to select-grasp."""
-    from cli.experiments import select_grasp_on_depth_images
+    from dlo.cli.experiments import select_grasp_on_depth_images
     from dlo.params import SegmentConfig, SelectGraspConfig
 
     if not folder.is_dir():
@@ -734,7 +734,7 @@ def bench_sim(
     captures: int = NumOpt(5, "--captures", ge=1, help="Frames captured per bin for the timing."),
 ) -> None:
     """Settle time and physics steps per second per bin size, and capture time per frame."""
-    from cli.bench import bench_sim as run
+    from dlo.cli.bench import bench_sim as run
 
     try:
         sizes = [int(x) for x in cables.split(",") if x.strip()]
@@ -761,7 +761,7 @@ def bench_segment_cmd(
     """Segmentation time per image on one core: run it as `taskset -c 0 dlo bench segment`.
 
     Prints a fresh process's import time, then the photos (graph beside walk), then the fixture bins."""
-    from cli.experiments import bench_segment, bench_segment_photos
+    from dlo.cli.experiments import bench_segment, bench_segment_photos
 
     if repeats < 1 or count < 1:
         raise InputError("--repeats and --count must be at least 1")
@@ -790,7 +790,7 @@ def bench_select_grasp_cmd(
     repeats: int = NumOpt(5, "--repeats", help="Repeats.", ge=1),
 ) -> None:
     """Time select-grasp per frame on the fixture bins (their segmentations made first, not timed)."""
-    from cli.experiments import bench_select_grasp
+    from dlo.cli.experiments import bench_select_grasp
 
     for line in bench_select_grasp(scenes, repeats):
         print(line, flush=True)
@@ -802,7 +802,7 @@ def bench_reconstruct_cmd(
     repeats: int = NumOpt(5, "--repeats", help="Repeats.", ge=1),
 ) -> None:
     """Time reconstruct + correct per frame (one thread), with and without the segmentation."""
-    from cli.bench import bench_reconstruct
+    from dlo.cli.bench import bench_reconstruct
 
     for line in bench_reconstruct(worlds, repeats):
         print(line, flush=True)
@@ -815,7 +815,7 @@ def bench_plan_handover_cmd(
     planner: str = typer.Option("RRTConnect", "--planner"),
 ) -> None:
     """Time plan-handover (scene + IK + OMPL + selection) per handover."""
-    from cli.bench import bench_plan_handover
+    from dlo.cli.bench import bench_plan_handover
 
     try:
         values = [float(x) for x in offsets.split(",") if x.strip()]

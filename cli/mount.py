@@ -9,7 +9,7 @@ from pathlib import Path
 
 import typer
 
-from cli.common import CellOpt, ConfigOpt, ExecuteOpt, NumOpt, OutOpt, SetOpt, config_for, open_cell, provenance, say
+from dlo.cli.common import CellOpt, ConfigOpt, ExecuteOpt, NumOpt, OutOpt, SetOpt, config_for, open_cell, provenance, say
 from dlo.errors import InputError
 
 
@@ -35,7 +35,7 @@ def mount_cmd(
     the carrier walks the middle clips, the helper the last; exit 1 when a clip is not seated."""
     from dlo import artifacts
     from dlo.schema import HeldShape, World
-    from stages.mount import MountConfig, mount
+    from dlo.stages.mount import MountConfig, mount
 
     cfg = config_for(MountConfig, config, set_, seed=seed,
                      clips=[c.strip() for c in clips.split(",") if c.strip()] if clips else None)
@@ -70,7 +70,7 @@ def mount_cmd(
 def overview_png(path: Path, world) -> None:
     """The overview camera's noise-free image of the cell (for people, not perception)."""
     from dlo.viz import save_png
-    from stages.capture import CaptureConfig, capture
+    from dlo.stages.capture import CaptureConfig, capture
 
     try:
         frame = capture(world, "overview", CaptureConfig(noise=False)).frame

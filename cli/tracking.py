@@ -43,16 +43,16 @@ def random_pose(rng: np.random.Generator, centre, cfg: TrackingConfig) -> np.nda
 
 
 def run(cfg: TrackingConfig, out: Path | None, rec_cfg=None, cor_cfg=None) -> list[str]:
-    from cli.common import progress_bar
+    from dlo.cli.common import progress_bar
     from dlo.params import CorrectConfig, ReconstructConfig
     from dlo.perception.evaluate import centreline_error
     from dlo.perception.tactile import find_contact
-    from stages.capture import CaptureConfig, capture
-    from stages.capture_tactile import TactileCaptureConfig, capture_tactile
-    from stages.correct import correct
-    from stages.move import MoveConfig, move
-    from stages.new_held import SOFT_BENDING_STIFFNESS, SOFT_IN_HAND_CENTRE, NewHeldConfig, new_held
-    from stages.reconstruct import reconstruct
+    from dlo.stages.capture import CaptureConfig, capture
+    from dlo.stages.capture_tactile import TactileCaptureConfig, capture_tactile
+    from dlo.stages.correct import correct
+    from dlo.stages.move import MoveConfig, move
+    from dlo.stages.new_held import SOFT_BENDING_STIFFNESS, SOFT_IN_HAND_CENTRE, NewHeldConfig, new_held
+    from dlo.stages.reconstruct import reconstruct
 
     rec_cfg, cor_cfg = rec_cfg or ReconstructConfig(), cor_cfg or CorrectConfig()
     rows, figures = [], {}

@@ -881,7 +881,7 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
             the arm may hide. None, and why, where it is not seen so far out."""
             from dlo.calibration import level_on_plane
             from dlo.perception.held import reconstruct
-            from stages.correct import correct
+            from dlo.stages.correct import correct
 
             try:
                 frame = cell.frame(camera, seed=config.seed + 31)

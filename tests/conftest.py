@@ -11,7 +11,7 @@ SCENES = ROOT / "fixtures" / "scenes"
 def run_dlo(*args, cwd=None, timeout=600):
     """Run the real `dlo` command in a subprocess; returns CompletedProcess (text)."""
     return subprocess.run(
-        [sys.executable, "-m", "cli.main", *map(str, args)],
+        [sys.executable, "-m", "dlo.cli.main", *map(str, args)],
         capture_output=True, text=True, cwd=cwd or ROOT, timeout=timeout,
     )
 

@@ -45,9 +45,9 @@ def test_a_crossing_whose_skeleton_splits_in_two_joined_nodes_keeps_both_cables_
     from dlo.geometry import Intrinsics
     from dlo.params import SegmentConfig
     from dlo.perception.evaluate import matched_scores
-    from stages.segment import segment
+    from dlo.stages.segment import segment
 
-    from cli.experiments import dataset_scenes
+    from dlo.cli.experiments import dataset_scenes
 
     folder = ARIADNE / "cable_dataset_simple"
     if not folder.is_dir():

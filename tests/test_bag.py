@@ -13,8 +13,8 @@ from dlo import artifacts, bags
 from dlo.errors import InputError
 from dlo.geometry import Intrinsics
 from dlo.schema import Frame, Grasp, GraspPose, HandoverPlan, JointSeries, ShapeSeries, World, WrenchSeries
-from stages.bag_export import BagExportConfig, bag_export
-from stages.bag_import import BagImportConfig, bag_import
+from dlo.stages.bag_export import BagExportConfig, bag_export
+from dlo.stages.bag_import import BagImportConfig, bag_import
 from tests.conftest import ROOT, run_dlo
 
 REAL_BAGS = ROOT.parent / "shared" / "datasets" / "ros-bags"
@@ -24,7 +24,7 @@ REAL_BAGS = ROOT.parent / "shared" / "datasets" / "ros-bags"
 def sim_frame(tmp_path_factory):
     """The inclined camera of the small bin, with calibration noise: a pose whose quaternion is no
     special case, depth with holes (NaN)."""
-    from stages.capture import CaptureConfig, capture
+    from dlo.stages.capture import CaptureConfig, capture
 
     world = artifacts.load(World, ROOT / "fixtures" / "scenes" / "small" / "world.json")
     frame = capture(world, "inclined", CaptureConfig(extrinsic_trans_sigma=0.003, extrinsic_rot_sigma_deg=0.4)).frame

@@ -8,7 +8,7 @@ from dlo.geometry import Intrinsics
 from dlo.params import SegmentConfig
 from dlo.perception import cablegraph, prompts
 from dlo.perception.evaluate import hungarian_iou
-from stages.segment import segment
+from dlo.stages.segment import segment
 
 W, H = 640, 480
 

@@ -14,7 +14,7 @@ def test_help_lists_the_commands_without_heavy_imports():
     for cmd in ("sim", "capture", "artifact", "config", "bench"):
         assert cmd in r.stdout
     # `dlo --help` must stay instant: the CLI module imports no simulator, numerics or learning stack.
-    probe = ("import sys, cli.main; heavy = [m for m in ('pybullet', 'numpy', 'scipy', 'cv2', 'torch', 'open3d') "
+    probe = ("import sys, dlo.cli.main; heavy = [m for m in ('pybullet', 'numpy', 'scipy', 'cv2', 'torch', 'open3d') "
              "if m in sys.modules]; print(heavy)")
     out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, cwd=ROOT)
     assert out.stdout.strip() == "[]", out.stdout + out.stderr

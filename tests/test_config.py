@@ -3,8 +3,8 @@ import pytest
 from dlo.config import load_config, to_toml
 from dlo.errors import InputError
 from dlo.params import PaperParams, full_run
-from stages.capture import CaptureConfig
-from stages.new_bin import NewBinConfig
+from dlo.stages.capture import CaptureConfig
+from dlo.stages.new_bin import NewBinConfig
 
 
 def test_defaults_are_the_papers():

@@ -3,7 +3,7 @@ range, a mistyped or non-finite scalar in an artifact, a changed or truncated NP
 the wrong kind with consistent hashes, an unusable output path. Each must end in exit 2 with one
 line on stderr that is not an internal error, and leave every file as it was.
 
-The commands run in this process (cli.main.main), so that an example costs a stage's work and
+The commands run in this process (dlo.cli.main.main), so that an example costs a stage's work and
 not an interpreter's start. `pytest -m long tests/test_contract.py` runs many more examples."""
 
 import contextlib
@@ -39,7 +39,7 @@ def _settings(profile="ci"):
 
 def dlo(*args) -> tuple[int, str]:
     """`dlo ARGS` in this process: (exit code, stderr)."""
-    from cli.main import main
+    from dlo.cli.main import main
 
     err = io.StringIO()
     argv = sys.argv

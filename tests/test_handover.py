@@ -13,14 +13,14 @@ from dlo.model.kinematics import Arm
 from dlo.sim.cell import SimCell
 from dlo.sim.contacts import ContactWatch
 from dlo.sim.robot import SimArm
-from stages.capture import CaptureConfig, capture
-from stages.capture_tactile import TactileCaptureConfig, capture_tactile
-from stages.correct import correct
+from dlo.stages.capture import CaptureConfig, capture
+from dlo.stages.capture_tactile import TactileCaptureConfig, capture_tactile
+from dlo.stages.correct import correct
 from dlo.control.vitac_grasp import HANDOVER_GAP, VitacGraspConfig
-from stages.handover import HandoverConfig, handover
-from stages.new_held import NewHeldConfig, new_held
-from stages.plan_handover import PlanHandoverConfig, plan_handover
-from stages.reconstruct import reconstruct
+from dlo.stages.handover import HandoverConfig, handover
+from dlo.stages.new_held import NewHeldConfig, new_held
+from dlo.stages.plan_handover import PlanHandoverConfig, plan_handover
+from dlo.stages.reconstruct import reconstruct
 from tests.conftest import run_dlo
 
 

@@ -9,18 +9,23 @@ from tests.conftest import ROOT
 
 # package -> the project's packages it may not import
 FORBIDDEN = {
-    "dlo.model": ("dlo.sim", "dlo.planning", "dlo.control", "dlo.real", "dlo.perception", "stages", "cli"),
-    "dlo.planning": ("dlo.sim", "dlo.real", "stages", "cli"),
-    "dlo.control": ("dlo.sim", "dlo.real", "stages", "cli"),
-    "dlo.real": ("dlo.sim", "stages", "cli"),
-    "dlo.sim": ("dlo.planning", "dlo.control", "dlo.real", "stages", "cli"),
-    "dlo.perception": ("dlo.sim", "dlo.planning", "dlo.control", "dlo.real", "stages", "cli"),
+    "dlo.model": ("dlo.sim", "dlo.planning", "dlo.control", "dlo.real", "dlo.perception", "dlo.stages", "dlo.cli"),
+    "dlo.planning": ("dlo.sim", "dlo.real", "dlo.stages", "dlo.cli"),
+    "dlo.control": ("dlo.sim", "dlo.real", "dlo.stages", "dlo.cli"),
+    "dlo.real": ("dlo.sim", "dlo.stages", "dlo.cli"),
+    "dlo.sim": ("dlo.planning", "dlo.control", "dlo.real", "dlo.stages", "dlo.cli"),
+    "dlo.perception": ("dlo.sim", "dlo.planning", "dlo.control", "dlo.real", "dlo.stages", "dlo.cli"),
+    "dlo.stages": ("dlo.cli",),
 }
+
+
+# source folder -> the package it installs as (pyproject's package-dir)
+INSTALLED_AS = {"dlo": "dlo", "cli": "dlo.cli", "stages": "dlo.stages"}
 
 
 def module_name(path: Path) -> str:
     rel = path.relative_to(ROOT).with_suffix("")
-    parts = list(rel.parts)
+    parts = INSTALLED_AS[rel.parts[0]].split(".") + list(rel.parts[1:])
     if parts[-1] == "__init__":
         parts = parts[:-1]
     return ".".join(parts)
@@ -56,8 +61,9 @@ def violations(source: str, module: str) -> list[str]:
 
 def test_no_module_crosses_its_layer():
     found = []
-    for path in sorted((ROOT / "dlo").rglob("*.py")):
-        found += violations(path.read_text(), module_name(path))
+    for folder in INSTALLED_AS:
+        for path in sorted((ROOT / folder).rglob("*.py")):
+            found += violations(path.read_text(), module_name(path))
     assert found == [], "\n".join(found)
 
 
@@ -68,3 +74,13 @@ def test_the_check_catches_a_wrong_import():
     assert violations("from ..sim import clips\n", "dlo.planning.scene")
     assert violations("import dlo.planning.motion\n", "dlo.sim.cell")
     assert not violations("from dlo.model.kinematics import Arm\n", "dlo.sim.cell")
+
+
+def test_every_package_is_installed_under_dlo():
+    # the package list is written out (cli/ and stages/ install under dlo): a new folder must join it
+    import tomllib
+
+    setup = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]
+    found = {module_name(p.parent / "__init__.py") for f in INSTALLED_AS for p in (ROOT / f).rglob("__init__.py")}
+    assert set(setup["packages"]) == found
+    assert {v: k for k, v in setup["package-dir"].items()} == {k: v for k, v in INSTALLED_AS.items() if k != "dlo"}

@@ -14,9 +14,9 @@ from dlo.model import clips
 from dlo.model.cable import world_centrelines
 from dlo.world import CableSpec, FULL_RUN_CABLE_DIAMETER
 from dlo.holding import holders
-from stages.mount import (MountConfig, axis_onto, free_cable, heavier_side, look_until_still, mount,
+from dlo.stages.mount import (MountConfig, axis_onto, free_cable, heavier_side, look_until_still, mount,
                           point_out_along)
-from stages.new_held import NewHeldConfig, new_held
+from dlo.stages.new_held import NewHeldConfig, new_held
 from tests.conftest import SCENES, run_dlo
 
 FULL_RUN_CABLE = CableSpec(length=0.60, diameter=FULL_RUN_CABLE_DIAMETER, mass=0.10)
@@ -390,7 +390,7 @@ def test_a_clip_out_of_reach_fails_before_anything_moves(held_by_panda):
 
 
 def test_cli_bad_input_exits_2_and_writes_nothing(tmp_path, held_by_panda):
-    from cli.common import provenance
+    from dlo.cli.common import provenance
 
     world = artifacts.save(held_by_panda, tmp_path / "held", provenance("test", MountConfig()))
     r = run_dlo("mount", "--world", SCENES / "small" / "world.json", "--out", tmp_path / "a")

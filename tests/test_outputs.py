@@ -105,7 +105,7 @@ def _run_in_child(args, fault):
             sys.argv = ["dlo", *map(str, args)]
             devnull = os.open(os.devnull, os.O_WRONLY)
             os.dup2(devnull, 2)
-            from cli.main import main
+            from dlo.cli.main import main
 
             main()
             os._exit(0)
@@ -228,7 +228,7 @@ def test_two_writers_on_one_output_end_in_one_whole_pair(tmp_path):
 
     from tests.conftest import ROOT
 
-    cmds = [[sys.executable, "-m", "cli.main", *map(str, _segment_args(tmp_path, "--set", f"n_prompts={n}"))]
+    cmds = [[sys.executable, "-m", "dlo.cli.main", *map(str, _segment_args(tmp_path, "--set", f"n_prompts={n}"))]
             for n in (5, 20)]
     procs = [subprocess.Popen(c, cwd=ROOT, stderr=subprocess.DEVNULL) for c in cmds]
     assert [p.wait(timeout=300) for p in procs] == [0, 0]

@@ -8,7 +8,7 @@ from dlo import artifacts
 from dlo.model.kinematics import Arm, top_down_tcp
 from dlo.schema import Grasp, GraspPose, PickLog, PickTruth, World
 from dlo.model.cable import world_centrelines
-from stages.select_grasp import grasp_frame
+from dlo.stages.select_grasp import grasp_frame
 from tests.conftest import SCENES, run_dlo
 
 G = 9.81
@@ -113,7 +113,7 @@ def test_a_cable_already_outside_the_bin_is_not_counted_as_placed(small_grasp, s
     import dataclasses
 
     from dlo.params import PickConfig
-    from stages.pick import pick
+    from dlo.stages.pick import pick
 
     world = artifacts.load(World, scenes / "small" / "world")
     grasp = dataclasses.replace(artifacts.load(Grasp, small_grasp / "grasp"), world_hash=None)
@@ -244,7 +244,7 @@ def test_a_cable_pinched_at_the_fingertips_is_held_one_shaken_out_is_not():
     # counted as empty whatever the wrist said: 3 picks of a Table I run that held their cable
     # (1.09-1.39 N, m_DLO g 1.28 N; the truth: raised) were 'dropped' and put back into the bin.
     from dlo.params import PickConfig
-    from stages.pick import holds_a_cable
+    from dlo.stages.pick import holds_a_cable
 
     cfg = PickConfig()
     assert holds_a_cable(1.39, 0.0028, cfg) and holds_a_cable(1.09, 0.0031, cfg)
@@ -258,7 +258,7 @@ def test_jaws_stopping_wide_re_grasp_higher_and_lift_the_target_alone():
     # squeezed in beside it (the usual closing: 4.9-5.3 mm), and both slipped out on the lift:
     # 'dropped'. The world and grasp before that pick are the fixture (fixtures/picks/wide-closing).
     from dlo.params import PickConfig
-    from stages.pick import pick
+    from dlo.stages.pick import pick
 
     folder = SCENES.parent / "picks" / "wide-closing"
     world, grasp = artifacts.load(World, folder / "world"), artifacts.load(Grasp, folder / "grasp")

@@ -28,7 +28,7 @@ def pipeline(tmp_path_factory):
     old = time.time() - 3600
     for f in conf.iterdir():
         os.utime(f, (old, old))
-    args = [f"PIPE={tmp / 'out'}", f"CONF={conf}", f"DLO={sys.executable} -m cli.main"]
+    args = [f"PIPE={tmp / 'out'}", f"CONF={conf}", f"DLO={sys.executable} -m dlo.cli.main"]
     r = make("pipeline", *args)
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
     return tmp, conf, args, r.stdout
@@ -99,7 +99,7 @@ def test_the_real_target_runs_the_same_chain_on_the_cell_config(tmp_path):
     assert r.returncode != 0 and "TARGET=real needs CELL=" in r.stderr
     cell = ROOT / "fixtures" / "cells" / "real-example.toml"
     args = ["-n", "-o", ".venv/.installed", "pipeline", "TARGET=real", f"CELL={cell}", f"PIPE={tmp_path}",
-            f"DLO={sys.executable} -m cli.main"]
+            f"DLO={sys.executable} -m dlo.cli.main"]
     dry, sent = make(*args).stdout, make(*args, "EXECUTE=1").stdout
     assert commands(dry) == commands(sent) == [
         "capture top", "segment", "select-grasp", "pick", "move", "capture inclined", "capture-tactile",

@@ -12,12 +12,12 @@ from dlo.params import CorrectConfig, ReconstructConfig
 from dlo.planning import motion
 from dlo.model.kinematics import Arm
 from dlo.planning.scene import PlanningScene
-from stages.capture import CaptureConfig, capture
-from stages.capture_tactile import TactileCaptureConfig, capture_tactile
-from stages.correct import correct
-from stages.new_held import NewHeldConfig, new_held
-from stages.plan_handover import PlanHandoverConfig, plan_handover
-from stages.reconstruct import reconstruct
+from dlo.stages.capture import CaptureConfig, capture
+from dlo.stages.capture_tactile import TactileCaptureConfig, capture_tactile
+from dlo.stages.correct import correct
+from dlo.stages.new_held import NewHeldConfig, new_held
+from dlo.stages.plan_handover import PlanHandoverConfig, plan_handover
+from dlo.stages.reconstruct import reconstruct
 from tests.conftest import run_dlo
 
 

@@ -259,7 +259,7 @@ def test_sim_and_real_arms_share_the_interface():
 
 def test_drivers_import_without_vendor_packages():
     probe = ("import sys; import dlo.real.ur, dlo.real.franka, dlo.real.realsense, dlo.real.gelsight, "
-             "dlo.real.bota, dlo.real.rc_visard, dlo.real.check, dlo.real.cell, cli.cell; "
+             "dlo.real.bota, dlo.real.rc_visard, dlo.real.check, dlo.real.cell, dlo.cli.cell; "
              "bad = [m for m in ('rtde_control', 'rtde_receive', 'panda_py', 'pyrealsense2', 'serial', 'harvesters') "
              "if m in sys.modules]; print(bad)")
     import subprocess
@@ -835,7 +835,7 @@ def test_cell_check_abandons_a_probe_that_hangs(monkeypatch):
 # -- dlo cell move: the gate on the command line -------------------------------------------------------
 
 def _dlo_in_process(monkeypatch, capsys, *args) -> tuple[int, str, str]:
-    from cli import main as cli_main
+    from dlo.cli import main as cli_main
 
     monkeypatch.setattr(sys, "argv", ["dlo", *map(str, args)])
     with pytest.raises(SystemExit) as e:

@@ -129,7 +129,7 @@ def _ur_cell(world: World, execute: bool, q=None):
 
 
 def test_the_pick_state_machine_runs_on_the_drivers(real_world):
-    from stages.pick import pick
+    from dlo.stages.pick import pick
 
     cell, log, ur, ft = _ur_cell(real_world, execute=True)
     cfg = PickConfig(end="hold", settle_time=0.0)
@@ -151,7 +151,7 @@ def test_the_pick_state_machine_runs_on_the_drivers(real_world):
 
 
 def test_a_dry_run_pick_stops_before_its_first_reading_and_sends_nothing(real_world):
-    from stages.pick import pick
+    from dlo.stages.pick import pick
 
     cell, log, _, ft = _ur_cell(real_world, execute=False)
     with pytest.raises(DryRun, match="F/T reading"):
@@ -164,7 +164,7 @@ def test_a_dry_run_pick_stops_before_its_first_reading_and_sends_nothing(real_wo
 
 
 def test_a_robot_standing_elsewhere_than_the_world_says_is_refused(real_world):
-    from stages.pick import pick
+    from dlo.stages.pick import pick
 
     q = np.asarray(real_world.robot("ur10e").home) + [0.1, 0, 0, 0, 0, 0]
     cell, log, _, _ = _ur_cell(real_world, execute=True, q=q)
@@ -175,7 +175,7 @@ def test_a_robot_standing_elsewhere_than_the_world_says_is_refused(real_world):
 
 def test_the_carry_moves_the_real_arm_and_records_where_it_stopped(real_world):
     from dlo.model.kinematics import top_down_tcp
-    from stages.move import MoveConfig, move
+    from dlo.stages.move import MoveConfig, move
 
     cell, log, ur, _ = _ur_cell(real_world, execute=True)
     after = move(real_world, "ur10e", top_down_tcp([0.80, -0.60, 0.55], 0.0), MoveConfig(settle_time=0.0), cell=cell)
@@ -186,7 +186,7 @@ def test_the_carry_moves_the_real_arm_and_records_where_it_stopped(real_world):
 
 def test_a_real_capture_carries_the_bin_outline_from_the_calibration(real_world):
     from dlo.schema import Frame
-    from stages.capture import CaptureConfig, capture
+    from dlo.stages.capture import CaptureConfig, capture
 
     cam = real_world.camera("top")
     w, h = cam.intrinsics.width, cam.intrinsics.height
@@ -236,7 +236,7 @@ def test_two_arms_are_both_checked_before_either_moves(real_world):
 
 def test_a_dry_run_handover_prints_the_transfer_and_stops_at_the_grasp(real_world):
     from dlo.schema import HandoverPlan
-    from stages.handover import HandoverConfig, handover
+    from dlo.stages.handover import HandoverConfig, handover
 
     holding = dataclasses.replace(real_world, gripper_command={"ur10e": 0.0}, gripper_opening={"ur10e": 0.0095})
     cell, log = _panda_cell(holding, execute=False, with_ur=True)
@@ -268,7 +268,7 @@ def test_real_stage_commands_refuse_a_mismatched_world(tmp_path):
 def test_a_dry_run_mount_reads_the_vitac_plans_the_carry_and_stops_at_the_next_reading(real_world, tmp_path):
     from dlo.real.config import GelSightConfig
     from dlo.viz import save_png
-    from stages.mount import MountConfig, mount
+    from dlo.stages.mount import MountConfig, mount
 
     holding = dataclasses.replace(real_world, gripper_command={"panda_a": 0.0}, gripper_opening={"panda_a": 0.0095})
     cell, log = _panda_cell(holding, execute=False)
@@ -299,7 +299,7 @@ def test_the_pendular_motion_is_refused_at_the_example_cells_speed_limit(real_wo
     slowed by the speed scale (0.25; max_tcp_speed 0.10): refused, nothing sent."""
     from dlo.model.kinematics import top_down_tcp
     from dlo.real.config import load_cell
-    from stages.pick import _pendulum
+    from dlo.stages.pick import _pendulum
 
     from conftest import ROOT
 

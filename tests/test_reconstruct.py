@@ -12,11 +12,11 @@ from dlo.params import CorrectConfig, ReconstructConfig
 from dlo.perception import held
 from dlo.perception.evaluate import centreline_error
 from dlo.schema import HeldShape
-from stages.capture import CaptureConfig, capture
-from stages.capture_tactile import TactileCaptureConfig, capture_tactile
-from stages.correct import correct
-from stages.new_held import NewHeldConfig, new_held
-from stages.reconstruct import reconstruct
+from dlo.stages.capture import CaptureConfig, capture
+from dlo.stages.capture_tactile import TactileCaptureConfig, capture_tactile
+from dlo.stages.correct import correct
+from dlo.stages.new_held import NewHeldConfig, new_held
+from dlo.stages.reconstruct import reconstruct
 from tests.conftest import run_dlo
 
 

@@ -55,7 +55,7 @@ def test_prompts_follow_the_image_when_it_is_resized(sam, scenes):
 
 def test_segment_with_sam2_keeps_scores_in_order(sam, scenes):
     from dlo.params import SegmentConfig
-    from stages import segment as stage
+    from dlo.stages import segment as stage
 
     frame = artifacts.load(Frame, scenes / "small" / "top")
     cfg = SegmentConfig(backend="sam2", sam2=Sam2Config(random_weights=True, device="cpu"))

@@ -9,7 +9,7 @@ from dlo.errors import InputError
 from dlo.params import SegmentConfig
 from dlo.perception.evaluate import score_against_labels, summary
 from dlo.schema import Frame, FrameTruth, Segmentation
-from stages.segment import floor_cutoff, segment_frame
+from dlo.stages.segment import floor_cutoff, segment_frame
 from tests.conftest import run_dlo
 
 
@@ -34,8 +34,8 @@ def test_a_nearly_empty_bins_top_layer_stays_off_the_floor():
     # floor around it: 8 % of the top layer lay on the cable, and the prompts on the floor.
     import dataclasses
 
-    from stages.capture import CaptureConfig, capture
-    from stages.new_bin import NewBinConfig, new_bin
+    from dlo.stages.capture import CaptureConfig, capture
+    from dlo.stages.new_bin import NewBinConfig, new_bin
 
     cap = capture(new_bin(NewBinConfig(cables=1, seed=41)), "top", CaptureConfig(seed=1))
     on_cable = cap.truth.cable_ids >= 0
@@ -174,7 +174,7 @@ ARIADNE = __import__("pathlib").Path(__file__).resolve().parents[2] / "shared" /
 def test_rgb_only_on_real_photos_of_cables():
     from pathlib import Path
 
-    from cli.experiments import segment_on_dataset
+    from dlo.cli.experiments import segment_on_dataset
 
     lines = list(segment_on_dataset(Path(ARIADNE / "cable_dataset_simple"), SegmentConfig(), 5, print))
     mean = float(lines[-1].split("mean matched IoU per cable ")[1].split(",")[0])

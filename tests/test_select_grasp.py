@@ -12,9 +12,9 @@ from dlo.params import SegmentConfig, SelectGraspConfig
 from dlo.perception.evaluate import score_grasp
 from dlo.perception.skeleton import longest_path, path_length
 from dlo.schema import Frame, FrameTruth, Grasp, Segmentation
-from stages.frame_import import looking_down
-from stages.segment import segment_frame
-from stages.select_grasp import select_grasp
+from dlo.stages.frame_import import looking_down
+from dlo.stages.segment import segment_frame
+from dlo.stages.select_grasp import select_grasp
 from tests.conftest import run_dlo
 
 F = 600.0  # px

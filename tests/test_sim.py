@@ -186,7 +186,7 @@ def test_a_live_cells_frame_is_the_capture_stages_frame(scenes):
     # the acting stages read cameras mid-stage through SimCell.frame: the same render and sensor
     # model (noise, calibration error, bin outline) as `dlo capture`
     from dlo.sim.cell import SimCell
-    from stages.capture import CaptureConfig, capture
+    from dlo.stages.capture import CaptureConfig, capture
 
     world = artifacts.load(World, scenes / "small" / "world")
     captured = capture(world, "inclined", CaptureConfig(seed=5)).frame
