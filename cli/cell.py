@@ -8,7 +8,7 @@ from pathlib import Path
 
 import typer
 
-from dlo.cli.common import NumOpt, OutOpt, SetOpt, provenance, say
+from dlo.cli.common import NumOpt, OutOpt, SetOpt, say
 from dlo.errors import ActionError, InputError
 
 app = typer.Typer(help="The real cell: device check, guarded motions (see fixtures/cells/real-example.toml).",
@@ -160,7 +160,7 @@ def world_cmd(
         if g is not None and name in recorded.gripper_opening:
             recorded.gripper_command[name] = recorded.gripper_opening[name] if \
                 recorded.gripper_opening[name] < 0.95 * g.stroke else g.stroke
-    path = artifacts.save(recorded, out, provenance("cell world", cfg, inputs={"from": world}))
+    path = artifacts.save(recorded, out, artifacts.provenance("cell world", cfg, inputs={"from": world}))
     say(f"cell world: joint angles and jaws read from {', '.join(read) or 'no robot'}"
         + (f"; {', '.join(left)} left at their home (no driver in {cell})" if left else "") + f" -> {path}")
 

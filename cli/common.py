@@ -3,13 +3,12 @@
 from __future__ import annotations
 
 import sys
-import time
 from pathlib import Path
 from typing import Any
 
 import typer
 
-from dlo.config import load_config, to_dict
+from dlo.config import load_config
 
 ConfigOpt = typer.Option(None, "--config", help="TOML file with the stage's config (see `dlo config show`).")
 SetOpt = typer.Option([], "--set", help="Override one config key: --set key=value (dotted for tables).")
@@ -58,26 +57,6 @@ def _toml_literal(v: Any) -> str:
     if isinstance(v, str):
         return '"' + v + '"'
     return repr(v)
-
-
-def provenance(stage: str, config, inputs: dict[str, Path] | None = None, seed: int | None = None,
-               t0: float | None = None, lineage: dict[str, str | None] | None = None):
-    """``inputs``: the input artifacts, recorded by content hash; ``lineage``: hashes of what they
-    came from (the world a frame was captured in), so that a later stage can check its inputs
-    belong together."""
-    from dlo import artifacts
-
-    cfg = to_dict(config)
-    recorded = {name: artifacts.content_hash(p) for name, p in (inputs or {}).items()}
-    recorded.update({name: h for name, h in (lineage or {}).items() if h})
-    return artifacts.Provenance(
-        stage=stage,
-        config=cfg,
-        config_hash=artifacts.config_hash(cfg),
-        inputs=recorded,
-        seed=seed,
-        wall_s=None if t0 is None else round(time.perf_counter() - t0, 3),
-    )
 
 
 def say(message: str) -> None:

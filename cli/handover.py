@@ -9,7 +9,7 @@ from pathlib import Path
 
 import typer
 
-from dlo.cli.common import CellOpt, ConfigOpt, ExecuteOpt, NumOpt, OutOpt, SetOpt, config_for, open_cell, provenance, say
+from dlo.cli.common import CellOpt, ConfigOpt, ExecuteOpt, NumOpt, OutOpt, SetOpt, config_for, open_cell, say
 from dlo.errors import InputError
 
 
@@ -28,7 +28,7 @@ def sim_new_held(
     cfg = config_for(NewHeldConfig, config, set_, seed=seed)
     t0 = time.perf_counter()
     world = new_held(cfg, progress=say)
-    path = artifacts.save(world, out / "world", provenance("sim new-held", cfg, seed=cfg.seed, t0=t0))
+    path = artifacts.save(world, out / "world", artifacts.provenance("sim new-held", cfg, seed=cfg.seed, t0=t0))
     say(f"new-held: a {cfg.cable.length:.2f} m cable held at {cfg.grasp_at:.2f} of its length, jaws at "
         f"{1000 * world.gripper_opening[cfg.robot]:.1f} mm ({time.perf_counter() - t0:.1f} s) -> {path}")
 
@@ -54,7 +54,7 @@ def move_cmd(
     t0 = time.perf_counter()
     w = artifacts.load(World, world)
     new = move(w, robot, top_down_tcp(list(to), yaw), cfg, cell=open_cell(cell, w, world, execute))
-    path = artifacts.save(new, out, provenance("move", cfg, inputs={"world": world}, t0=t0))
+    path = artifacts.save(new, out, artifacts.provenance("move", cfg, inputs={"world": world}, t0=t0))
     say(f"move: {robot} to ({to[0]:.3f}, {to[1]:.3f}, {to[2]:.3f}) m ({time.perf_counter() - t0:.1f} s) -> {path}")
 
 
@@ -75,6 +75,7 @@ def capture_tactile_cmd(
     from dlo import artifacts
     from dlo.schema import World
     from dlo.stages.capture_tactile import TactileCaptureConfig, capture_tactile
+    from dlo.viz import save_tactile_overlay
 
     cfg = config_for(TactileCaptureConfig, config, set_, seed=seed)
     t0 = time.perf_counter()
@@ -83,35 +84,22 @@ def capture_tactile_cmd(
     if real is not None and truth is not None:
         raise InputError("--truth: a real ViTac frame has no ground truth")
     frame, tr = capture_tactile(w, robot, cfg, world_hash=artifacts.content_hash(world), cell=real)
-    prov = provenance("capture-tactile", cfg, inputs={"world": world}, seed=cfg.seed, t0=t0)
+    prov = artifacts.provenance("capture-tactile", cfg, inputs={"world": world}, seed=cfg.seed, t0=t0)
     path = artifacts.save(frame, out, prov)
     if real is not None:
         if overlay is not None:
-            _tactile_png(overlay, frame)
+            save_tactile_overlay(overlay, frame)
         say(f"capture-tactile: {robot}, jaws {1000 * frame.opening:.1f} mm, from the real cell -> {path}"
             + (f", overlay {overlay}" if overlay else ""))
         return
     if truth is not None:
         artifacts.save(dataclasses.replace(tr, frame_hash=artifacts.content_hash(path)), truth, prov)
     if overlay is not None:
-        _tactile_png(overlay, frame)
+        save_tactile_overlay(overlay, frame)
     where = ("no contact" if tr.contact_centre is None else
              f"contact centre ({1000 * tr.contact_centre[0]:.1f}, {1000 * tr.contact_centre[1]:.1f}) mm on the gel")
     say(f"capture-tactile: {robot}, jaws {1000 * frame.opening:.1f} mm, {where} -> {path}"
         + (f", overlay {overlay}" if overlay else ""))
-
-
-def _tactile_png(path: Path, frame, config=None) -> None:
-    from dlo.errors import DloError
-    from dlo.perception.tactile import TactileConfig, find_contact
-    from dlo.viz import save_png, tactile_overlay
-
-    try:
-        contact = find_contact(frame.image, frame.reference, tuple(frame.gripper.vitac.sensing_area),
-                               config or TactileConfig())
-    except DloError:
-        contact = None
-    save_png(path, tactile_overlay(frame.image, frame.reference, contact, tuple(frame.gripper.vitac.sensing_area)))
 
 
 def reconstruct_cmd(
@@ -137,8 +125,9 @@ def reconstruct_cmd(
     if f.world_hash and tf.world_hash and f.world_hash != tf.world_hash:
         raise InputError(f"{frame} and {tactile} were taken in different worlds")
     result = reconstruct(f, tf, cfg, frame_hash=artifacts.content_hash(frame))
-    path = artifacts.save(result.shape, out, provenance("reconstruct", cfg, inputs={"frame": frame, "tactile": tactile},
-                                                        t0=t0, lineage={"world": f.world_hash or tf.world_hash}))
+    prov = artifacts.provenance("reconstruct", cfg, inputs={"frame": frame, "tactile": tactile}, t0=t0,
+                                lineage={"world": f.world_hash or tf.world_hash})
+    path = artifacts.save(result.shape, out, prov)
     if overlay is not None:
         from dlo.viz import held_shape_overlay, save_png
 
@@ -178,17 +167,13 @@ def correct_cmd(
     if tf.robot != s.robot:
         raise InputError(f"{tactile} is the {tf.robot}'s, but the {s.robot} holds the cable of {shape}")
     result = correct(s, tf, cfg, tactile_hash=artifacts.content_hash(tactile))
-    path = artifacts.save(result, out, provenance("correct", cfg, inputs={"shape": shape, "tactile": tactile}, t0=t0))
+    prov = artifacts.provenance("correct", cfg, inputs={"shape": shape, "tactile": tactile}, t0=t0)
+    path = artifacts.save(result, out, prov)
     if overlay is not None:
-        from dlo.viz import save_png, shape_views
+        from dlo.viz import save_correction_overlay, save_tactile_overlay
 
-        if result.corrected:
-            save_png(overlay, shape_views([(s.points, (0, 220, 0), "S~ visual (raw)"),
-                                           (result.points, (255, 50, 50), "S corrected")],
-                                          [(result.grasp_centre, (60, 120, 255)), (result.matched, (255, 230, 0))]))
-        else:
-            save_png(overlay, shape_views([(s.points, (0, 220, 0), "S~ visual, uncorrected (no imprint)")], []))
-        _tactile_png(overlay.with_name(overlay.stem + "-tactile" + overlay.suffix), tf, cfg.tactile)
+        save_correction_overlay(overlay, s, result)
+        save_tactile_overlay(overlay.with_name(overlay.stem + "-tactile" + overlay.suffix), tf, cfg.tactile)
     if not result.corrected:
         say(f"correct: no imprint on the gel: the visual shape stands, uncorrected -> {path}"
             + (f", overlay {overlay}" if overlay else ""))
@@ -206,34 +191,19 @@ def eval_held_shape_cmd(
     import json
 
     from dlo import artifacts
-    from dlo.perception.evaluate import centreline_error
+    from dlo.perception.evaluate import score_held_shape
     from dlo.schema import FrameTruth, HeldShape
 
     s = artifacts.load(HeldShape, shape)
     t = artifacts.load(FrameTruth, truth)
     if s.frame_hash is not None and t.frame_hash and t.frame_hash != s.frame_hash:
         raise InputError(f"{truth} is the truth of another frame than the shape's")
-    cable = held_cable(t, s.points)
-    r = {k: round(v * (1000 if k != "coverage" else 1), 3) for k, v in
-         centreline_error(s.points, t.centreline_of(cable)).items()}
-    r = {"cable": cable, "corrected": s.corrected, "error_mean_mm": r["mean"], "error_p95_mm": r["p95"],
-         "error_max_mm": r["max"], "coverage": r["coverage"]}
+    r = score_held_shape(s, t)
+    cable = r["cable"]
     print(f"{'corrected' if s.corrected else 'visual'} shape of cable {cable}: error mean {r['error_mean_mm']:.1f} / "
           f"p95 {r['error_p95_mm']:.1f} / max {r['error_max_mm']:.1f} mm, covers {100 * r['coverage']:.0f} % of it")
     if out is not None:
         artifacts.write_bytes_atomic(out, json.dumps(r, indent=1).encode())
-
-
-def held_cable(truth, points) -> int:
-    """The cable a shape lies on: the one whose true centreline is nearest its points on average."""
-    import numpy as np
-
-    from dlo.perception.evaluate import centreline_error
-
-    cables = sorted(set(int(c) for c in np.unique(truth.centreline_cable)))
-    if not cables:
-        raise InputError("the truth has no cable")
-    return min(cables, key=lambda c: centreline_error(points, truth.centreline_of(c))["mean"])
 
 
 def plan_handover_cmd(
@@ -254,6 +224,7 @@ def plan_handover_cmd(
     from dlo import artifacts
     from dlo.schema import HeldShape, World
     from dlo.stages.plan_handover import PlanHandoverConfig, plan_handover
+    from dlo.viz import save_plan_overlay
 
     cfg = config_for(PlanHandoverConfig, config, set_, l_g=l_g, planner=planner, time_limit=time_limit)
     t0 = time.perf_counter()
@@ -263,31 +234,16 @@ def plan_handover_cmd(
         raise InputError(f"in {world} the {s.robot} holds no cable, but {shape} is a shape it holds "
                          "(a world after pick --end hold and move?)")
     plan = plan_handover(w, s, cfg, shape_hash=artifacts.content_hash(shape), world_hash=artifacts.content_hash(world))
-    path = artifacts.save(plan, out, provenance("plan-handover", cfg, inputs={"world": world, "shape": shape},
+    path = artifacts.save(plan, out, artifacts.provenance("plan-handover", cfg, inputs={"world": world, "shape": shape},
                                                 seed=cfg.seed, t0=t0))
     if overlay is not None:
-        _plan_png(overlay, w, s, plan)
+        save_plan_overlay(overlay, w, s, plan)
     c = plan.candidates[plan.chosen]
     feasible = sum(x.ik == "ok" for x in plan.candidates)
     say(f"plan-handover: {plan.robot} co-grasp {100 * plan.l_g:.0f} cm along the cable, roll "
         f"{math.degrees(c.roll):.0f} deg, {len(plan.waypoints)} waypoints, {plan.times[-1]:.1f} s, "
         f"cost {plan.cost:.2f} rad ({plan.planner}); {feasible} of {len(plan.candidates)} candidates reachable; "
         f"planned in {plan.planning_s:.2f} s -> {path}" + (f", overlay {overlay}" if overlay else ""))
-
-
-def _plan_png(path: Path, world, shape, plan) -> None:
-    import numpy as np
-
-    from dlo.model.kinematics import Arm
-    from dlo.viz import save_png, shape_views
-
-    spec = world.robot(plan.robot)
-    kin = Arm.for_robot(spec)
-    dense = [a + (b - a) * f for a, b in zip(plan.waypoints[:-1], plan.waypoints[1:]) for f in np.linspace(0, 1, 12)]
-    tcp = np.array([kin.fk(q)[:3, 3] for q in dense + [plan.waypoints[-1]]])
-    grasp = np.asarray(plan.T_world_grasp)[:3, 3]
-    save_png(path, shape_views([(shape.points, (255, 255, 255), "held cable"), (tcp, (0, 220, 255), "TCP path")],
-                               [(grasp, (255, 50, 50)), (tcp[0], (0, 220, 0))]))
 
 
 def handover_cmd(
@@ -322,16 +278,17 @@ def handover_cmd(
         raise InputError("--truth: a real cell has no ground truth")
     new_world, log, true = handover(w, p, cfg, holder=holder, world_hash=world_hash,
                                     plan_hash=artifacts.content_hash(plan), cell=real)
-    prov = provenance("handover", cfg, inputs={"world": world, "plan": plan}, seed=cfg.seed, t0=t0)
+    prov = artifacts.provenance("handover", cfg, inputs={"world": world, "plan": plan}, seed=cfg.seed, t0=t0)
     artifacts.save(new_world, out / "world", prov)
     path = artifacts.save(log, out / "handover", prov)
     if truth is not None:
         artifacts.save(dataclasses.replace(true, log_hash=artifacts.content_hash(path)), truth, prov)
     if overlay is not None and log.tries and real is None:
         from dlo.sim.tactile import sense
+        from dlo.viz import save_tactile_overlay
 
         frame, _ = sense(new_world, p.robot, cfg.grasp.sensing)
-        _tactile_png(overlay, frame, cfg.grasp.tactile)
+        save_tactile_overlay(overlay, frame, cfg.grasp.tactile)
     gaps = ", ".join("-" if t.gap is None else f"{1000 * t.gap:.1f}" for t in log.tries)
     line = (f"handover: {log.outcome}, {len(log.tries)} grasp(s), ViTac gaps [{gaps}] mm"
             + (f"; the {holder} let go" if log.released else ""))

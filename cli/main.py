@@ -12,7 +12,7 @@ import typer
 from dlo.cli import bag
 from dlo.cli import cell
 from dlo.cli import handover, mount
-from dlo.cli.common import CellOpt, ConfigOpt, ExecuteOpt, NumOpt, OutOpt, SetOpt, config_for, open_cell, provenance, say
+from dlo.cli.common import CellOpt, ConfigOpt, ExecuteOpt, NumOpt, OutOpt, SetOpt, config_for, open_cell, say
 from dlo.errors import ActionError, DloError, DryRun, InputError
 
 app = typer.Typer(
@@ -71,7 +71,7 @@ def sim_new_bin(
         raise InputError(f"--cables must be at least 1, got {cfg.cables}")
     t0 = time.perf_counter()
     world = new_bin(cfg, progress=say)
-    path = artifacts.save(world, out / "world", provenance("sim new-bin", cfg, seed=cfg.seed, t0=t0))
+    path = artifacts.save(world, out / "world", artifacts.provenance("sim new-bin", cfg, seed=cfg.seed, t0=t0))
     s = world.settle
     say(
         f"new-bin: {cfg.cables} cables settled in {s['sim_time']:.1f} s simulated "
@@ -125,7 +125,7 @@ def capture_cmd(
     if real is not None and truth is not None:
         raise InputError("--truth: a real camera's frame has no ground truth")
     result = capture(w, camera, cfg, world_hash=artifacts.content_hash(world), cell=real)
-    prov = provenance("capture", cfg, inputs={"world": world}, seed=cfg.seed, t0=t0)
+    prov = artifacts.provenance("capture", cfg, inputs={"world": world}, seed=cfg.seed, t0=t0)
     frame_path = artifacts.save(result.frame, out, prov)
     if real is not None:
         if overlay is not None:
@@ -257,7 +257,7 @@ def segment_cmd(
     result = segment_frame(f, cfg) if f is not None else segment(image, dep, intrinsics, cfg, workspace, fg)
     if frame is not None:
         result = dataclasses.replace(result, frame_hash=artifacts.content_hash(frame))
-    path = artifacts.save(result, out, provenance("segment", cfg, inputs=inputs, t0=t0))
+    path = artifacts.save(result, out, artifacts.provenance("segment", cfg, inputs=inputs, t0=t0))
     if overlay is not None:
         from dlo.viz import background, save_png, segmentation_overlay
 
@@ -290,7 +290,7 @@ def eval_segment_cmd(
     from dlo.schema import FrameTruth, Segmentation
 
     if dataset:
-        from dlo.cli.experiments import segment_on_dataset
+        from dlo.experiments.segmentation import segment_on_dataset
         from dlo.params import SegmentConfig
 
         for d in dataset:
@@ -338,7 +338,7 @@ def experiment_segment(
     set_: list[str] = SetOpt,
 ) -> None:
     """Segment seeded bins of identical cables and score every kept mask against the truth."""
-    from dlo.cli.experiments import segment_on_bins
+    from dlo.experiments.segmentation import segment_on_bins
     from dlo.params import SegmentConfig
 
     if bins < 1 or cables < 1:
@@ -422,7 +422,8 @@ def select_grasp_cmd(
         raise InputError(f"{seg} was made from another frame than {frame}")
     result = dataclasses.replace(select_grasp(s, f, cfg), frame_hash=frame_hash, world_hash=f.world_hash,
                                  segmentation_hash=artifacts.content_hash(seg))
-    path = artifacts.save(result, out, provenance("select-grasp", cfg, inputs={"seg": seg, "frame": frame}, t0=t0))
+    prov = artifacts.provenance("select-grasp", cfg, inputs={"seg": seg, "frame": frame}, t0=t0)
+    path = artifacts.save(result, out, prov)
     if overlay is not None:
         from dlo.perception.grasp import finger_rectangles
         from dlo.viz import background, grasp_overlay, save_png
@@ -474,7 +475,7 @@ def pick_cmd(
         # what comes next (the carry, the handover) needs the cable in the jaws
         raise ActionError(f"the pick ended {result.outcome}, not holding a cable: "
                           + ", ".join(t.state for t in result.transitions))
-    prov = provenance("pick", cfg, inputs={"world": world, "grasp": grasp}, seed=cfg.seed, t0=t0)
+    prov = artifacts.provenance("pick", cfg, inputs={"world": world, "grasp": grasp}, seed=cfg.seed, t0=t0)
     artifacts.save(result, log, prov)
     if truth is not None:
         artifacts.save(pick_truth, truth, prov)
@@ -492,7 +493,7 @@ def eval_labels_cmd(
     out: Path = OutOpt(None, "--out", kind="file", help="Also write the table as JSON."),
 ) -> None:
     """How far a dataset's labels lie from its cables, and so what an exact segmentation scores there."""
-    from dlo.cli.experiments import labels_on_dataset
+    from dlo.experiments.segmentation import labels_on_dataset
 
     if not dataset.is_dir():
         raise InputError(f"{dataset}: no such folder")
@@ -554,7 +555,7 @@ def experiment_select_grasp(
     set_: list[str] = SetOpt,
 ) -> None:
     """Segment + select-grasp on seeded bins, each grasp scored against the truth."""
-    from dlo.cli.experiments import select_grasp_on_bins
+    from dlo.experiments.grasping import select_grasp_on_bins
     from dlo.params import SelectGraspConfig
 
     if bins < 1 or cables < 1:
@@ -573,11 +574,12 @@ def experiment_tracking(
 ) -> None:
     """The tracking experiment (Sec. IV-B): a held soft cable moved at random, reconstructed and
     corrected every frame, scored against the truth."""
-    from dlo.cli.tracking import TrackingConfig, run
+    from dlo.cli.common import progress_bar
+    from dlo.experiments.tracking import TrackingConfig, run
 
     if trials < 1 or frames < 1:
         raise InputError("--trials and --frames must be at least 1")
-    for line in run(TrackingConfig(trials=trials, frames=frames, seed=seed), out):
+    for line in run(TrackingConfig(trials=trials, frames=frames, seed=seed), out, progress_bar=progress_bar):
         print(line, flush=True)
 
 
@@ -594,14 +596,15 @@ def experiment_handover(
 
     import numpy as np
 
-    from dlo.cli.handover_experiment import HandoverExperimentConfig, run
+    from dlo.cli.common import progress_bar
+    from dlo.experiments.handover import HandoverExperimentConfig, run
 
     if trials < 1 or not 1 <= configurations <= 4:
         raise InputError("--trials must be at least 1 and --configurations 1 to 4")
     base = HandoverExperimentConfig(seed=seed)
     l_gs = tuple(round(float(v), 4) for v in np.linspace(0.08, 0.15, trials)) if trials > 1 else (0.10,)
     cfg = dataclasses.replace(base, configurations=base.configurations[:configurations], l_gs=l_gs)
-    for line in run(cfg, out):
+    for line in run(cfg, out, progress_bar=progress_bar):
         print(line, flush=True)
 
 
@@ -619,7 +622,7 @@ def experiment_assembly(
 ) -> None:
     """The full assembly (Sec. IV-C, Fig. 5): bin picking, handover and mounting into three clips,
     N runs; per-stage and overall success, every failure classified (minutes per run)."""
-    from dlo.cli.assembly_experiment import AssemblyExperimentConfig, run
+    from dlo.experiments.assembly import AssemblyExperimentConfig, run
     from dlo.cli.common import progress_bar
 
     if runs < 1 or jobs < 1:
@@ -647,7 +650,7 @@ def experiment_bin_picking(
 ) -> None:
     """The paper's bin-picking experiment (Table I): pick every cable out of seeded bins."""
     from dlo.cli.common import progress_bar
-    from dlo.cli.experiments import bin_picking
+    from dlo.experiments.bin_picking import bin_picking
     from dlo.params import PickConfig
 
     if bins < 1 or cables < 1 or jobs < 1:
@@ -676,7 +679,7 @@ def experiment_depth_folder(
     the overlays are for a person to judge, and each grasp is checked to lie on top (the surface at
     p_g within one cable diameter of the highest within the fingers' length); rows and counts also
     in OUT/depth_folder.json. --config/--set apply to select-grasp."""
-    from dlo.cli.experiments import select_grasp_on_depth_images
+    from dlo.experiments.grasping import select_grasp_on_depth_images
     from dlo.params import SegmentConfig, SelectGraspConfig
 
     if not folder.is_dir():
@@ -734,7 +737,7 @@ def bench_sim(
     captures: int = NumOpt(5, "--captures", ge=1, help="Frames captured per bin for the timing."),
 ) -> None:
     """Settle time and physics steps per second per bin size, and capture time per frame."""
-    from dlo.cli.bench import bench_sim as run
+    from dlo.experiments.bench import bench_sim as run
 
     try:
         sizes = [int(x) for x in cables.split(",") if x.strip()]
@@ -761,7 +764,7 @@ def bench_segment_cmd(
     """Segmentation time per image on one core: run it as `taskset -c 0 dlo bench segment`.
 
     Prints a fresh process's import time, then the photos (graph beside walk), then the fixture bins."""
-    from dlo.cli.experiments import bench_segment, bench_segment_photos
+    from dlo.experiments.bench import bench_segment, bench_segment_photos
 
     if repeats < 1 or count < 1:
         raise InputError("--repeats and --count must be at least 1")
@@ -790,7 +793,7 @@ def bench_select_grasp_cmd(
     repeats: int = NumOpt(5, "--repeats", help="Repeats.", ge=1),
 ) -> None:
     """Time select-grasp per frame on the fixture bins (their segmentations made first, not timed)."""
-    from dlo.cli.experiments import bench_select_grasp
+    from dlo.experiments.bench import bench_select_grasp
 
     for line in bench_select_grasp(scenes, repeats):
         print(line, flush=True)
@@ -802,7 +805,7 @@ def bench_reconstruct_cmd(
     repeats: int = NumOpt(5, "--repeats", help="Repeats.", ge=1),
 ) -> None:
     """Time reconstruct + correct per frame (one thread), with and without the segmentation."""
-    from dlo.cli.bench import bench_reconstruct
+    from dlo.experiments.bench import bench_reconstruct
 
     for line in bench_reconstruct(worlds, repeats):
         print(line, flush=True)
@@ -815,7 +818,7 @@ def bench_plan_handover_cmd(
     planner: str = typer.Option("RRTConnect", "--planner"),
 ) -> None:
     """Time plan-handover (scene + IK + OMPL + selection) per handover."""
-    from dlo.cli.bench import bench_plan_handover
+    from dlo.experiments.bench import bench_plan_handover
 
     try:
         values = [float(x) for x in offsets.split(",") if x.strip()]

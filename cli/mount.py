@@ -9,7 +9,7 @@ from pathlib import Path
 
 import typer
 
-from dlo.cli.common import CellOpt, ConfigOpt, ExecuteOpt, NumOpt, OutOpt, SetOpt, config_for, open_cell, provenance, say
+from dlo.cli.common import CellOpt, ConfigOpt, ExecuteOpt, NumOpt, OutOpt, SetOpt, config_for, open_cell, say
 from dlo.errors import InputError
 
 
@@ -35,6 +35,7 @@ def mount_cmd(
     the carrier walks the middle clips, the helper the last; exit 1 when a clip is not seated."""
     from dlo import artifacts
     from dlo.schema import HeldShape, World
+    from dlo.stages.capture import save_overview
     from dlo.stages.mount import MountConfig, mount
 
     cfg = config_for(MountConfig, config, set_, seed=seed,
@@ -57,26 +58,14 @@ def mount_cmd(
         say(f"{line}: {log.failure}")
         raise typer.Exit(1)
     inputs = {"world": world} | ({"shape": shape} if shape is not None else {})
-    prov = provenance("mount", cfg, inputs=inputs, seed=cfg.seed, t0=t0)
+    prov = artifacts.provenance("mount", cfg, inputs=inputs, seed=cfg.seed, t0=t0)
     artifacts.save(new_world, out / "world", prov)
     path = artifacts.save(log, out / "mount", prov)
     if truth is not None:
         artifacts.save(dataclasses.replace(true, log_hash=artifacts.content_hash(path)), truth, prov)
     if overlay is not None:
-        overview_png(overlay, new_world)
+        save_overview(overlay, new_world)
     say(f"{line} -> {path}" + (f", overlay {overlay}" if overlay else ""))
-
-
-def overview_png(path: Path, world) -> None:
-    """The overview camera's noise-free image of the cell (for people, not perception)."""
-    from dlo.viz import save_png
-    from dlo.stages.capture import CaptureConfig, capture
-
-    try:
-        frame = capture(world, "overview", CaptureConfig(noise=False)).frame
-    except InputError:
-        return  # a world without the overview camera
-    save_png(path, frame.rgb)
 
 
 def register(app: typer.Typer) -> None:

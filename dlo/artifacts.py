@@ -27,6 +27,7 @@ import io
 import json
 import os
 import subprocess
+import time
 import types
 import typing
 from pathlib import Path
@@ -35,6 +36,7 @@ from typing import Any, ClassVar, TypeVar
 import numpy as np
 
 from dlo import __version__
+from dlo.config import to_dict
 from dlo.errors import InputError
 
 # Provenance fields that say when, how fast and at which commit: not part of the content hash.
@@ -52,6 +54,24 @@ class Provenance:
     git_rev: str | None = None
     created: str = ""
     wall_s: float | None = None
+
+
+def provenance(stage: str, config, inputs: dict[str, Path] | None = None, seed: int | None = None,
+               t0: float | None = None, lineage: dict[str, str | None] | None = None):
+    """A stage's provenance. ``inputs``: the input artifacts, recorded by content hash; ``lineage``: hashes of what they
+    came from (the world a frame was captured in), so that a later stage can check its inputs
+    belong together."""
+    cfg = to_dict(config)
+    recorded = {name: content_hash(p) for name, p in (inputs or {}).items()}
+    recorded.update({name: h for name, h in (lineage or {}).items() if h})
+    return Provenance(
+        stage=stage,
+        config=cfg,
+        config_hash=config_hash(cfg),
+        inputs=recorded,
+        seed=seed,
+        wall_s=None if t0 is None else round(time.perf_counter() - t0, 3),
+    )
 
 
 @dataclasses.dataclass

@@ -207,3 +207,40 @@ def shape_views(curves: list[tuple[np.ndarray, tuple[int, int, int], str]],
     for k, (_, colour, label) in enumerate(curves):
         put_label(out, label, (size + 8, 36 + 16 * k), colour)
     return out
+
+
+def save_tactile_overlay(path, frame, config=None) -> None:
+    """A ViTac frame beside its reference, with the contact found in it (if any)."""
+    from dlo.errors import DloError
+    from dlo.perception.tactile import TactileConfig, find_contact
+
+    try:
+        contact = find_contact(frame.image, frame.reference, tuple(frame.gripper.vitac.sensing_area),
+                               config or TactileConfig())
+    except DloError:
+        contact = None
+    save_png(path, tactile_overlay(frame.image, frame.reference, contact, tuple(frame.gripper.vitac.sensing_area)))
+
+
+def save_plan_overlay(path, world, shape, plan) -> None:
+    """The planned TCP path beside the held cable, in three views."""
+    from dlo.model.kinematics import Arm
+
+    spec = world.robot(plan.robot)
+    kin = Arm.for_robot(spec)
+    dense = [a + (b - a) * f for a, b in zip(plan.waypoints[:-1], plan.waypoints[1:]) for f in np.linspace(0, 1, 12)]
+    tcp = np.array([kin.fk(q)[:3, 3] for q in dense + [plan.waypoints[-1]]])
+    grasp = np.asarray(plan.T_world_grasp)[:3, 3]
+    save_png(path, shape_views([(shape.points, (255, 255, 255), "held cable"), (tcp, (0, 220, 255), "TCP path")],
+                               [(grasp, (255, 50, 50)), (tcp[0], (0, 220, 0))]))
+
+
+def save_correction_overlay(path, visual, result) -> None:
+    """The visual shape S~ and, where an imprint was found, the corrected S with its grasp point
+    and the point it was matched on, in three views."""
+    if result.corrected:
+        save_png(path, shape_views([(visual.points, (0, 220, 0), "S~ visual (raw)"),
+                                    (result.points, (255, 50, 50), "S corrected")],
+                                   [(result.grasp_centre, (60, 120, 255)), (result.matched, (255, 230, 0))]))
+    else:
+        save_png(path, shape_views([(visual.points, (0, 220, 0), "S~ visual, uncorrected (no imprint)")], []))

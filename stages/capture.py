@@ -7,6 +7,7 @@ import dataclasses
 import numpy as np
 
 from dlo.config import field
+from dlo.errors import InputError
 from dlo.schema import Frame, FrameTruth
 from dlo.schema import World
 from dlo.world import SensorNoise
@@ -100,3 +101,14 @@ def capture(world: World, camera: str, config: CaptureConfig, world_hash: str | 
     )
     pixels = {i: uv[(owner == i) & vis] for i in range(C)}
     return Capture(frame, truth, pixels)
+
+
+def save_overview(path, world) -> None:
+    """The overview camera's noise-free image of the cell (for people, not perception)."""
+    from dlo.viz import save_png
+
+    try:
+        frame = capture(world, "overview", CaptureConfig(noise=False)).frame
+    except InputError:
+        return  # a world without the overview camera
+    save_png(path, frame.rgb)

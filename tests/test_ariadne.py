@@ -47,7 +47,7 @@ def test_a_crossing_whose_skeleton_splits_in_two_joined_nodes_keeps_both_cables_
     from dlo.perception.evaluate import matched_scores
     from dlo.stages.segment import segment
 
-    from dlo.cli.experiments import dataset_scenes
+    from dlo.experiments.segmentation import dataset_scenes
 
     folder = ARIADNE / "cable_dataset_simple"
     if not folder.is_dir():

@@ -1,6 +1,6 @@
-"""The assembly experiment's failure classes (cli/assembly_experiment.py classify)."""
+"""The assembly experiment's failure classes (dlo/experiments/assembly.py classify)."""
 
-from dlo.cli.assembly_experiment import classify, left_pockets
+from dlo.experiments.assembly import classify, left_pockets
 
 
 def mount_failure(why: str, tried: int, pushes: list[int]) -> dict:

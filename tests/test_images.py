@@ -108,7 +108,7 @@ def test_frame_import_reads_a_sideways_photo_and_depth_upright(tmp_path):
 
 
 def test_the_dataset_reader_reads_a_sideways_photo_upright(tmp_path):
-    from dlo.cli.experiments import dataset_scenes
+    from dlo.experiments.segmentation import dataset_scenes
 
     upright, cable = _sideways_photo(tmp_path)
     (tmp_path / "photo.jpg").rename(tmp_path / "00000.jpg")

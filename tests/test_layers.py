@@ -1,21 +1,26 @@
 """The package layers, checked on every import the source holds (those inside functions too):
 the cell's model (dlo.model) sits under the simulator, the real backend, planning and control;
-planning, control and the real backend never reach into the simulator, nor it into them."""
+planning, control and the real backend never reach into the simulator, nor it into them; the
+stages sit above all of dlo's libraries, the experiments above the stages, the commands on top."""
 
 import ast
 from pathlib import Path
 
 from tests.conftest import ROOT
 
+# the layers above dlo's libraries, lowest first
+APPS = ("dlo.stages", "dlo.experiments", "dlo.cli")
+
 # package -> the project's packages it may not import
 FORBIDDEN = {
-    "dlo.model": ("dlo.sim", "dlo.planning", "dlo.control", "dlo.real", "dlo.perception", "dlo.stages", "dlo.cli"),
-    "dlo.planning": ("dlo.sim", "dlo.real", "dlo.stages", "dlo.cli"),
-    "dlo.control": ("dlo.sim", "dlo.real", "dlo.stages", "dlo.cli"),
-    "dlo.real": ("dlo.sim", "dlo.stages", "dlo.cli"),
-    "dlo.sim": ("dlo.planning", "dlo.control", "dlo.real", "dlo.stages", "dlo.cli"),
-    "dlo.perception": ("dlo.sim", "dlo.planning", "dlo.control", "dlo.real", "dlo.stages", "dlo.cli"),
-    "dlo.stages": ("dlo.cli",),
+    "dlo.model": ("dlo.sim", "dlo.planning", "dlo.control", "dlo.real", "dlo.perception", *APPS),
+    "dlo.planning": ("dlo.sim", "dlo.real", *APPS),
+    "dlo.control": ("dlo.sim", "dlo.real", *APPS),
+    "dlo.real": ("dlo.sim", *APPS),
+    "dlo.sim": ("dlo.planning", "dlo.control", "dlo.real", *APPS),
+    "dlo.perception": ("dlo.sim", "dlo.planning", "dlo.control", "dlo.real", *APPS),
+    "dlo.stages": APPS[1:],
+    "dlo.experiments": APPS[2:],
 }
 
 

@@ -390,7 +390,7 @@ def test_a_clip_out_of_reach_fails_before_anything_moves(held_by_panda):
 
 
 def test_cli_bad_input_exits_2_and_writes_nothing(tmp_path, held_by_panda):
-    from dlo.cli.common import provenance
+    from dlo.artifacts import provenance
 
     world = artifacts.save(held_by_panda, tmp_path / "held", provenance("test", MountConfig()))
     r = run_dlo("mount", "--world", SCENES / "small" / "world.json", "--out", tmp_path / "a")

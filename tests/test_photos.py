@@ -5,7 +5,7 @@ import dataclasses
 import cv2
 import numpy as np
 
-from dlo.cli.experiments import dataset_scenes
+from dlo.experiments.segmentation import dataset_scenes
 from dlo.config import to_toml
 from dlo.sim.photos import PhotoConfig, make_photo, render_photo
 from tests.conftest import run_dlo

@@ -174,7 +174,7 @@ ARIADNE = __import__("pathlib").Path(__file__).resolve().parents[2] / "shared" /
 def test_rgb_only_on_real_photos_of_cables():
     from pathlib import Path
 
-    from dlo.cli.experiments import segment_on_dataset
+    from dlo.experiments.segmentation import segment_on_dataset
 
     lines = list(segment_on_dataset(Path(ARIADNE / "cable_dataset_simple"), SegmentConfig(), 5, print))
     mean = float(lines[-1].split("mean matched IoU per cable ")[1].split(",")[0])

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from dlo.errors import InputError
 from dlo.geometry import distance_to_polyline
 
 
@@ -242,3 +243,21 @@ def centreline_error(points: np.ndarray, truth: np.ndarray, covered_within: floa
     back, _ = cKDTree(np.asarray(points, float)).query(dense)
     return {"mean": float(d.mean()), "max": float(d.max()), "p95": float(np.percentile(d, 95)),
             "coverage": float((back <= covered_within).mean())}
+
+
+def held_cable(truth, points) -> int:
+    """The cable a shape lies on: the one whose true centreline is nearest its points on average."""
+    cables = sorted(set(int(c) for c in np.unique(truth.centreline_cable)))
+    if not cables:
+        raise InputError("the truth has no cable")
+    return min(cables, key=lambda c: centreline_error(points, truth.centreline_of(c))["mean"])
+
+
+def score_held_shape(shape, truth) -> dict:
+    """A held shape against its frame's truth: the cable it lies on, and the distance of its points
+    to that cable's true centreline (mean, p95, max, mm) and the share of the centreline they cover."""
+    cable = held_cable(truth, shape.points)
+    r = {k: round(v * (1000 if k != "coverage" else 1), 3) for k, v in
+         centreline_error(shape.points, truth.centreline_of(cable)).items()}
+    return {"cable": cable, "corrected": shape.corrected, "error_mean_mm": r["mean"], "error_p95_mm": r["p95"],
+            "error_max_mm": r["max"], "coverage": r["coverage"]}

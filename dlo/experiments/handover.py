@@ -37,8 +37,8 @@ class HandoverExperimentConfig:
     seed: int = 0
 
 
-def run(cfg: HandoverExperimentConfig, out: Path | None) -> list[str]:
-    from dlo.cli.common import progress_bar
+def run(cfg: HandoverExperimentConfig, out: Path | None, progress_bar=lambda done, total, text: None) -> list[str]:
+    """``progress_bar(done, total, text)``: called as the trials finish."""
     from dlo.params import CorrectConfig, ReconstructConfig
     from dlo.stages.capture import CaptureConfig, capture
     from dlo.stages.capture_tactile import TactileCaptureConfig, capture_tactile

@@ -42,8 +42,9 @@ def random_pose(rng: np.random.Generator, centre, cfg: TrackingConfig) -> np.nda
     return T
 
 
-def run(cfg: TrackingConfig, out: Path | None, rec_cfg=None, cor_cfg=None) -> list[str]:
-    from dlo.cli.common import progress_bar
+def run(cfg: TrackingConfig, out: Path | None, rec_cfg=None, cor_cfg=None,
+        progress_bar=lambda done, total, text: None) -> list[str]:
+    """``progress_bar(done, total, text)``: called as the frames are tracked."""
     from dlo.params import CorrectConfig, ReconstructConfig
     from dlo.perception.evaluate import centreline_error
     from dlo.perception.tactile import find_contact

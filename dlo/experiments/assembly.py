@@ -45,7 +45,7 @@ class AssemblyExperimentConfig:
 
 
 def one_run(cfg: AssemblyExperimentConfig, i: int, out: Path | None) -> dict:
-    from dlo.cli.mount import overview_png
+    from dlo.stages.capture import save_overview
     from dlo.config import load_config
     from dlo.holding import holders
     from dlo.params import CorrectConfig, PickConfig, ReconstructConfig, SegmentConfig, SelectGraspConfig
@@ -78,7 +78,7 @@ def one_run(cfg: AssemblyExperimentConfig, i: int, out: Path | None) -> dict:
     def keep(config, **saved) -> None:
         """With ``keep``: artifacts a stage of this run re-runs from, in <out>/run<i>/."""
         if cfg.keep and out is not None:
-            from dlo.cli.common import provenance
+            from dlo.artifacts import provenance
             from dlo import artifacts
 
             prov = provenance("experiment assembly", config, seed=seed)
@@ -88,7 +88,7 @@ def one_run(cfg: AssemblyExperimentConfig, i: int, out: Path | None) -> dict:
     def picture(step: int, name: str, world) -> None:
         if frames is not None:
             frames.mkdir(parents=True, exist_ok=True)
-            overview_png(frames / f"{step}_{name}.png", world)
+            save_overview(frames / f"{step}_{name}.png", world)
 
     stage = "new-bin"
     try:
