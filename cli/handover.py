@@ -114,7 +114,7 @@ def reconstruct_cmd(
 ) -> None:
     """The held cable's shape S~ from the inclined view: segment, lift, DBSCAN, order, bridge."""
     from dlo import artifacts
-    from dlo.params import ReconstructConfig
+    from dlo.perception.held import ReconstructConfig
     from dlo.schema import Frame, TactileFrame
     from dlo.stages.reconstruct import reconstruct
 
@@ -152,7 +152,7 @@ def correct_cmd(
     import numpy as np
 
     from dlo import artifacts
-    from dlo.params import CorrectConfig
+    from dlo.perception.correct import CorrectConfig
     from dlo.schema import HeldShape, TactileFrame
     from dlo.stages.correct import correct
 

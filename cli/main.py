@@ -34,7 +34,11 @@ app.add_typer(cell.app, name="cell")
 
 
 def _stage_configs() -> dict[str, type]:
-    from dlo.params import CorrectConfig, PickConfig, ReconstructConfig, SegmentConfig, SelectGraspConfig
+    from dlo.perception.correct import CorrectConfig
+    from dlo.perception.grasp import SelectGraspConfig
+    from dlo.perception.held import ReconstructConfig
+    from dlo.perception.segmenter import SegmentConfig
+    from dlo.stages.pick import PickConfig
     from dlo.stages.bag_export import BagExportConfig
     from dlo.stages.bag_import import BagImportConfig
     from dlo.stages.capture import CaptureConfig
@@ -226,7 +230,7 @@ def segment_cmd(
 
     from dlo import artifacts
     from dlo.geometry import Intrinsics
-    from dlo.params import SegmentConfig
+    from dlo.perception.segmenter import SegmentConfig
     from dlo.schema import Frame
     from dlo.stages.segment import segment, segment_frame
 
@@ -291,7 +295,7 @@ def eval_segment_cmd(
 
     if dataset:
         from dlo.experiments.segmentation import segment_on_dataset
-        from dlo.params import SegmentConfig
+        from dlo.perception.segmenter import SegmentConfig
 
         for d in dataset:
             if not d.is_dir():
@@ -339,7 +343,7 @@ def experiment_segment(
 ) -> None:
     """Segment seeded bins of identical cables and score every kept mask against the truth."""
     from dlo.experiments.segmentation import segment_on_bins
-    from dlo.params import SegmentConfig
+    from dlo.perception.segmenter import SegmentConfig
 
     if bins < 1 or cables < 1:
         raise InputError("--bins and --cables must be at least 1")
@@ -407,7 +411,7 @@ def select_grasp_cmd(
     import numpy as np
 
     from dlo import artifacts
-    from dlo.params import SelectGraspConfig
+    from dlo.perception.grasp import SelectGraspConfig
     from dlo.schema import Frame, Segmentation
     from dlo.stages.select_grasp import select_grasp
 
@@ -456,7 +460,7 @@ def pick_cmd(
 ) -> None:
     """Pick the grasped cable out of the bin (exit 1: unreachable, outside the bin, ...)."""
     from dlo import artifacts
-    from dlo.params import PickConfig
+    from dlo.stages.pick import PickConfig
     from dlo.schema import Grasp, World
     from dlo.stages.pick import pick
 
@@ -556,7 +560,7 @@ def experiment_select_grasp(
 ) -> None:
     """Segment + select-grasp on seeded bins, each grasp scored against the truth."""
     from dlo.experiments.grasping import select_grasp_on_bins
-    from dlo.params import SelectGraspConfig
+    from dlo.perception.grasp import SelectGraspConfig
 
     if bins < 1 or cables < 1:
         raise InputError("--bins and --cables must be at least 1")
@@ -594,16 +598,13 @@ def experiment_handover(
     without and with correction; gaps and collisions from the simulator's truth."""
     import dataclasses
 
-    import numpy as np
-
     from dlo.cli.common import progress_bar
-    from dlo.experiments.handover import HandoverExperimentConfig, run
+    from dlo.experiments.handover import HandoverExperimentConfig, l_g_values, run
 
     if trials < 1 or not 1 <= configurations <= 4:
         raise InputError("--trials must be at least 1 and --configurations 1 to 4")
     base = HandoverExperimentConfig(seed=seed)
-    l_gs = tuple(round(float(v), 4) for v in np.linspace(0.08, 0.15, trials)) if trials > 1 else (0.10,)
-    cfg = dataclasses.replace(base, configurations=base.configurations[:configurations], l_gs=l_gs)
+    cfg = dataclasses.replace(base, configurations=base.configurations[:configurations], l_gs=l_g_values(trials))
     for line in run(cfg, out, progress_bar=progress_bar):
         print(line, flush=True)
 
@@ -651,7 +652,7 @@ def experiment_bin_picking(
     """The paper's bin-picking experiment (Table I): pick every cable out of seeded bins."""
     from dlo.cli.common import progress_bar
     from dlo.experiments.bin_picking import bin_picking
-    from dlo.params import PickConfig
+    from dlo.stages.pick import PickConfig
 
     if bins < 1 or cables < 1 or jobs < 1:
         raise InputError("--bins, --cables and --jobs must be at least 1")
@@ -680,7 +681,8 @@ def experiment_depth_folder(
     p_g within one cable diameter of the highest within the fingers' length); rows and counts also
     in OUT/depth_folder.json. --config/--set apply to select-grasp."""
     from dlo.experiments.grasping import select_grasp_on_depth_images
-    from dlo.params import SegmentConfig, SelectGraspConfig
+    from dlo.perception.grasp import SelectGraspConfig
+    from dlo.perception.segmenter import SegmentConfig
 
     if not folder.is_dir():
         raise InputError(f"{folder}: no such folder")

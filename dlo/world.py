@@ -21,6 +21,8 @@ def _T(R=None, p=None) -> list[list[float]]:
     return transform(R, p).round(12).tolist()
 
 
+GRAVITY = 9.81  # m/s^2, in the simulator and in every load the robots expect to feel
+
 # The paper's cables (Sec. IV-A bin picking, Sec. IV-C full run): the physical cables in the
 # simulated cell and what the perception stages assume by default.
 BIN_CABLE_DIAMETER = 0.011

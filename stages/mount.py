@@ -63,13 +63,15 @@ from typing import Callable
 import numpy as np
 
 from dlo.config import field
+from dlo.control.vitac_grasp import VitacGraspConfig
 from dlo.errors import ActionError, InputError
 from dlo.geometry import arc_length, backed_off, distance_to_polyline
 from dlo.holding import EMPTY_FRACTION
-from dlo.params import CorrectConfig, ReconstructConfig
+from dlo.perception.correct import CorrectConfig
+from dlo.perception.held import ReconstructConfig
 from dlo.planning.cograsp import PlanHandoverConfig
 from dlo.schema import ClipPush, HeldShape, MountLog, MountTruth, Transition, World
-from dlo.control.vitac_grasp import VitacGraspConfig
+from dlo.world import GRAVITY
 
 
 @dataclasses.dataclass
@@ -881,7 +883,7 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
             the arm may hide. None, and why, where it is not seen so far out."""
             from dlo.calibration import level_on_plane
             from dlo.perception.held import reconstruct
-            from dlo.stages.correct import correct
+            from dlo.perception.correct import correct
 
             try:
                 frame = cell.frame(camera, seed=config.seed + 31)
@@ -1000,7 +1002,7 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
             # turned the shorter side ahead in an experiment's seeds 5, 10 and 19 (17-23 cm ahead where
             # the row needs 25); the weight felt there told all 13 kept runs right
             C.arm.hold(config.weigh_settle)
-            felt, why = heavier_side(C.arm.external_wrench(samples=48), C.arm.tcp(), cable.mass * 9.81,
+            felt, why = heavier_side(C.arm.external_wrench(samples=48), C.arm.tcp(), cable.mass * GRAVITY,
                                      config.free_share, config.min_moment)
             if felt is None:
                 side_note += f"; {why}: the shape's longer side ahead" if shape is not None else f"; {why}"

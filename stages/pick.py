@@ -17,13 +17,67 @@ lift raised, which left the bin).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
+from dlo.config import field
 from dlo.errors import ActionError, InputError
-from dlo.params import PickConfig
 from dlo.schema import Grasp, PickLog, PickTruth, Transition, World
+from dlo.world import BIN_CABLE_DIAMETER, GRAVITY
 
-G = 9.81
+
+@dataclass
+class PickConfig:
+    eta_fz: float = field(1.175, "entanglement safety factor: T_Fz = m_DLO g eta_Fz", "Eq. 1, Fig. 3")
+    cable_mass: float = field(0.13, "m_DLO: the mass of one cable, kg (a property of the product)", "Sec. IV-A")
+    max_grasp_attempts: int = field(2, "a bin is done when no grasp pose is found after this many", "Sec. IV-A", ge=1)
+    end: str = field("place", "after isolating the cable: place it on the table (experiment) or hold it (pipeline)",
+                     choices=("place", "hold"))
+    approach_clearance: float = field(0.12, "the approach pose: TCP this far above the bin's rim, m")
+    grasp_depth: float = field(
+        -0.005, "the TCP goes this far below p_g (the cable's axis) to close, m; negative: above it. The 2F-85's "
+        "fingertips lie 12 mm under its TCP: at -5 mm they close 1.5 mm under the 11 mm cable, not around a cable "
+        "it lies on (at +2 mm, 8.5 mm under it, 6 of 16 double lifts in a Table I run were a cable lying under the "
+        "target at the grasp)")
+    fingertip_clearance: float = field(0.003, "the fingertips stay this far above the bin's floor, m")
+    lift: float = field(0.15, "straight lift after closing, m")
+    measure_height: float = field(0.85, "the static measurement pose: TCP this high above the bin's centre, m "
+                                  "(a whole cable hangs free of the pile below it)")
+    settle_time: float = field(0.6, "wait at the measurement pose before measuring, s (the swing dies down)")
+    ft_samples: int = field(60, "F/T samples averaged per measurement (one per physics step)", ge=1)
+    closed_fraction: float = field(0.3, "jaws closed to less than this fraction of the cable diameter: nothing grasped")
+    cable_diameter: float = field(BIN_CABLE_DIAMETER, "diameter of the cables, m (for the closed-jaw test)")
+    dropped_fraction: float = field(0.5, "a load below this fraction of m_DLO g at the measurement pose: dropped")
+    empty_fraction: float = field(0.1, "... or the jaws closer than this fraction of the cable diameter there: dropped "
+                                  "(a cable pinched at the fingertips holds with the jaws at 25-28 % of it)")
+    wide_margin: float = field(
+        0.09, "jaws stopping wider than the gripper's squeeze (GripperSpec.squeeze) plus this fraction of the cable "
+        "diameter squeezed a second cable in beside the target: open and close once more, higher (0: never). "
+        "Printed jaws: 0.55 of the diameter, 6 mm; a Table I run's picks: of 10 such closings 4 dropped their cable, "
+        "of 56 narrower ones 1")
+    regrasp_rise: float = field(
+        0.003, "... with the TCP this much higher, m (the neighbour lies lower; replayed, the 3 drops and one double "
+        "lift of that run were single picks, one single pick of 4 became a double: at -3 mm 0 of 3, at 0 mm 1 of 3; "
+        "Table I with it: 14 of 18 wide closings were successes)")
+    max_disentangle: int = field(3, "pendular motions tried before giving up on an entanglement")
+    pendulum_amplitude: float = field(0.12, "pendular motion: horizontal swing of the TCP, m", "Fig. 4")
+    pendulum_period: float = field(0.9, "... its period, s")
+    pendulum_cycles: int = field(2, "... its number of cycles")
+    place_offset: tuple[float, float] = field(
+        (0.70, 0.0), "the table position: XY from the bin's centre, m (at 0.50 m a cable let go there fell "
+        "half back over the bin's wall)", signed=True)
+    place_height: float = field(0.30, "TCP height when releasing on the table, m")
+    reach_tolerance: float = field(0.01, "a move that ends farther than this from its pose was blocked, m")
+    joint_speed: float = field(
+        2.0, "joint moves: the fastest joint's mean speed, rad/s (its cosine profile peaks at pi/2 of it: 3.1 rad/s, "
+        "the UR10e's elbow and wrist limit; its base and shoulder allow 2.09, so the empty arm's base turns home "
+        "and back run up to 1.5x faster than a real UR10e's, the loaded lift to the measurement pose, led by the "
+        "elbow, does not)", gt=0)
+    linear_speed: float = field(0.25, "TCP speed of straight lines (descend, lift), m/s")
+    seed: int = field(0, "seed of the F/T sensor noise")
+
+
 RAISED = 0.05  # truth: a cable with a node this far above the rim was lifted off the pile
 
 
@@ -62,7 +116,7 @@ def pick(world: World, grasp: Grasp, config: PickConfig, world_hash: str, grasp_
     # the fingertips stop short of the floor: a cable lying on it is gripped by its upper half
     lowest = world.bin.floor_z + spec.gripper.tcp_above_tips + config.fingertip_clearance
     down = top_down_tcp(np.r_[p_g[:2], max(p_g[2] - config.grasp_depth, lowest)], yaw)
-    threshold = config.cable_mass * G * config.eta_fz
+    threshold = config.cable_mass * GRAVITY * config.eta_fz
     log: list[Transition] = []
     airborne: list[list[int]] = []
     raised: list[list[int]] = []
@@ -189,7 +243,7 @@ def holds_a_cable(load: float, opening: float, config: PickConfig) -> bool:
     jaws 2.8-3.1 mm apart (3 of 13 'drops' of a Table I run, each put back into the bin); a swing
     left on the sensor after a pendular motion shook the cable out read 0.55 N with the jaws 0.9 mm
     apart."""
-    return (load >= config.dropped_fraction * config.cable_mass * G
+    return (load >= config.dropped_fraction * config.cable_mass * GRAVITY
             and opening >= config.empty_fraction * config.cable_diameter)
 
 

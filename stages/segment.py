@@ -8,7 +8,7 @@ import numpy as np
 
 from dlo.errors import InputError
 from dlo.geometry import Intrinsics
-from dlo.params import SegmentConfig
+from dlo.perception.segmenter import SegmentConfig
 from dlo.schema import Frame, Segmentation
 
 

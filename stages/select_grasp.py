@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from dlo.errors import ActionError, InputError
-from dlo.params import SelectGraspConfig
+from dlo.perception.grasp import SelectGraspConfig
 from dlo.schema import Frame, Grasp, GraspPose, Segmentation
 
 

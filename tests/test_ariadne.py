@@ -43,7 +43,7 @@ def test_a_crossing_whose_skeleton_splits_in_two_joined_nodes_keeps_both_cables_
     # clusters a one-pixel branch apart; read as a loop on one of them and deleted, it cut the
     # graph there, and the blue cable came back continued by the black one (IoU 0.46 and 0.21).
     from dlo.geometry import Intrinsics
-    from dlo.params import SegmentConfig
+    from dlo.perception.segmenter import SegmentConfig
     from dlo.perception.evaluate import matched_scores
     from dlo.stages.segment import segment
 

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from dlo.geometry import Intrinsics
-from dlo.params import SegmentConfig
+from dlo.perception.segmenter import SegmentConfig
 from dlo.perception import cablegraph, prompts
 from dlo.perception.evaluate import hungarian_iou
 from dlo.stages.segment import segment

@@ -2,22 +2,36 @@ import pytest
 
 from dlo.config import load_config, to_toml
 from dlo.errors import InputError
-from dlo.params import PaperParams, full_run
+from dlo.control.vitac_grasp import HANDOVER_GAP, VitacGraspConfig
+from dlo.perception.correct import CorrectConfig
+from dlo.perception.grasp import SelectGraspConfig
+from dlo.perception.held import ReconstructConfig
+from dlo.perception.segmenter import SegmentConfig
+from dlo.planning.cograsp import L_G_RANGE, PlanHandoverConfig
 from dlo.stages.capture import CaptureConfig
 from dlo.stages.new_bin import NewBinConfig
+from dlo.stages.pick import PickConfig
+from tests.conftest import ROOT
+
+FULL_RUN = ROOT / "fixtures" / "configs" / "fullrun"
 
 
 def test_defaults_are_the_papers():
-    p = PaperParams()
-    assert (p.segment.n_prompts, p.segment.t_merge, p.segment.t_discard, p.segment.a_threshold) == (20, 0.4, 0.1, 15000)
-    assert p.select_grasp.r == 0.5 and p.pick.eta_fz == 1.175
-    assert (p.handover.l_g_min, p.handover.l_g_max, p.handover.gap_success, p.handover.max_regrasps) == (
-        0.08, 0.15, 0.0093, 3)
-    assert (p.reconstruct.dbscan_eps, p.reconstruct.dbscan_min_samples) == (0.02, 10)
-    f = full_run()
-    assert (f.segment.t_merge, f.segment.a_threshold, f.select_grasp.r) == (0.30, 4000, 0.9)
+    s, g, p, r = SegmentConfig(), SelectGraspConfig(), PickConfig(), ReconstructConfig()
+    assert (s.n_prompts, s.t_merge, s.t_discard, s.a_threshold) == (20, 0.4, 0.1, 15000)
+    assert g.r == 0.5 and p.eta_fz == 1.175
+    assert (r.dbscan_eps, r.dbscan_min_samples) == (0.02, 10)
+    assert L_G_RANGE == (0.08, 0.15) and L_G_RANGE[0] <= PlanHandoverConfig().l_g <= L_G_RANGE[1]
+    assert HANDOVER_GAP == 0.0093 and VitacGraspConfig().max_regrasps == 3
     b = NewBinConfig()
     assert b.cables == 31 and b.cable.diameter == 0.011 and b.cable.mass == 0.13
+
+
+def test_the_full_run_preset_is_the_papers():
+    # Fig. 5's caption and Sec. IV-C: T_merge 30 %, A_threshold 4000 px, R = 0.9
+    s = load_config(SegmentConfig, FULL_RUN / "segment.toml")
+    g = load_config(SelectGraspConfig, FULL_RUN / "select-grasp.toml")
+    assert (s.t_merge, s.a_threshold, g.r) == (0.30, 4000, 0.9)
 
 
 def test_toml_file_and_overrides(tmp_path):
@@ -29,7 +43,8 @@ def test_toml_file_and_overrides(tmp_path):
 
 
 def test_shown_config_loads_back_unchanged(tmp_path):
-    for cls in (NewBinConfig, CaptureConfig, PaperParams):
+    for cls in (NewBinConfig, CaptureConfig, SegmentConfig, SelectGraspConfig, PickConfig, ReconstructConfig,
+                CorrectConfig):
         f = tmp_path / "c.toml"
         f.write_text(to_toml(cls()))
         assert load_config(cls, f) == cls()
@@ -60,8 +75,6 @@ def test_bad_override():
 
 
 def test_a_setting_with_fixed_values_refuses_any_other():
-    from dlo.params import PickConfig, SegmentConfig
-
     with pytest.raises(InputError, match="'end': 'bogus' is not one of place, hold"):
         load_config(PickConfig, None, ['end="bogus"'])
     with pytest.raises(InputError, match="not one of embedded, sam2"):

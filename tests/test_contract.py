@@ -24,7 +24,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from dlo import artifacts
-from dlo.params import SegmentConfig, SelectGraspConfig
+from dlo.perception.grasp import SelectGraspConfig
+from dlo.perception.segmenter import SegmentConfig
 from dlo.schema import Frame
 from tests.conftest import SCENES
 

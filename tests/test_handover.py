@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from dlo.errors import InputError
-from dlo.params import CorrectConfig, ReconstructConfig
+from dlo.perception.correct import CorrectConfig
+from dlo.perception.held import ReconstructConfig
 from dlo.model.kinematics import Arm
 from dlo.sim.cell import SimCell
 from dlo.sim.contacts import ContactWatch

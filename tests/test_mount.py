@@ -9,6 +9,7 @@ import pytest
 
 from dlo import artifacts
 from dlo.errors import ActionError, InputError
+from dlo.control.vitac_grasp import HANDOVER_GAP
 from dlo.schema import World
 from dlo.model import clips
 from dlo.model.cable import world_centrelines
@@ -72,7 +73,7 @@ def test_three_clip_mount(three_clips):
     assert truth.in_pockets[-1]["clips"] == truth.mounted
     assert all(all(e["clips"].values()) for e in truth.in_pockets)
     for p in log.pushes:  # every grasp beside a clip ended with the cable near the TCP
-        assert p.grasp and p.grasp[-1].gap is not None and p.grasp[-1].gap < 0.0093
+        assert p.grasp and p.grasp[-1].gap is not None and p.grasp[-1].gap < HANDOVER_GAP
 
 
 def test_a_join_that_closes_on_nothing_looks_again():

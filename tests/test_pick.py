@@ -112,7 +112,7 @@ def test_a_cable_already_outside_the_bin_is_not_counted_as_placed(small_grasp, s
     # after counted it as a second cable placed ("several cables")
     import dataclasses
 
-    from dlo.params import PickConfig
+    from dlo.stages.pick import PickConfig
     from dlo.stages.pick import pick
 
     world = artifacts.load(World, scenes / "small" / "world")
@@ -243,7 +243,7 @@ def test_a_cable_pinched_at_the_fingertips_is_held_one_shaken_out_is_not():
     # A bug: at the measurement pose the jaws 2.8-3.1 mm apart (under 30 % of the 11 mm cable)
     # counted as empty whatever the wrist said: 3 picks of a Table I run that held their cable
     # (1.09-1.39 N, m_DLO g 1.28 N; the truth: raised) were 'dropped' and put back into the bin.
-    from dlo.params import PickConfig
+    from dlo.stages.pick import PickConfig
     from dlo.stages.pick import holds_a_cable
 
     cfg = PickConfig()
@@ -257,7 +257,7 @@ def test_jaws_stopping_wide_re_grasp_higher_and_lift_the_target_alone():
     # Table I, bin 1 (seed 1), pick 8: the jaws closed at 7.4 mm on the target and a neighbour
     # squeezed in beside it (the usual closing: 4.9-5.3 mm), and both slipped out on the lift:
     # 'dropped'. The world and grasp before that pick are the fixture (fixtures/picks/wide-closing).
-    from dlo.params import PickConfig
+    from dlo.stages.pick import PickConfig
     from dlo.stages.pick import pick
 
     folder = SCENES.parent / "picks" / "wide-closing"

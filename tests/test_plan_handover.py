@@ -8,7 +8,8 @@ import pytest
 
 from dlo.errors import ActionError, InputError
 from dlo.geometry import arc_length, tangents
-from dlo.params import CorrectConfig, ReconstructConfig
+from dlo.perception.correct import CorrectConfig
+from dlo.perception.held import ReconstructConfig
 from dlo.planning import motion
 from dlo.model.kinematics import Arm
 from dlo.planning.scene import PlanningScene

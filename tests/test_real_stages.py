@@ -21,7 +21,7 @@ from conftest import SCENES, run_dlo
 from dlo import artifacts
 from dlo.errors import DryRun, InputError
 from dlo.holding import holders
-from dlo.params import PickConfig
+from dlo.stages.pick import PickConfig
 from dlo.model.kinematics import Arm
 from dlo.real.cell import RealCell, calibration_world
 from dlo.real.config import CellConfig, PandaConfig, SafetyConfig, URConfig

@@ -8,7 +8,8 @@ import pytest
 
 from dlo import artifacts
 from dlo.errors import InputError
-from dlo.params import CorrectConfig, ReconstructConfig
+from dlo.perception.correct import CorrectConfig
+from dlo.perception.held import ReconstructConfig
 from dlo.perception import held
 from dlo.perception.evaluate import centreline_error
 from dlo.schema import HeldShape

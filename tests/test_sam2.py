@@ -54,7 +54,7 @@ def test_prompts_follow_the_image_when_it_is_resized(sam, scenes):
 
 
 def test_segment_with_sam2_keeps_scores_in_order(sam, scenes):
-    from dlo.params import SegmentConfig
+    from dlo.perception.segmenter import SegmentConfig
     from dlo.stages import segment as stage
 
     frame = artifacts.load(Frame, scenes / "small" / "top")

@@ -6,7 +6,7 @@ import pytest
 
 from dlo import artifacts
 from dlo.errors import InputError
-from dlo.params import SegmentConfig
+from dlo.perception.segmenter import SegmentConfig
 from dlo.perception.evaluate import score_against_labels, summary
 from dlo.schema import Frame, FrameTruth, Segmentation
 from dlo.stages.segment import floor_cutoff, segment_frame

@@ -8,7 +8,8 @@ import pytest
 from dlo import artifacts
 from dlo.errors import ActionError, InputError
 from dlo.geometry import Intrinsics
-from dlo.params import SegmentConfig, SelectGraspConfig
+from dlo.perception.grasp import SelectGraspConfig
+from dlo.perception.segmenter import SegmentConfig
 from dlo.perception.evaluate import score_grasp
 from dlo.perception.skeleton import longest_path, path_length
 from dlo.schema import Frame, FrameTruth, Grasp, Segmentation

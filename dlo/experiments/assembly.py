@@ -48,7 +48,11 @@ def one_run(cfg: AssemblyExperimentConfig, i: int, out: Path | None) -> dict:
     from dlo.stages.capture import save_overview
     from dlo.config import load_config
     from dlo.holding import holders
-    from dlo.params import CorrectConfig, PickConfig, ReconstructConfig, SegmentConfig, SelectGraspConfig
+    from dlo.perception.correct import CorrectConfig
+    from dlo.perception.grasp import SelectGraspConfig
+    from dlo.perception.held import ReconstructConfig
+    from dlo.perception.segmenter import SegmentConfig
+    from dlo.stages.pick import PickConfig
     from dlo.model.kinematics import top_down_tcp
     from dlo.model.cable import world_centrelines
     from dlo.stages.capture import CaptureConfig, capture

@@ -49,7 +49,9 @@ def bench_reconstruct(worlds: int, repeats: int) -> Iterator[str]:
     correct (tactile contact, matching). Targets (issue 6): rest + correct <= 50 ms, all <= 150 ms."""
     import cv2
 
-    from dlo.params import CorrectConfig, ReconstructConfig
+    from dlo.perception.correct import CorrectConfig
+
+    from dlo.perception.held import ReconstructConfig
     from dlo.stages.capture import CaptureConfig, capture
     from dlo.stages.capture_tactile import TactileCaptureConfig, capture_tactile
     from dlo.stages.correct import correct
@@ -84,7 +86,8 @@ def bench_plan_handover(worlds: int, offsets: list[float], planner: str) -> Iter
     """Planning time per handover (scene, IK, OMPL, selection) on held cells, the shape corrected
     from a captured frame; one line per plan and the median. Target (issue 7): median <= 1 s."""
     from dlo.errors import DloError
-    from dlo.params import CorrectConfig, ReconstructConfig
+    from dlo.perception.correct import CorrectConfig
+    from dlo.perception.held import ReconstructConfig
     from dlo.stages.capture import CaptureConfig, capture
     from dlo.stages.capture_tactile import TactileCaptureConfig, capture_tactile
     from dlo.stages.correct import correct
@@ -122,7 +125,7 @@ def bench_segment(scenes_dir: Path, repeats: int, with_sam2: bool) -> Iterator[s
     import cv2
 
     from dlo import artifacts
-    from dlo.params import SegmentConfig
+    from dlo.perception.segmenter import SegmentConfig
     from dlo.perception.sam2_backend import Sam2Config
     from dlo.schema import Frame
     from dlo.stages.segment import segment_frame
@@ -176,7 +179,7 @@ def bench_segment_photos(folder: Path, count: int, repeats: int) -> Iterator[str
     from dlo.errors import DloError
     from dlo.geometry import Intrinsics
     from dlo.images import read_rgb
-    from dlo.params import SegmentConfig
+    from dlo.perception.segmenter import SegmentConfig
     from dlo.stages.segment import segment
 
     base = SegmentConfig()
@@ -277,7 +280,8 @@ def segment_import_time(modules: list[str], repeats: int = 3) -> str:
 def bench_select_grasp(scenes_dir: Path, repeats: int) -> Iterator[str]:
     """select-grasp's own time per frame on the fixture bins (best of ``repeats``)."""
     from dlo import artifacts
-    from dlo.params import SegmentConfig, SelectGraspConfig
+    from dlo.perception.grasp import SelectGraspConfig
+    from dlo.perception.segmenter import SegmentConfig
     from dlo.schema import Frame
     from dlo.stages.segment import segment_frame
     from dlo.stages.select_grasp import select_grasp

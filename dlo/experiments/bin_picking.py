@@ -93,7 +93,8 @@ def _one_bin(b: int, bins: int, s: int, cables: int, out: Path | None, pick_conf
     from dlo import artifacts
     from dlo.artifacts import Provenance
     from dlo.errors import ActionError, DloError
-    from dlo.params import SegmentConfig, SelectGraspConfig
+    from dlo.perception.grasp import SelectGraspConfig
+    from dlo.perception.segmenter import SegmentConfig
     from dlo.stages.capture import CaptureConfig, capture
     from dlo.stages.new_bin import NewBinConfig, new_bin
     from dlo.stages.pick import pick

@@ -16,7 +16,7 @@ def select_grasp_on_bins(bins: int, cables: int, seed: int, frames: Path | None,
     """Issue 4's acceptance run: segment + select-grasp on seeded bins, scored against the truth."""
     from dlo import artifacts
     from dlo.errors import ActionError
-    from dlo.params import SegmentConfig
+    from dlo.perception.segmenter import SegmentConfig
     from dlo.perception.evaluate import score_grasp
     from dlo.schema import Frame, FrameTruth
     from dlo.stages.capture import CaptureConfig, capture

@@ -22,10 +22,18 @@ from pathlib import Path
 
 import numpy as np
 
+from dlo.control.vitac_grasp import HANDOVER_GAP as SUCCESS_GAP
 from dlo.errors import DloError
+from dlo.planning.cograsp import L_G_RANGE
 
 PAPER = {"success_without": 0.065, "success_with": 0.8125, "mean_gap_reduction_cm": 1.54, "trials": 32}
-SUCCESS_GAP = 0.0093
+
+
+def l_g_values(trials: int) -> tuple[float, ...]:
+    """``trials`` offsets L_g spread evenly over the paper's range (one trial: 10 cm, the default)."""
+    if trials == 1:
+        return (0.10,)
+    return tuple(round(float(v), 4) for v in np.linspace(*L_G_RANGE, trials))
 
 
 @dataclasses.dataclass
@@ -33,13 +41,14 @@ class HandoverExperimentConfig:
     # (UR TCP position in the handover area, where its jaws hold the cable: fraction of its length)
     configurations: tuple = (((0.80, -0.60, 0.55), 0.70), ((0.80, -0.60, 0.55), 0.80),
                              ((0.85, -0.55, 0.50), 0.70), ((0.85, -0.55, 0.50), 0.80))
-    l_gs: tuple = (0.08, 0.09, 0.10, 0.11, 0.12, 0.13, 0.14, 0.15)
+    l_gs: tuple = l_g_values(8)
     seed: int = 0
 
 
 def run(cfg: HandoverExperimentConfig, out: Path | None, progress_bar=lambda done, total, text: None) -> list[str]:
     """``progress_bar(done, total, text)``: called as the trials finish."""
-    from dlo.params import CorrectConfig, ReconstructConfig
+    from dlo.perception.correct import CorrectConfig
+    from dlo.perception.held import ReconstructConfig
     from dlo.stages.capture import CaptureConfig, capture
     from dlo.stages.capture_tactile import TactileCaptureConfig, capture_tactile
     from dlo.stages.correct import correct

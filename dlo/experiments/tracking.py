@@ -45,7 +45,8 @@ def random_pose(rng: np.random.Generator, centre, cfg: TrackingConfig) -> np.nda
 def run(cfg: TrackingConfig, out: Path | None, rec_cfg=None, cor_cfg=None,
         progress_bar=lambda done, total, text: None) -> list[str]:
     """``progress_bar(done, total, text)``: called as the frames are tracked."""
-    from dlo.params import CorrectConfig, ReconstructConfig
+    from dlo.perception.correct import CorrectConfig
+    from dlo.perception.held import ReconstructConfig
     from dlo.perception.evaluate import centreline_error
     from dlo.perception.tactile import find_contact
     from dlo.stages.capture import CaptureConfig, capture

@@ -16,6 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from dlo.world import GRAVITY
+
 
 @dataclass
 class IkResult:
@@ -67,7 +69,7 @@ class Arm:
         """Joint torques that hold the arm (and its locked hand) against gravity, N m."""
         import pinocchio as pin
 
-        self.model.gravity.linear = self.T_world_base[:3, :3].T @ np.array([0.0, 0.0, -9.81])
+        self.model.gravity.linear = self.T_world_base[:3, :3].T @ np.array([0.0, 0.0, -GRAVITY])
         return np.array(pin.computeGeneralizedGravity(self.model, self.data, np.asarray(q, float)))
 
     def ik(self, T_world_target, q0, *, tol_position: float = 1e-4, tol_rotation: float = 1e-3,

@@ -26,7 +26,45 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from dlo.config import field
 from dlo.geometry import ConvexPolygon, Intrinsics, arc_length, project, tangents
+from dlo.world import BIN_CABLE_DIAMETER, GripperSpec
+
+
+@dataclass
+class SelectGraspConfig:
+    r: float = field(
+        0.5, "grasp position as a fraction of the visible length, measured from the shape's lower end "
+        "(so that at 0.9 the grasp is near the higher, freer end and most of the cable hangs beyond it "
+        "for the handover and the clips)", "Fig. 3 (full run 0.9, Sec. IV-C)")
+    median_filter: int = field(15, "depth-hole filling median filter size, px", "authors' implementation")
+    prune: int = field(20, "skeleton ends pruned by min(prune, n/4) points", "authors' implementation")
+    spur: float = field(10.0, "skeleton branches shorter than this (px) that end freely are spurs, pruned")
+    spacing: float = field(0.005, "point spacing of the shape S, m", gt=0)
+    cable_diameter: float = field(BIN_CABLE_DIAMETER, "diameter of the cables, m: the axis lies a radius "
+                                  "below the seen surface; depth jumps of half of it are outliers")
+    r_step: float = field(0.05, "alternative grasp positions on a cable: R +- k r_step ...")
+    r_range: tuple[float, float] = field((0.05, 0.95), "... within this fraction of the length", le=1, ordered=True)
+    jaw_opening: float = field(0.040, "finger opening while descending, m (the 2F-85 opens up to 0.085)")
+    height_clearance: float = field(
+        0.004, "a finger footprint is blocked where something is higher than the target's top by this, m "
+        "(above the depth noise)")
+    blocked_fraction: float = field(0.05, "... on this share of the footprint's pixels or more")
+    gap_margin: float = field(
+        0.003, "between the open fingers, beyond the target's radius plus this (m), another cable is looked for: "
+        "the closing jaws sweep in whatever lies there")
+    gap_height: float = field(0.0, "... a surface higher than the target's axis by this, m ...")
+    gap_fraction: float = field(
+        0.25, "... on this share of the gap's pixels or more refuses the position (on 141 picks of a Table I run: "
+        "9 of 16 picks that lifted two cables, 1 of 105 that lifted one; at 0.15, 10 and 7, and select-grasp's "
+        "20 bins lost one top-layer grasp: seed 108's free cables all refused)")
+    wall_clearance: float = field(0.010, "the fingers keep this far from the bin's walls, m")
+    wrist_margin: float = field(0.020, "the gripper body keeps this much more: the wrist above it is wider "
+                                "(a grasp 45 mm from a wall stopped the descent 14 cm short)")
+    alternatives: int = field(8, "ranked alternative grasps kept for retries")
+    prefer_free: bool = field(True, "a cable seen to pass under another comes after every one that is not "
+                              "(beyond the paper, which takes the longest)")
+    gripper: GripperSpec = field(GripperSpec(), "finger geometry (the handling robot's gripper)")
 
 
 @dataclass

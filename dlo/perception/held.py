@@ -42,17 +42,62 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
 
+from dlo.config import field
 from dlo.errors import InputError
 from dlo.geometry import Intrinsics, arc_length, is_rigid, pixel_points, resample, smooth
+from dlo.perception.segmenter import SegmentConfig
 from dlo.schema import Frame, HeldShape, TactileFrame
-from dlo.world import GripperSpec
+from dlo.world import BIN_CABLE_DIAMETER, GripperSpec
 
-if TYPE_CHECKING:
-    from dlo.params import ReconstructConfig
+
+def _inclined_segment() -> SegmentConfig:
+    """The segmenter for the inclined view of a held cable: a cable hanging from the jaws runs away
+    from the camera steeply (a vertical cable seen at 45 deg rises by its length's range over 0.7 of
+    it), and the D435's depth is noisier than the rc_visard's."""
+    base = SegmentConfig()
+    return dataclasses.replace(
+        base, n_prompts=16, min_mask_area=400, reuse_radius=3.0,
+        # no connector growth: at the jaws it took the dark fingers for a connector
+        # a single cable with the D435's ~3 mm noise: the height tolerance may reach a diameter
+        # (capped at 0.45 of it, the walks on a hanging cable stopped every few centimetres), and
+        # at the prompt 1.5 diameters (a cable hanging away from the camera recedes that much
+        # across a few pixels, and walks from its prompts did not start)
+        embedded=dataclasses.replace(base.embedded, max_slope=3.0, dz_step=0.008, dz_cap=1.0, max_jump=0.010,
+                                     start_tolerance=1.5,
+                                     connector_length=0.0))
+
+
+@dataclass
+class ReconstructConfig:
+    cable_diameter: float = field(BIN_CABLE_DIAMETER, "diameter of the held cable, m: the axis lies a radius "
+                                  "beyond the seen surface")
+    reach: float = field(0.45, "the held cable's points lie within this of the TCP, m (its free length)")
+    table_clearance: float = field(0.03, "... and this far above the table, m (the board, the clips)")
+    near_gripper: float = field(0.07, "a region of the image is the held cable's where it comes this near the TCP, m")
+    gripper_margin: float = field(0.02, "the gripper's volume is inflated by this before it is cut out, m: more than "
+                                  "the inclined camera's calibration error (its points and the TCP disagree by that)")
+    depth_window: int = field(5, "each skeleton pixel's depth: median of the mask's valid depths in this square, px")
+    prune: int = field(5, "skeleton ends pruned by min(prune, n/4) pixels (the raw points keep the cable's ends)")
+    spur: float = field(10.0, "skeleton branches shorter than this that end freely are spurs, px")
+    min_piece: int = field(60, "mask pieces smaller than this are not lifted, px")
+    dbscan_eps: float = field(0.02, "DBSCAN neighbourhood radius, m", "Alg. 2; authors' implementation", gt=0)
+    dbscan_min_samples: int = field(10, "DBSCAN core-point threshold T_n", "Alg. 2; authors' implementation")
+    gap_min: float = field(0.01, "gaps longer than this are bridged by a polynomial, m", "authors' implementation")
+    max_bridge: float = field(0.12, "gaps longer than this are not bridged: the shape is the chain of stretches "
+                              "around the jaws up to such a gap, m")
+    poly_order: int = field(5, "order of the bridging polynomial", "authors' implementation")
+    poly_support: int = field(20, "points taken on each side of a gap for the fit (at `run_spacing`)",
+                              "authors' implementation")
+    run_spacing: float = field(0.002, "the observed stretches are resampled at this before bridging, m: 20 "
+                               "support points reach 4 cm into each side (at 5 mm, 10 cm of a drooping end "
+                               "bent the fit, and the bridge missed the grasp by 4.4 mm instead of 3.0)")
+    poly_fill: int = field(100, "points that fill a bridged gap", "authors' implementation")
+    spacing: float = field(0.005, "point spacing of the reconstructed shape, m", gt=0)
+    segment: SegmentConfig = field(_inclined_segment(), "the segmenter on the inclined view (prompts: step 2)")
+
 
 WRIST_RADIUS = 0.09  # m: the F/T sensor, flange and wrist above the gripper body lie within this of its axis
 
@@ -350,8 +395,6 @@ def estimate(pieces: list[np.ndarray], *, eps: float, min_samples: int, gap_min:
     points = resample(joined, spacing)
     observed = np.interp(arc_length(points), s, seen) > 0.5
     return Estimate(points, observed, raw, labels.astype(np.int32), clusters)
-
-
 
 
 def jaws_offset(p_tcp: np.ndarray, use: np.ndarray, T_world_tcp: np.ndarray, gripper: GripperSpec, *,

@@ -22,11 +22,15 @@ from dlo.errors import ActionError
 from dlo.geometry import backed_off
 from dlo.schema import GraspCandidate, World
 
+# m: the offsets L_g of the co-grasp from the holding grasp that the paper's handover experiment
+# spans (Sec. IV-B)
+L_G_RANGE = (0.08, 0.15)
+
 
 @dataclasses.dataclass
 class PlanHandoverConfig:
     robot: str = field("panda_a", "the mounting robot that takes the cable over", choices=("panda_a", "panda_b"))
-    l_g: float = field(0.10, "the co-grasp's offset along the shape from the holding grasp, m", "Sec. IV-B: 0.08-0.15",
+    l_g: float = field(0.10, "the co-grasp's offset along the shape from the holding grasp, m", "Sec. IV-B (L_G_RANGE)",
                        gt=0)
     toward: str = field("longer", "which way along the shape: towards its longer free end (longer), first or last",
                         choices=("longer", "first", "last"))

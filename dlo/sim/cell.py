@@ -24,6 +24,7 @@ from dlo.model.cable import (
 )
 from dlo.sim.cable import CONNECTOR_COLOUR, SpringNetwork, tube_mesh
 from dlo.schema import World
+from dlo.world import GRAVITY
 
 BIN_COLOUR = (0.20, 0.33, 0.55, 1.0)
 BENCH_COLOUR = (0.62, 0.60, 0.56, 1.0)
@@ -70,7 +71,7 @@ class SimCell:
             contactBreakingThreshold=world.sim.contact_breaking,
             **self._kw,
         )
-        p.setGravity(0, 0, -9.81, **self._kw)
+        p.setGravity(0, 0, -GRAVITY, **self._kw)
         self.springs = SpringNetwork(world.sim.timestep)
         self.cables: list[CableBodies] = []
         self.body_ids: list[int] = []  # cable segment bodies, in world order
