@@ -13,6 +13,7 @@ from dlo.cli import bag
 from dlo.cli import cell
 from dlo.cli import handover, mount
 from dlo.cli.common import CellOpt, ConfigOpt, ExecuteOpt, NumOpt, OutOpt, SetOpt, config_for, open_cell, say
+from dlo.config import PRESETS
 from dlo.errors import ActionError, DloError, DryRun, InputError
 
 app = typer.Typer(
@@ -613,7 +614,7 @@ def experiment_handover(
 def experiment_assembly(
     runs: int = NumOpt(20, "--runs", ge=1, help="Full runs, each a fresh 18-cable bin."),
     seed: int = NumOpt(0, "--seed", ge=0, help="Seed of the first run's bin; run i uses seed + i."),
-    configs: Path = typer.Option(Path("fixtures/configs/fullrun"), "--configs", help="Folder of the stages' "
+    configs: Path = typer.Option(PRESETS / "fullrun", "--configs", help="Folder of the stages' "
                                  "config files (the pipeline's)."),
     jobs: int = NumOpt(1, "--jobs", ge=1, help="Runs side by side (processes)."),
     sequence: int = NumOpt(0, "--sequence", ge=-1, help="Write the image sequence of this run (-1: none)."),

@@ -20,6 +20,11 @@ from dlo.errors import InputError
 
 C = TypeVar("C")
 
+# Named sets of stage configs shipped with the package, one TOML per stage (e.g. ``fullrun``: the
+# paper's complete assembly run, Fig. 5 and Sec. IV-C); the stages' defaults are the bin-picking
+# experiment's (Sec. IV-A).
+PRESETS = Path(__file__).resolve().parent / "presets"
+
 
 def field(default: Any, doc: str, paper: str | None = None, *, ge: float | None = None, gt: float | None = None,
           le: float | None = None, lt: float | None = None, ordered: bool = False, signed: bool = False,

@@ -1,8 +1,8 @@
 import pytest
 
-from dlo.config import load_config, to_toml
-from dlo.errors import InputError
+from dlo.config import PRESETS, load_config, to_toml
 from dlo.control.vitac_grasp import HANDOVER_GAP, VitacGraspConfig
+from dlo.errors import InputError
 from dlo.perception.correct import CorrectConfig
 from dlo.perception.grasp import SelectGraspConfig
 from dlo.perception.held import ReconstructConfig
@@ -11,9 +11,8 @@ from dlo.planning.cograsp import L_G_RANGE, PlanHandoverConfig
 from dlo.stages.capture import CaptureConfig
 from dlo.stages.new_bin import NewBinConfig
 from dlo.stages.pick import PickConfig
-from tests.conftest import ROOT
 
-FULL_RUN = ROOT / "fixtures" / "configs" / "fullrun"
+FULL_RUN = PRESETS / "fullrun"
 
 
 def test_defaults_are_the_papers():

@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from dlo import artifacts
+from dlo.config import PRESETS
 from dlo.model.kinematics import Arm, top_down_tcp
 from dlo.schema import Grasp, GraspPose, PickLog, PickTruth, World
 from dlo.model.cable import world_centrelines
@@ -12,6 +13,8 @@ from dlo.stages.select_grasp import grasp_frame
 from tests.conftest import SCENES, run_dlo
 
 G = 9.81
+
+FULL_RUN = PRESETS / "fullrun"
 
 
 def test_pinocchio_and_pybullet_agree_on_the_tcp(scenes):
@@ -216,22 +219,22 @@ def test_a_pick_that_must_hold_and_does_not_exits_1_and_writes_nothing(tmp_path)
     Held for the carry, a pick that holds nothing fails (exit 1) and writes nothing; the
     experiment's way (placing) logs it. (With three pendular motions the third shook it free once
     the spring torques' rounding changed, 1e-15 N m: the chaos of a pile, not a rule to test.)"""
-    r = run_dlo("sim", "new-bin", "--config", "fixtures/configs/fullrun/new-bin.toml", "--seed", "11", "--out", tmp_path)
+    r = run_dlo("sim", "new-bin", "--config", f"{FULL_RUN}/new-bin.toml", "--seed", "11", "--out", tmp_path)
     assert r.returncode == 0, r.stderr
     for cmd in (["capture", "--world", tmp_path / "world.json", "--camera", "top", "--out", tmp_path / "top"],
-                ["segment", "--frame", tmp_path / "top.json", "--config", "fixtures/configs/fullrun/segment.toml",
+                ["segment", "--frame", tmp_path / "top.json", "--config", f"{FULL_RUN}/segment.toml",
                  "--out", tmp_path / "seg"],
                 ["select-grasp", "--seg", tmp_path / "seg", "--frame", tmp_path / "top", "--config",
-                 "fixtures/configs/fullrun/select-grasp.toml", "--out", tmp_path / "grasp"]):
+                 f"{FULL_RUN}/select-grasp.toml", "--out", tmp_path / "grasp"]):
         r = run_dlo(*cmd)
         assert r.returncode == 0, r.stderr
     r = run_dlo("pick", "--world", tmp_path / "world.json", "--grasp", tmp_path / "grasp", "--config",
-                "fixtures/configs/fullrun/pick.toml", "--set", "max_disentangle=0", "--out", tmp_path / "picked",
+                f"{FULL_RUN}/pick.toml", "--set", "max_disentangle=0", "--out", tmp_path / "picked",
                 "--log", tmp_path / "pick")
     assert r.returncode == 1 and "the pick ended entangled" in r.stderr, r.stderr
     assert not (tmp_path / "picked.json").exists() and not (tmp_path / "pick.json").exists()
     r = run_dlo("pick", "--world", tmp_path / "world.json", "--grasp", tmp_path / "grasp", "--config",
-                "fixtures/configs/fullrun/pick.toml", "--set", 'end="place"', "--set", "max_disentangle=0",
+                f"{FULL_RUN}/pick.toml", "--set", 'end="place"', "--set", "max_disentangle=0",
                 "--out", tmp_path / "placed", "--log", tmp_path / "pick2")
     assert r.returncode == 0, r.stderr
     log = artifacts.load(PickLog, tmp_path / "pick2")

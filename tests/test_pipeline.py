@@ -11,6 +11,7 @@ import time
 
 import pytest
 
+from dlo.config import PRESETS
 from tests.conftest import ROOT, run_dlo
 
 def make(*args, timeout=600):
@@ -24,7 +25,7 @@ def pipeline(tmp_path_factory):
         pytest.skip("the Makefile's venv is not set up (make setup)")
     tmp = tmp_path_factory.mktemp("pipeline")
     conf = tmp / "conf"
-    shutil.copytree(ROOT / "fixtures" / "configs" / "fullrun", conf)
+    shutil.copytree(PRESETS / "fullrun", conf)
     old = time.time() - 3600
     for f in conf.iterdir():
         os.utime(f, (old, old))

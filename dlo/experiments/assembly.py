@@ -1,7 +1,7 @@
 """`dlo experiment assembly`: the whole chain on the paper's full-run settings (Sec. IV-C, Fig. 5).
 
 Each run is a fresh bin of 18 cables (0.60 m, 9.5 mm, 0.10 kg; the bin's seed is the run's) and
-the same stages as the Makefile pipeline, with its configs (fixtures/configs/fullrun: R = 0.9,
+the same stages as the Makefile pipeline, with its configs (dlo/presets/fullrun: R = 0.9,
 T_merge 30 %, A_threshold 4000 px): capture -> segment -> select-grasp -> pick (held) -> carry ->
 inclined + ViTac capture -> reconstruct -> correct (the visual shape when the UR's gel sees nothing)
 -> plan-handover -> handover -> mount into the
@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from dlo.config import PRESETS
 from dlo.errors import DloError
 
 STAGES = ("new-bin", "capture", "segment", "select-grasp", "pick", "carry", "perceive", "plan-handover",
@@ -36,7 +37,7 @@ STAGES = ("new-bin", "capture", "segment", "select-grasp", "pick", "carry", "per
 class AssemblyExperimentConfig:
     runs: int = 20
     seed: int = 0  # run i: the bin's seed is seed + i
-    configs: str = "fixtures/configs/fullrun"
+    configs: str = str(PRESETS / "fullrun")
     handover_tcp: tuple[float, float, float] = (0.80, -0.60, 0.55)
     sequence_run: int = 0  # the run whose image sequence is written (-1: none)
     pick_attempts: int = 3  # picks per run before it counts as failed in bin picking
