@@ -4,6 +4,9 @@ from pathlib import Path
 
 import pytest
 
+# fixtures shared by several modules: the loopback HTTP server
+pytest_plugins = ["tests.fakes.sensors"]
+
 ROOT = Path(__file__).resolve().parents[1]
 SCENES = ROOT / "fixtures" / "scenes"
 

@@ -9,7 +9,6 @@ is sent; and that `dlo cell check` reports no device as answering unless it did.
 
 from __future__ import annotations
 
-import http.server
 import importlib.util
 import inspect
 import json
@@ -24,189 +23,15 @@ import types
 import numpy as np
 import pytest
 
-from conftest import ROOT, run_dlo
 from dlo.errors import ActionError, DryRun, InputError
 from dlo.real.config import Box, CellConfig, GelSightConfig, PandaConfig, SafetyConfig, URConfig, load_cell
-from dlo.real.safety import Gate, Refused
+from dlo.real.safety import Refused
 from dlo.world import BinSpec, default_cell
-
-ROBOTS = {r.name: r for r in default_cell(BinSpec())[0]}
-UR_HOME = np.array(ROBOTS["ur10e"].home)
-PANDA_HOME = np.array(ROBOTS["panda_a"].home)
+from tests.conftest import ROOT, run_dlo
+from tests.fakes.robots import PANDA_HOME, UR_HOME, FakeRTDE, Log, panda_arm, ur_arm
+from tests.fakes.sensors import FakeRealSense, FakeSerial
 # the UR10e over the bin, TCP top-down at (0, -0.05, 0.45): away from the upright home's wrist singularity
 Q_PICK = np.array([-2.8311, -1.3283, -1.8876, -1.4964, 1.5708, 1.8813])
-
-
-# -- recording fakes of the vendor APIs -------------------------------------------------------------
-
-class Log(list):
-    """(call, args) in order. Motion calls are those that move hardware or take control of it."""
-
-    MOTION = {"RTDEControlInterface", "moveJ", "moveL", "servoJ", "servoStop", "speedJ", "stopJ",
-              "move_to_joint_position", "hand.move", "hand.grasp", "robotiq.SET"}
-
-    def motions(self):
-        return [c for c in self if c[0] in self.MOTION]
-
-    def names(self):
-        return [c[0] for c in self]
-
-
-class FakeReceive:
-    def __init__(self, log: Log, q):
-        self.log, self.q_now = log, list(q)
-
-    def getActualQ(self):
-        self.log.append(("getActualQ", ()))
-        return list(self.q_now)
-
-    def isEmergencyStopped(self):
-        return False
-
-    def isProtectiveStopped(self):
-        return False
-
-    def disconnect(self):
-        pass
-
-
-class FakeControl:
-    def __init__(self, log: Log):
-        self.log = log
-
-    def moveJ(self, path, asynchronous):
-        self.log.append(("moveJ", (path, asynchronous)))
-        return True
-
-    def servoJ(self, q, speed, acceleration, t, lookahead, gain):
-        self.log.append(("servoJ", (q, speed, acceleration, t, lookahead, gain)))
-        return True
-
-    def servoStop(self):
-        self.log.append(("servoStop", ()))
-
-    def initPeriod(self):
-        return 0
-
-    def waitPeriod(self, t0):
-        pass
-
-    def disconnect(self):
-        pass
-
-
-class FakeRTDE:
-    """Stands in for dlo.real.ur.RTDE (the two ur_rtde interfaces)."""
-
-    def __init__(self, log: Log | None = None, q=None):
-        self.log = log if log is not None else Log()
-        self.q_now = UR_HOME if q is None else np.asarray(q, float)
-
-    def receive(self, host, frequency):
-        return FakeReceive(self.log, self.q_now)
-
-    def control(self, host, frequency):
-        self.log.append(("RTDEControlInterface", (host, frequency)))
-        return FakeControl(self.log)
-
-
-class FakeRobotiq:
-    """The URCap's socket: answers GET/SET like the gripper (the jaws reach any request at once)."""
-
-    def __init__(self, log: Log, sta=3):
-        self.log = log
-        self.vars = {"STA": sta, "ACT": 1 if sta == 3 else 0, "POS": 0, "PRE": 0, "OBJ": 3, "FLT": 0, "GTO": 0}
-        self.reply = b""
-
-    def __call__(self, address, timeout):  # socket.create_connection
-        return self
-
-    def sendall(self, data: bytes):
-        words = data.decode().split()
-        if words[0] == "GET":
-            self.log.append(("robotiq.GET", words[1]))
-            self.reply = f"{words[1]} {self.vars[words[1]]}".encode()
-        else:
-            self.log.append(("robotiq.SET", " ".join(words[1:])))
-            new = dict(zip(words[1::2], map(int, words[2::2])))
-            self.vars.update(new)
-            if "POS" in new:
-                self.vars.update(PRE=new["POS"], POS=new["POS"], OBJ=3)
-            if new.get("ACT") == 0:
-                self.vars["STA"] = 0
-            if new.get("ACT") == 1:
-                self.vars["STA"] = 3
-            self.reply = b"ack"
-
-    def recv(self, n):
-        r, self.reply = self.reply, b""
-        return r
-
-    def close(self):
-        pass
-
-
-class FakePanda:
-    def __init__(self, log, q, wrench=(0.0,) * 6):
-        self.log, self.q = log, np.asarray(q, float)
-        self.wrench = wrench  # libfranka's O_F_ext_hat_K: what the joint torques say acts on the hand
-
-    def get_state(self):
-        self.log.append(("get_state", ()))
-        return types.SimpleNamespace(O_F_ext_hat_K=list(self.wrench))
-
-    def move_to_joint_position(self, waypoints, speed_factor):
-        self.log.append(("move_to_joint_position", ([np.asarray(w) for w in waypoints], speed_factor)))
-        return True
-
-
-class FakeHand:
-    def __init__(self, log, width=0.08):
-        self.log, self.width = log, width
-
-    def read_once(self):
-        self.log.append(("hand.read_once", ()))
-        return types.SimpleNamespace(width=self.width)
-
-    def move(self, width, speed):
-        self.log.append(("hand.move", (width, speed)))
-        self.width = width
-        return True
-
-    def grasp(self, width, speed, force, epsilon_inner, epsilon_outer):
-        self.log.append(("hand.grasp", (width, speed, force, epsilon_inner, epsilon_outer)))
-        self.width = 0.011
-        return True
-
-
-class FakePandaPy:
-    def __init__(self, log, q=PANDA_HOME):
-        self.log, self.q = log, q
-        self.hand = FakeHand(log)
-
-    def robot(self, host):
-        return FakePanda(self.log, self.q)
-
-    def gripper(self, host):
-        return self.hand
-
-
-def ur_arm(execute, log=None, q=None, safety=None, workspace=None, gripper_sta=3, reports=None):
-    from dlo.real.ur import Robotiq2F85, URArm
-
-    log = Log() if log is None else log
-    cfg = URConfig(host="127.0.0.1", workspace=workspace or URConfig().workspace)
-    gate = Gate(execute, safety or SafetyConfig(), report=(reports.append if reports is not None else lambda s: None))
-    gripper = Robotiq2F85("127.0.0.1", connect=FakeRobotiq(log, sta=gripper_sta))
-    return URArm(ROBOTS["ur10e"], cfg, gate, rtde=FakeRTDE(log, q), gripper=gripper), log
-
-
-def panda_arm(execute, log=None, safety=None, cfg=None):
-    from dlo.real.franka import PandaArm
-
-    log = Log() if log is None else log
-    gate = Gate(execute, safety or SafetyConfig(), report=lambda s: None)
-    return PandaArm(ROBOTS["panda_a"], cfg or PandaConfig(host="127.0.0.1"), gate, panda_py=FakePandaPy(log)), log
 
 
 def line_waypoints(kin, q0, dz=-0.03, spacing=0.005):
@@ -497,35 +322,6 @@ def test_bota_frame_parses_with_its_crc_and_bad_frames_are_refused():
         parse_frame(frame[:-1])
 
 
-class FakeSerial:
-    def __init__(self, data: bytes = b"", answers: dict[bytes, bytes] | None = None):
-        self.buf = bytearray(data)
-        self.answers = answers or {}
-        self.written = []
-
-    def __call__(self, port, baud, timeout):
-        return self
-
-    def read(self, n=1):
-        out, self.buf = bytes(self.buf[:n]), self.buf[n:]
-        return out
-
-    def read_until(self, expected):
-        i = self.buf.find(expected)
-        n = len(self.buf) if i < 0 else i + len(expected)
-        return self.read(n)
-
-    def write(self, data):
-        self.written.append(bytes(data))
-        self.buf += self.answers.get(bytes(data)[:1], b"")
-
-    def reset_input_buffer(self):
-        self.buf.clear()
-
-    def close(self):
-        pass
-
-
 def test_bota_stream_resyncs_past_garbage_and_bad_crc():
     from dlo.real.bota import BotaSensONE, encode_frame
 
@@ -602,58 +398,6 @@ def test_realsense_arrays_become_a_frame():
         frame_from(spec, raw[:-1], 0.001, np.zeros((480, 640, 3), np.uint8), intr, 0.0)
 
 
-class FakeRealSense:
-    """The pyrealsense2 calls RealSense.capture makes, recorded."""
-
-    def __init__(self, log: Log):
-        self.log = log
-        self.stream = types.SimpleNamespace(depth="depth", color="color")
-        self.format = types.SimpleNamespace(z16="z16", rgb8="rgb8")
-        fake = self
-
-        class Video:
-            def get_data(self):
-                return self.data
-
-            def get_timestamp(self):
-                return 5000.0
-
-            def __bool__(self):
-                return True
-
-        depth, colour = Video(), Video()
-        depth.data = np.full((480, 640), 1000, np.uint16)
-        colour.data = np.zeros((480, 640, 3), np.uint8)
-        intr = types.SimpleNamespace(width=640, height=480, fx=610.0, fy=611.0, ppx=321.0, ppy=240.5, coeffs=[0.0] * 5)
-        colour.profile = types.SimpleNamespace(as_video_stream_profile=lambda: types.SimpleNamespace(
-            get_intrinsics=lambda: intr))
-        frames = types.SimpleNamespace(get_depth_frame=lambda: depth, get_color_frame=lambda: colour)
-        sensor = types.SimpleNamespace(get_depth_scale=lambda: 0.001)
-        profile = types.SimpleNamespace(get_device=lambda: types.SimpleNamespace(first_depth_sensor=lambda: sensor))
-
-        class Config:
-            def enable_device(self, serial):
-                fake.log.append(("enable_device", serial))
-
-            def enable_stream(self, *args):
-                fake.log.append(("enable_stream", args))
-
-        class Pipeline:
-            def start(self, config):
-                fake.log.append(("start", ()))
-                return profile
-
-            def wait_for_frames(self, ms):
-                fake.log.append(("wait_for_frames", ms))
-                return "frameset"
-
-            def stop(self):
-                fake.log.append(("stop", ()))
-
-        self.config, self.pipeline = Config, Pipeline
-        self.align = lambda to: types.SimpleNamespace(process=lambda fs: frames)
-
-
 def test_realsense_capture_calls_and_frame():
     from dlo.real.config import RealSenseConfig
     from dlo.real.realsense import RealSense
@@ -684,36 +428,6 @@ def test_rc_visard_images_become_a_frame():
         cam.frame(disparity, mono, "YCbCr411_8", 540.5, 0.065, 320.0, 240.0, 0.0625)
     with pytest.raises(ActionError, match="cti"):
         cam.capture()
-
-
-class _Api(http.server.BaseHTTPRequestHandler):
-    routes: dict[str, bytes] = {}
-
-    def do_GET(self):
-        body = self.routes.get(self.path)
-        self.send_response(200 if body is not None else 404)
-        self.end_headers()
-        self.wfile.write(body or b"not found")
-
-    def log_message(self, *args):
-        pass
-
-
-@pytest.fixture
-def http_server():
-    servers = []
-
-    def serve(routes):
-        handler = type("Api", (_Api,), {"routes": routes})
-        s = http.server.HTTPServer(("127.0.0.1", 0), handler)
-        threading.Thread(target=s.serve_forever, daemon=True).start()
-        servers.append(s)
-        return f"127.0.0.1:{s.server_port}"
-
-    yield serve
-    for s in servers:
-        s.shutdown()
-        s.server_close()
 
 
 def test_rc_visard_rest_and_depth(http_server):

@@ -17,7 +17,6 @@ import dataclasses
 import numpy as np
 import pytest
 
-from conftest import SCENES, run_dlo
 from dlo import artifacts
 from dlo.errors import DryRun, InputError
 from dlo.holding import holders
@@ -27,7 +26,8 @@ from dlo.real.cell import RealCell, calibration_world
 from dlo.real.config import CellConfig, PandaConfig, SafetyConfig, URConfig
 from dlo.real.safety import Gate, Refused
 from dlo.schema import Grasp, GraspPose, World
-from test_real import FakeControl, FakePandaPy, FakeRobotiq, Log
+from tests.conftest import SCENES, run_dlo
+from tests.fakes.robots import FakeControl, FakePandaPy, FakeRobotiq, Log
 
 CABLE = 0.011  # m, the bin cable's diameter (PickConfig's default)
 
