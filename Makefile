@@ -58,7 +58,7 @@ $(OUT)/top.json $(OUT)/top.truth.json $(OUT)/top.png &: $(OUT)/world.json
 # $(SCENES)/<scene>/world.json. Each stage's config file is a prerequisite, so touching one
 # re-runs that stage and those after it, and no other; `make -j2 pipeline SCENE="a b"` runs
 # scenes side by side. Each stage's report line is kept in its .log beside its artifact.
-#   make pipeline TARGET=sim SCENE=fullrun [CONF=dlo/presets/fullrun]
+#   make pipeline TARGET=sim SCENE=fullrun [CONF=configs/fullrun]
 # TARGET=real runs the same rules on the real cell's drivers (dlo/real): CELL is its config, the
 # scene's world.json a real cell's world (`dlo cell world --cell CELL --from <a world of the cell>
 # --out cell/lab/world`), and no stage writes truth or scores against it:
@@ -67,7 +67,7 @@ $(OUT)/top.json $(OUT)/top.truth.json $(OUT)/top.png &: $(OUT)/world.json
 # motions, sends nothing and stops (exit 3) at the first reading that would depend on them.
 SCENE    ?= fullrun
 SCENES   ?= fixtures/scenes
-CONF     ?= dlo/presets/fullrun
+CONF     ?= configs/fullrun
 PIPE     ?= out
 TARGET   ?= sim
 CELL     ?=
@@ -162,7 +162,7 @@ fixtures: setup
 	$(MAKE) --no-print-directory OUT=fixtures/scenes/small  CABLES=6  SEED=1 fixtures/scenes/small/top.png
 	$(MAKE) --no-print-directory OUT=fixtures/scenes/medium CABLES=12 SEED=2 fixtures/scenes/medium/top.png
 	$(MAKE) --no-print-directory OUT=fixtures/scenes/paper  CABLES=31 SEED=7 fixtures/scenes/paper/top.png
-	$(DLO) sim new-bin --config dlo/presets/fullrun/new-bin.toml --out fixtures/scenes/fullrun
+	$(DLO) sim new-bin --config configs/fullrun/new-bin.toml --out fixtures/scenes/fullrun
 
 clean:
 	rm -rf out

@@ -9,6 +9,7 @@ unknown key or a value of the wrong type is an error naming the key.
 from __future__ import annotations
 
 import dataclasses
+import importlib.util
 import math
 import tomllib
 import types
@@ -20,10 +21,9 @@ from dlo.errors import InputError
 
 C = TypeVar("C")
 
-# Named sets of stage configs shipped with the package, one TOML per stage (e.g. ``fullrun``: the
-# paper's complete assembly run, Fig. 5 and Sec. IV-C); the stages' defaults are the bin-picking
-# experiment's (Sec. IV-A).
-PRESETS = Path(__file__).resolve().parent / "presets"
+# The named presets (configs/ in the source tree, installed as dlo.configs): found from the
+# package, so that they work from any folder and from an installed wheel.
+PRESETS = Path(importlib.util.find_spec("dlo.configs").origin).parent
 
 
 def field(default: Any, doc: str, paper: str | None = None, *, ge: float | None = None, gt: float | None = None,

@@ -25,7 +25,7 @@ FORBIDDEN = {
 
 
 # source folder -> the package it installs as (pyproject's package-dir)
-INSTALLED_AS = {"dlo": "dlo", "cli": "dlo.cli", "stages": "dlo.stages"}
+INSTALLED_AS = {"dlo": "dlo", "cli": "dlo.cli", "stages": "dlo.stages", "configs": "dlo.configs"}
 
 
 def module_name(path: Path) -> str:

@@ -1,7 +1,7 @@
 """`dlo experiment assembly`: the whole chain on the paper's full-run settings (Sec. IV-C, Fig. 5).
 
 Each run is a fresh bin of 18 cables (0.60 m, 9.5 mm, 0.10 kg; the bin's seed is the run's) and
-the same stages as the Makefile pipeline, with its configs (dlo/presets/fullrun: R = 0.9,
+the same stages as the Makefile pipeline, with its configs (configs/fullrun: R = 0.9,
 T_merge 30 %, A_threshold 4000 px): capture -> segment -> select-grasp -> pick (held) -> carry ->
 inclined + ViTac capture -> reconstruct -> correct (the visual shape when the UR's gel sees nothing)
 -> plan-handover -> handover -> mount into the
