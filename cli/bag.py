@@ -3,7 +3,6 @@ Registered on the `dlo` app by cli/main.py."""
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 
 import typer
@@ -40,19 +39,20 @@ def import_cmd(
     camera info beside it; its pose comes from /tf and /tf_static. Shapes keep every PointCloud2
     message of the topic (one entry each, points as published, in their frame); NaN points are
     left out and counted."""
-    from dlo import artifacts, bags
+    from dlo import bags
     from dlo.config import to_dict
     from dlo.stages.bag_import import BagImportConfig, bag_import
+    from dlo.stages.runner import StageRun
 
     cfg = config_for(BagImportConfig, config, set_, world_frame=world_frame, camera_height=camera_height)
-    t0 = time.perf_counter()
+    run = StageRun("bag import", None, report=say)
     with bags.BagReader(bag) as b:
         result = bag_import(b, cfg, what, list(topic), index, camera)
-    settings = {**to_dict(cfg), "as": result.what, "topics": result.topics, "index": index, "camera": camera}
-    prov = artifacts.Provenance(stage="bag import", config=settings, config_hash=artifacts.config_hash(settings),
-                                inputs={"bag": bags.bag_sha256(bag)}, wall_s=round(time.perf_counter() - t0, 3))
-    path = artifacts.save(result.artifact, out, prov)
-    say(f"bag import: {_summary(result)} -> {path}" + "".join(f"; {n}" for n in result.notes))
+    # what was read is part of the settings: the same bag gives other artifacts with other topics
+    run.config = {**to_dict(cfg), "as": result.what, "topics": result.topics, "index": index, "camera": camera}
+    run.record("bag", bags.bag_sha256(bag))
+    run.save(result.artifact, out)
+    run.report(f"bag import: {_summary(result)}", then="".join(f"; {n}" for n in result.notes))
 
 
 def _summary(result) -> str:
@@ -95,12 +95,12 @@ def export_cmd(
     import json
 
     from dlo import artifacts, bags
-    from dlo.config import to_dict
     from dlo.stages.bag_export import EXPORTED, BagExportConfig, bag_export
+    from dlo.stages.runner import StageRun
 
     names = None if joint_names is None else [n.strip() for n in joint_names.split(",") if n.strip()]
     cfg = config_for(BagExportConfig, config, set_, prefix=prefix, stamp=stamp, joint_names=names)
-    t0 = time.perf_counter()
+    run = StageRun("bag export", cfg, report=say)
     writer = bags.BagWriter(out, storage)  # an impossible --storage fails before anything is read
     if out.exists():
         raise InputError(f"{out} exists already; bags are not overwritten")
@@ -112,13 +112,12 @@ def export_cmd(
         if kind not in classes:
             raise InputError(f"{p}: a dlo.{kind} artifact has no ROS message here; bag export writes "
                              f"{', '.join(classes)}")
-        items.append((str(p), artifacts.load(classes[kind], p)))
-    prov = artifacts.Provenance(
-        stage="bag export", config=to_dict(cfg), config_hash=artifacts.config_hash(to_dict(cfg)),
-        inputs={str(p): artifacts.content_hash(p) for p in inputs}, git_rev=artifacts.git_revision(),
-        created=dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"))
+        items.append((str(p), run.load(str(p), classes[kind], p)))
+    # the bag carries the provenance an artifact would have (artifacts.save fills the same two)
+    prov = dataclasses.replace(run.provenance(), git_rev=artifacts.git_revision(),
+                               created=dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"))
     with writer:
         counts = bag_export(writer, items, cfg, json.dumps(dataclasses.asdict(prov), sort_keys=True))
     kind = "ROS1 bag" if writer.ros1 else f"ROS2 bag ({storage})"
-    say(f"bag export: {len(items)} artifacts, {sum(counts.values())} messages on {len(counts)} topics "
-        f"({time.perf_counter() - t0:.2f} s) -> {kind} {out}")
+    run.report(f"bag export: {len(items)} artifacts, {sum(counts.values())} messages on {len(counts)} topics "
+               f"({run.elapsed():.2f} s)", written=f"{kind} {out}")

@@ -134,14 +134,15 @@ def world_cmd(
 ) -> None:
     """Record the real cell as it stands: the geometry of --from with every configured robot's joint
     angles and jaws as its controller reports them, no simulated state (the acting stages' --world)."""
-    from dlo import artifacts
     from dlo.real.cell import RealCell, calibration_world
     from dlo.real.config import load_cell
     from dlo.real.safety import Gate
     from dlo.schema import World
+    from dlo.stages.runner import StageRun
 
     cfg = load_cell(cell, set_)
-    w = artifacts.load(World, world)
+    run = StageRun("cell world", cfg, report=say)
+    w = run.load("from", World, world)
     bare = calibration_world(w)
     real = RealCell(bare, cfg, Gate(False, cfg.safety, report=say))
     read, left = [], []
@@ -160,9 +161,9 @@ def world_cmd(
         if g is not None and name in recorded.gripper_opening:
             recorded.gripper_command[name] = recorded.gripper_opening[name] if \
                 recorded.gripper_opening[name] < 0.95 * g.stroke else g.stroke
-    path = artifacts.save(recorded, out, artifacts.provenance("cell world", cfg, inputs={"from": world}))
-    say(f"cell world: joint angles and jaws read from {', '.join(read) or 'no robot'}"
-        + (f"; {', '.join(left)} left at their home (no driver in {cell})" if left else "") + f" -> {path}")
+    run.save(recorded, out)
+    run.report(f"cell world: joint angles and jaws read from {', '.join(read) or 'no robot'}"
+               + (f"; {', '.join(left)} left at their home (no driver in {cell})" if left else ""))
 
 
 @app.command("tactile-reference")

@@ -4,7 +4,6 @@ scores. Registered on the `dlo` app by cli/main.py."""
 from __future__ import annotations
 
 import dataclasses
-import time
 from pathlib import Path
 
 import typer
@@ -22,15 +21,15 @@ def sim_new_held(
 ) -> None:
     """A cell in which one robot holds one cable, settled: the UR10e in the handover area (ViTac finger on),
     or a Panda (--set robot=panda_a) as a handover leaves it."""
-    from dlo import artifacts
     from dlo.stages.new_held import NewHeldConfig, new_held
+    from dlo.stages.runner import StageRun
 
     cfg = config_for(NewHeldConfig, config, set_, seed=seed)
-    t0 = time.perf_counter()
+    run = StageRun("sim new-held", cfg, report=say)
     world = new_held(cfg, progress=say)
-    path = artifacts.save(world, out / "world", artifacts.provenance("sim new-held", cfg, seed=cfg.seed, t0=t0))
-    say(f"new-held: a {cfg.cable.length:.2f} m cable held at {cfg.grasp_at:.2f} of its length, jaws at "
-        f"{1000 * world.gripper_opening[cfg.robot]:.1f} mm ({time.perf_counter() - t0:.1f} s) -> {path}")
+    run.save(world, out / "world")
+    run.report(f"new-held: a {cfg.cable.length:.2f} m cable held at {cfg.grasp_at:.2f} of its length, jaws at "
+               f"{1000 * world.gripper_opening[cfg.robot]:.1f} mm ({run.elapsed():.1f} s)")
 
 
 def move_cmd(
@@ -45,17 +44,17 @@ def move_cmd(
     set_: list[str] = SetOpt,
 ) -> None:
     """Move the UR10e's TCP (top-down) to a pose, carrying what it holds (exit 1: out of reach)."""
-    from dlo import artifacts
     from dlo.model.kinematics import top_down_tcp
     from dlo.schema import World
     from dlo.stages.move import MoveConfig, move
+    from dlo.stages.runner import StageRun
 
     cfg = config_for(MoveConfig, config, set_)
-    t0 = time.perf_counter()
-    w = artifacts.load(World, world)
+    run = StageRun("move", cfg, report=say)
+    w = run.load("world", World, world)
     new = move(w, robot, top_down_tcp(list(to), yaw), cfg, cell=open_cell(cell, w, world, execute))
-    path = artifacts.save(new, out, artifacts.provenance("move", cfg, inputs={"world": world}, t0=t0))
-    say(f"move: {robot} to ({to[0]:.3f}, {to[1]:.3f}, {to[2]:.3f}) m ({time.perf_counter() - t0:.1f} s) -> {path}")
+    run.save(new, out)
+    run.report(f"move: {robot} to ({to[0]:.3f}, {to[1]:.3f}, {to[2]:.3f}) m ({run.elapsed():.1f} s)")
 
 
 def capture_tactile_cmd(
@@ -75,31 +74,27 @@ def capture_tactile_cmd(
     from dlo import artifacts
     from dlo.schema import World
     from dlo.stages.capture_tactile import TactileCaptureConfig, capture_tactile
+    from dlo.stages.runner import StageRun
     from dlo.viz import save_tactile_overlay
 
     cfg = config_for(TactileCaptureConfig, config, set_, seed=seed)
-    t0 = time.perf_counter()
-    w = artifacts.load(World, world)
+    run = StageRun("capture-tactile", cfg, report=say)
+    w = run.load("world", World, world)
     real = open_cell(cell, w, world, execute=False)  # reading a finger moves nothing
     if real is not None and truth is not None:
         raise InputError("--truth: a real ViTac frame has no ground truth")
-    frame, tr = capture_tactile(w, robot, cfg, world_hash=artifacts.content_hash(world), cell=real)
-    prov = artifacts.provenance("capture-tactile", cfg, inputs={"world": world}, seed=cfg.seed, t0=t0)
-    path = artifacts.save(frame, out, prov)
+    frame, tr = capture_tactile(w, robot, cfg, world_hash=run.hash("world"), cell=real)
+    path = run.save(frame, out)
+    if real is None and truth is not None:
+        run.save(dataclasses.replace(tr, frame_hash=artifacts.content_hash(path)), truth)
+    run.overlay(overlay, lambda p: save_tactile_overlay(p, frame))
     if real is not None:
-        if overlay is not None:
-            save_tactile_overlay(overlay, frame)
-        say(f"capture-tactile: {robot}, jaws {1000 * frame.opening:.1f} mm, from the real cell -> {path}"
-            + (f", overlay {overlay}" if overlay else ""))
-        return
-    if truth is not None:
-        artifacts.save(dataclasses.replace(tr, frame_hash=artifacts.content_hash(path)), truth, prov)
-    if overlay is not None:
-        save_tactile_overlay(overlay, frame)
-    where = ("no contact" if tr.contact_centre is None else
-             f"contact centre ({1000 * tr.contact_centre[0]:.1f}, {1000 * tr.contact_centre[1]:.1f}) mm on the gel")
-    say(f"capture-tactile: {robot}, jaws {1000 * frame.opening:.1f} mm, {where} -> {path}"
-        + (f", overlay {overlay}" if overlay else ""))
+        where = "from the real cell"
+    elif tr.contact_centre is None:
+        where = "no contact"
+    else:
+        where = f"contact centre ({1000 * tr.contact_centre[0]:.1f}, {1000 * tr.contact_centre[1]:.1f}) mm on the gel"
+    run.report(f"capture-tactile: {robot}, jaws {1000 * frame.opening:.1f} mm, {where}")
 
 
 def reconstruct_cmd(
@@ -113,30 +108,26 @@ def reconstruct_cmd(
     set_: list[str] = SetOpt,
 ) -> None:
     """The held cable's shape S~ from the inclined view: segment, lift, DBSCAN, order, bridge."""
-    from dlo import artifacts
     from dlo.perception.held import ReconstructConfig
     from dlo.schema import Frame, TactileFrame
     from dlo.stages.reconstruct import reconstruct
+    from dlo.stages.runner import StageRun
+    from dlo.viz import held_shape_overlay, save_png
 
     cfg = config_for(ReconstructConfig, config, set_)
-    t0 = time.perf_counter()
-    f = artifacts.load(Frame, frame)
-    tf = artifacts.load(TactileFrame, tactile)
+    run = StageRun("reconstruct", cfg, report=say)
+    f = run.load("frame", Frame, frame)
+    tf = run.load("tactile", TactileFrame, tactile)
     if f.world_hash and tf.world_hash and f.world_hash != tf.world_hash:
         raise InputError(f"{frame} and {tactile} were taken in different worlds")
-    result = reconstruct(f, tf, cfg, frame_hash=artifacts.content_hash(frame))
-    prov = artifacts.provenance("reconstruct", cfg, inputs={"frame": frame, "tactile": tactile}, t0=t0,
-                                lineage={"world": f.world_hash or tf.world_hash})
-    path = artifacts.save(result.shape, out, prov)
-    if overlay is not None:
-        from dlo.viz import held_shape_overlay, save_png
-
-        save_png(overlay, held_shape_overlay(f.rgb, f.intrinsics, f.T_world_camera, result.shape, result.prompts,
-                                             result.region))
+    run.lineage["world"] = f.world_hash or tf.world_hash
+    result = reconstruct(f, tf, cfg, frame_hash=run.hash("frame"))
+    run.save(result.shape, out)
+    run.overlay(overlay, lambda p: save_png(p, held_shape_overlay(f.rgb, f.intrinsics, f.T_world_camera, result.shape,
+                                                                  result.prompts, result.region)))
     s = result.shape
-    say(f"reconstruct: {s.clusters} clusters, {len(s.points)} points ({int(s.observed.sum())} observed, "
-        f"{int((~s.observed).sum())} bridged), {1000 * result.timings['total']:.0f} ms -> {path}"
-        + (f", overlay {overlay}" if overlay else ""))
+    run.report(f"reconstruct: {s.clusters} clusters, {len(s.points)} points ({int(s.observed.sum())} observed, "
+               f"{int((~s.observed).sum())} bridged), {1000 * result.timings['total']:.0f} ms")
 
 
 def correct_cmd(
@@ -151,35 +142,35 @@ def correct_cmd(
     """Algorithm 2's correction: S~ translated so that its grasp point meets the tactile one."""
     import numpy as np
 
-    from dlo import artifacts
     from dlo.perception.correct import CorrectConfig
     from dlo.schema import HeldShape, TactileFrame
     from dlo.stages.correct import correct
+    from dlo.stages.runner import StageRun
+    from dlo.viz import save_correction_overlay, save_tactile_overlay
 
     cfg = config_for(CorrectConfig, config, set_)
-    t0 = time.perf_counter()
-    saved = artifacts.load_with_provenance(HeldShape, shape)
+    run = StageRun("correct", cfg, report=say)
+    saved = run.load("shape", HeldShape, shape, provenance=True)
     s = saved.artifact
-    tf = artifacts.load(TactileFrame, tactile)
+    tf = run.load("tactile", TactileFrame, tactile)
     world = saved.provenance.inputs.get("world")
     if world and tf.world_hash and tf.world_hash != world:
         raise InputError(f"{tactile} was taken in another world than the one {shape} was seen in")
     if tf.robot != s.robot:
         raise InputError(f"{tactile} is the {tf.robot}'s, but the {s.robot} holds the cable of {shape}")
-    result = correct(s, tf, cfg, tactile_hash=artifacts.content_hash(tactile))
-    prov = artifacts.provenance("correct", cfg, inputs={"shape": shape, "tactile": tactile}, t0=t0)
-    path = artifacts.save(result, out, prov)
-    if overlay is not None:
-        from dlo.viz import save_correction_overlay, save_tactile_overlay
+    result = correct(s, tf, cfg, tactile_hash=run.hash("tactile"))
+    run.save(result, out)
 
-        save_correction_overlay(overlay, s, result)
-        save_tactile_overlay(overlay.with_name(overlay.stem + "-tactile" + overlay.suffix), tf, cfg.tactile)
+    def draw(path):
+        save_correction_overlay(path, s, result)
+        save_tactile_overlay(path.with_name(path.stem + "-tactile" + path.suffix), tf, cfg.tactile)
+
+    run.overlay(overlay, draw)
     if not result.corrected:
-        say(f"correct: no imprint on the gel: the visual shape stands, uncorrected -> {path}"
-            + (f", overlay {overlay}" if overlay else ""))
+        run.report("correct: no imprint on the gel: the visual shape stands, uncorrected")
         return
-    say(f"correct: moved by {1000 * float(np.linalg.norm(result.correction)):.1f} mm (p~_c on the "
-        f"{result.matched_on} part) -> {path}" + (f", overlay {overlay}" if overlay else ""))
+    run.report(f"correct: moved by {1000 * float(np.linalg.norm(result.correction)):.1f} mm (p~_c on the "
+               f"{result.matched_on} part)")
 
 
 def eval_held_shape_cmd(
@@ -221,29 +212,27 @@ def plan_handover_cmd(
     """The mounting Panda's co-grasp on the held cable (Eq. 3) and a collision-free trajectory there."""
     import math
 
-    from dlo import artifacts
     from dlo.schema import HeldShape, World
     from dlo.stages.plan_handover import PlanHandoverConfig, plan_handover
+    from dlo.stages.runner import StageRun
     from dlo.viz import save_plan_overlay
 
     cfg = config_for(PlanHandoverConfig, config, set_, l_g=l_g, planner=planner, time_limit=time_limit)
-    t0 = time.perf_counter()
-    w = artifacts.load(World, world)
-    s = artifacts.load(HeldShape, shape)
+    run = StageRun("plan-handover", cfg, report=say)
+    w = run.load("world", World, world)
+    s = run.load("shape", HeldShape, shape)
     if w.backend == "sim" and w.gripper_command.get(s.robot) != 0.0:
         raise InputError(f"in {world} the {s.robot} holds no cable, but {shape} is a shape it holds "
                          "(a world after pick --end hold and move?)")
-    plan = plan_handover(w, s, cfg, shape_hash=artifacts.content_hash(shape), world_hash=artifacts.content_hash(world))
-    path = artifacts.save(plan, out, artifacts.provenance("plan-handover", cfg, inputs={"world": world, "shape": shape},
-                                                seed=cfg.seed, t0=t0))
-    if overlay is not None:
-        save_plan_overlay(overlay, w, s, plan)
+    plan = plan_handover(w, s, cfg, shape_hash=run.hash("shape"), world_hash=run.hash("world"))
+    run.save(plan, out)
+    run.overlay(overlay, lambda p: save_plan_overlay(p, w, s, plan))
     c = plan.candidates[plan.chosen]
     feasible = sum(x.ik == "ok" for x in plan.candidates)
-    say(f"plan-handover: {plan.robot} co-grasp {100 * plan.l_g:.0f} cm along the cable, roll "
-        f"{math.degrees(c.roll):.0f} deg, {len(plan.waypoints)} waypoints, {plan.times[-1]:.1f} s, "
-        f"cost {plan.cost:.2f} rad ({plan.planner}); {feasible} of {len(plan.candidates)} candidates reachable; "
-        f"planned in {plan.planning_s:.2f} s -> {path}" + (f", overlay {overlay}" if overlay else ""))
+    run.report(f"plan-handover: {plan.robot} co-grasp {100 * plan.l_g:.0f} cm along the cable, roll "
+               f"{math.degrees(c.roll):.0f} deg, {len(plan.waypoints)} waypoints, {plan.times[-1]:.1f} s, "
+               f"cost {plan.cost:.2f} rad ({plan.planner}); {feasible} of {len(plan.candidates)} candidates "
+               f"reachable; planned in {plan.planning_s:.2f} s")
 
 
 def handover_cmd(
@@ -265,24 +254,22 @@ def handover_cmd(
     from dlo import artifacts
     from dlo.schema import HandoverPlan, World
     from dlo.stages.handover import HandoverConfig, handover
+    from dlo.stages.runner import StageRun
 
     cfg = config_for(HandoverConfig, config, set_ + (["grasp.correction=false"] if no_correction else []), seed=seed)
-    t0 = time.perf_counter()
-    w = artifacts.load(World, world)
-    p = artifacts.load(HandoverPlan, plan)
-    world_hash = artifacts.content_hash(world)
-    if p.world_hash is not None and p.world_hash != world_hash:
-        raise InputError(f"{plan} was planned on another world than {world}")
+    run = StageRun("handover", cfg, report=say)
+    w = run.load("world", World, world)
+    p = run.load("plan", HandoverPlan, plan)
+    run.same(p.world_hash, "world", f"{plan} was planned on another world than {world}")
     real = open_cell(cell, w, world, execute)
     if real is not None and truth is not None:
         raise InputError("--truth: a real cell has no ground truth")
-    new_world, log, true = handover(w, p, cfg, holder=holder, world_hash=world_hash,
-                                    plan_hash=artifacts.content_hash(plan), cell=real)
-    prov = artifacts.provenance("handover", cfg, inputs={"world": world, "plan": plan}, seed=cfg.seed, t0=t0)
-    artifacts.save(new_world, out / "world", prov)
-    path = artifacts.save(log, out / "handover", prov)
+    new_world, log, true = handover(w, p, cfg, holder=holder, world_hash=run.hash("world"),
+                                    plan_hash=run.hash("plan"), cell=real)
+    run.save(new_world, out / "world")
+    path = run.save(log, out / "handover")
     if truth is not None:
-        artifacts.save(dataclasses.replace(true, log_hash=artifacts.content_hash(path)), truth, prov)
+        run.save(dataclasses.replace(true, log_hash=artifacts.content_hash(path)), truth)
     if overlay is not None and log.tries and real is None:
         from dlo.sim.tactile import sense
         from dlo.viz import save_tactile_overlay
@@ -295,7 +282,7 @@ def handover_cmd(
     if truth is not None:
         line += (f"; true gap {1000 * true.gaps[-1]:.1f} mm at the grasp, {1000 * true.gap:.1f} mm at the end, "
                  f"{len(true.collisions)} collision(s)")
-    say(line + f" -> {path}")
+    run.report(line, written=path)
     if log.outcome != "held":
         raise typer.Exit(1)
 

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import os
 import sys
-import time
 from pathlib import Path
 
 import typer
@@ -68,20 +67,18 @@ def sim_new_bin(
     set_: list[str] = SetOpt,
 ) -> None:
     """Fill a small-load carrier with cables dropped from random poses, and settle it."""
-    from dlo import artifacts
     from dlo.stages.new_bin import NewBinConfig, new_bin
+    from dlo.stages.runner import StageRun
 
     cfg = config_for(NewBinConfig, config, set_, cables=cables, seed=seed)
     if cfg.cables < 1:
         raise InputError(f"--cables must be at least 1, got {cfg.cables}")
-    t0 = time.perf_counter()
+    run = StageRun("sim new-bin", cfg, report=say)
     world = new_bin(cfg, progress=say)
-    path = artifacts.save(world, out / "world", artifacts.provenance("sim new-bin", cfg, seed=cfg.seed, t0=t0))
+    run.save(world, out / "world")
     s = world.settle
-    say(
-        f"new-bin: {cfg.cables} cables settled in {s['sim_time']:.1f} s simulated "
-        f"({time.perf_counter() - t0:.1f} s wall), max joint stretch {s['max_stretch']:.1%} -> {path}"
-    )
+    run.report(f"new-bin: {cfg.cables} cables settled in {s['sim_time']:.1f} s simulated "
+               f"({run.elapsed():.1f} s wall), max joint stretch {s['max_stretch']:.1%}")
 
 
 @sim_app.command("new-photos")
@@ -121,36 +118,31 @@ def capture_cmd(
     from dlo import artifacts
     from dlo.schema import World
     from dlo.stages.capture import CaptureConfig, capture
+    from dlo.stages.runner import StageRun
+    from dlo.viz import save_png
 
     cfg = config_for(CaptureConfig, config, set_, seed=seed)
-    t0 = time.perf_counter()
-    w = artifacts.load(World, world)
+    run = StageRun("capture", cfg, report=say)
+    w = run.load("world", World, world)
     w.camera(camera)
     real = open_cell(cell, w, world, execute=False)  # a camera moves nothing
     if real is not None and truth is not None:
         raise InputError("--truth: a real camera's frame has no ground truth")
-    result = capture(w, camera, cfg, world_hash=artifacts.content_hash(world), cell=real)
-    prov = artifacts.provenance("capture", cfg, inputs={"world": world}, seed=cfg.seed, t0=t0)
-    frame_path = artifacts.save(result.frame, out, prov)
+    result = capture(w, camera, cfg, world_hash=run.hash("world"), cell=real)
+    frame_path = run.save(result.frame, out)
+    size = f"{result.frame.intrinsics.width}x{result.frame.intrinsics.height}"
     if real is not None:
-        if overlay is not None:
-            from dlo.viz import save_png
-
-            save_png(overlay, result.frame.rgb)
-        say(f"capture: {camera} {result.frame.intrinsics.width}x{result.frame.intrinsics.height} from the real cell "
-            f"-> {frame_path}" + (f", image {overlay}" if overlay else ""))
+        run.overlay(overlay, lambda p: save_png(p, result.frame.rgb))
+        run.report(f"capture: {camera} {size} from the real cell", overlay_word="image")
         return
     if truth is not None:
-        truth_artifact = dataclasses.replace(result.truth, frame_hash=artifacts.content_hash(frame_path))
-        artifacts.save(truth_artifact, truth, dataclasses.replace(prov, inputs={**prov.inputs}))
-    if overlay is not None:
-        from dlo.viz import save_png, truth_overlay
+        run.save(dataclasses.replace(result.truth, frame_hash=artifacts.content_hash(frame_path)), truth)
+    from dlo.viz import truth_overlay
 
-        t = result.truth
-        save_png(overlay, truth_overlay(result.frame.rgb, result.frame.depth, t.cable_ids, result.truth_pixels,
-                                        t.top_layer))
-    say(f"capture: {camera} {result.frame.intrinsics.width}x{result.frame.intrinsics.height}, "
-        f"top layer {result.truth.top_layer} -> {frame_path}" + (f", overlay {overlay}" if overlay else ""))
+    t = result.truth
+    run.overlay(overlay, lambda p: save_png(p, truth_overlay(result.frame.rgb, result.frame.depth, t.cable_ids,
+                                                             result.truth_pixels, t.top_layer)))
+    run.report(f"capture: {camera} {size}, top layer {t.top_layer}")
 
 
 eval_app = typer.Typer(help="Score stage outputs against ground truth.", no_args_is_help=True)
@@ -229,25 +221,23 @@ def segment_cmd(
     """Segment the cables of the top layer: prompts, one mask per prompt, Algorithm 1."""
     import dataclasses
 
-    from dlo import artifacts
     from dlo.geometry import Intrinsics
     from dlo.perception.segmenter import SegmentConfig
     from dlo.schema import Frame
+    from dlo.stages.runner import StageRun
     from dlo.stages.segment import segment, segment_frame
 
     explicit = [f'backend="{backend}"'] if backend else []
     explicit += [f'sam2.checkpoint="{checkpoint}"'] if checkpoint else []
     explicit += [f'sam2.model_config="{model_config}"'] if model_config else []
     cfg = config_for(SegmentConfig, config, list(set_) + explicit)
-    t0 = time.perf_counter()
-    inputs = {}
+    run = StageRun("segment", cfg, report=say)
     fg = f = None
     if (frame is None) == (rgb is None):
         raise InputError("give either --frame or --rgb")
     if frame is not None:
-        f = artifacts.load(Frame, frame)
+        f = run.load("frame", Frame, frame)
         image, dep = f.rgb, f.depth
-        inputs["frame"] = frame
     else:
         from dlo.images import read_rgb
 
@@ -261,14 +251,13 @@ def segment_cmd(
             fg = _read_foreground(Path(foreground[5:]), rgb, image.shape)
     result = segment_frame(f, cfg) if f is not None else segment(image, dep, intrinsics, cfg, workspace, fg)
     if frame is not None:
-        result = dataclasses.replace(result, frame_hash=artifacts.content_hash(frame))
-    path = artifacts.save(result, out, artifacts.provenance("segment", cfg, inputs=inputs, t0=t0))
-    if overlay is not None:
-        from dlo.viz import background, save_png, segmentation_overlay
+        result = dataclasses.replace(result, frame_hash=run.hash("frame"))
+    run.save(result, out)
+    from dlo.viz import background, save_png, segmentation_overlay
 
-        save_png(overlay, segmentation_overlay(background(image, dep), result.masks, result.prompts, result.top_layer))
-    say(f"segment: {len(result.prompts)} prompts -> {len(result.masks)} masks "
-        f"({time.perf_counter() - t0:.2f} s) -> {path}" + (f", overlay {overlay}" if overlay else ""))
+    run.overlay(overlay, lambda p: save_png(p, segmentation_overlay(background(image, dep), result.masks,
+                                                                    result.prompts, result.top_layer)))
+    run.report(f"segment: {len(result.prompts)} prompts -> {len(result.masks)} masks ({run.elapsed():.2f} s)")
 
 
 @eval_app.command("segment")
@@ -377,8 +366,10 @@ def frame_import_cmd(
     world origin, principal point at the image centre, square pixels."""
     from dlo import artifacts
     from dlo.stages.frame_import import frame_from_images
+    from dlo.stages.runner import StageRun
 
-    t0 = time.perf_counter()
+    cfg = {"depth_scale": depth_scale, "depth_encoding": depth_encoding, "camera_height": camera_height, "fx": fx}
+    run = StageRun("frame import", cfg, report=say)
     dep = None if depth is None else _read_depth(depth, depth_scale, depth_encoding, camera_height)
     image = None
     if rgb is not None:
@@ -386,14 +377,11 @@ def frame_import_cmd(
 
         image = read_rgb(rgb)
     frame = frame_from_images(image, dep, fx, camera_height, camera)
-    W, H = frame.intrinsics.width, frame.intrinsics.height
-    inputs = {k: v for k, v in (("depth", depth), ("rgb", rgb)) if v is not None}
-    cfg = {"depth_scale": depth_scale, "depth_encoding": depth_encoding, "camera_height": camera_height, "fx": fx}
-    prov = artifacts.Provenance(stage="frame import", config=cfg, config_hash=artifacts.config_hash(cfg),
-                                inputs={k: artifacts.sha256_bytes(Path(v).read_bytes()) for k, v in inputs.items()},
-                                wall_s=round(time.perf_counter() - t0, 3))
-    path = artifacts.save(frame, out, prov)
-    say(f"frame import: {W}x{H}, fx {frame.intrinsics.fx:.0f} px -> {path}")
+    for name, path in (("depth", depth), ("rgb", rgb)):
+        if path is not None:
+            run.record(name, artifacts.sha256_bytes(Path(path).read_bytes()))
+    run.save(frame, out)
+    run.report(f"frame import: {frame.intrinsics.width}x{frame.intrinsics.height}, fx {frame.intrinsics.fx:.0f} px")
 
 
 @app.command("select-grasp")
@@ -411,38 +399,38 @@ def select_grasp_cmd(
 
     import numpy as np
 
-    from dlo import artifacts
     from dlo.perception.grasp import SelectGraspConfig
     from dlo.schema import Frame, Segmentation
+    from dlo.stages.runner import StageRun
     from dlo.stages.select_grasp import select_grasp
 
     cfg = config_for(SelectGraspConfig, config, set_, r=r)
     if not 0.0 <= cfg.r <= 1.0:
         raise InputError(f"R must lie in [0, 1], got {cfg.r}")
-    t0 = time.perf_counter()
-    s = artifacts.load(Segmentation, seg)
-    f = artifacts.load(Frame, frame)
-    frame_hash = artifacts.content_hash(frame)
-    if s.frame_hash is not None and s.frame_hash != frame_hash:
-        raise InputError(f"{seg} was made from another frame than {frame}")
-    result = dataclasses.replace(select_grasp(s, f, cfg), frame_hash=frame_hash, world_hash=f.world_hash,
-                                 segmentation_hash=artifacts.content_hash(seg))
-    prov = artifacts.provenance("select-grasp", cfg, inputs={"seg": seg, "frame": frame}, t0=t0)
-    path = artifacts.save(result, out, prov)
-    if overlay is not None:
+    run = StageRun("select-grasp", cfg, report=say)
+    s = run.load("seg", Segmentation, seg)
+    f = run.load("frame", Frame, frame)
+    run.same(s.frame_hash, "frame", f"{seg} was made from another frame than {frame}")
+    result = dataclasses.replace(select_grasp(s, f, cfg), frame_hash=run.hash("frame"), world_hash=f.world_hash,
+                                 segmentation_hash=run.hash("seg"))
+    run.save(result, out)
+
+    def draw(path):
         from dlo.perception.grasp import finger_rectangles
         from dlo.viz import background, grasp_overlay, save_png
 
         g = cfg.gripper
         rects = finger_rectangles(np.asarray(result.chosen.position), result.chosen.yaw, cfg.jaw_opening,
                                   g.finger_width, g.finger_thickness)
-        save_png(overlay, grasp_overlay(background(f.rgb, f.depth), f.intrinsics, f.T_world_camera, result, rects))
+        save_png(path, grasp_overlay(background(f.rgb, f.depth), f.intrinsics, f.T_world_camera, result, rects))
+
+    run.overlay(overlay, draw)
     c = result.chosen
-    say(f"select-grasp: mask {c.mask} ({result.length:.2f} m visible), p_g ({c.position[0]:.3f}, "
-        f"{c.position[1]:.3f}, {c.position[2]:.3f}) m, o_gz {np.degrees(c.yaw):.1f} deg, "
-        f"{len(result.alternatives)} alternatives"
-        + (f", {len(result.covered)} of {len(s.masks)} masks seem to lie under another" if result.covered else "")
-        + f" -> {path}" + (f", overlay {overlay}" if overlay else ""))
+    run.report(f"select-grasp: mask {c.mask} ({result.length:.2f} m visible), p_g ({c.position[0]:.3f}, "
+               f"{c.position[1]:.3f}, {c.position[2]:.3f}) m, o_gz {np.degrees(c.yaw):.1f} deg, "
+               f"{len(result.alternatives)} alternatives"
+               + (f", {len(result.covered)} of {len(s.masks)} masks seem to lie under another" if result.covered
+                  else ""))
 
 
 @app.command("pick")
@@ -460,35 +448,32 @@ def pick_cmd(
     set_: list[str] = SetOpt,
 ) -> None:
     """Pick the grasped cable out of the bin (exit 1: unreachable, outside the bin, ...)."""
-    from dlo import artifacts
-    from dlo.stages.pick import PickConfig
     from dlo.schema import Grasp, World
-    from dlo.stages.pick import pick
+    from dlo.stages.pick import PickConfig, pick
+    from dlo.stages.runner import StageRun
 
     cfg = config_for(PickConfig, config, set_, end=end)
-    t0 = time.perf_counter()
-    w = artifacts.load(World, world)
-    g = artifacts.load(Grasp, grasp)
-    world_hash = artifacts.content_hash(world)
-    if g.world_hash is not None and g.world_hash != world_hash:
-        raise InputError(f"{grasp} was selected on a frame of another world than {world}")
+    run = StageRun("pick", cfg, report=say)
+    w = run.load("world", World, world)
+    g = run.load("grasp", Grasp, grasp)
+    run.same(g.world_hash, "world", f"{grasp} was selected on a frame of another world than {world}")
     real = open_cell(cell, w, world, execute)
     if real is not None and truth is not None:
         raise InputError("--truth: a real cell has no ground truth")
-    new_world, result, pick_truth = pick(w, g, cfg, world_hash, artifacts.content_hash(grasp), cell=real)
+    new_world, result, pick_truth = pick(w, g, cfg, run.hash("world"), run.hash("grasp"), cell=real)
     if cfg.end == "hold" and result.outcome != "held":
         # what comes next (the carry, the handover) needs the cable in the jaws
         raise ActionError(f"the pick ended {result.outcome}, not holding a cable: "
                           + ", ".join(t.state for t in result.transitions))
-    prov = artifacts.provenance("pick", cfg, inputs={"world": world, "grasp": grasp}, seed=cfg.seed, t0=t0)
-    artifacts.save(result, log, prov)
+    run.save(result, log)
     if truth is not None:
-        artifacts.save(pick_truth, truth, prov)
-    path = artifacts.save(new_world, out, prov)
+        run.save(pick_truth, truth)
+    path = run.save(new_world, out)
     loads = [t.load for t in result.transitions if t.load is not None]
-    say(f"pick: {result.outcome} after {len(result.transitions)} transitions"
-        + (f", loads {', '.join(f'{x:.2f}' for x in loads)} N (T_Fz {result.threshold:.2f} N)" if loads else "")
-        + (f", {result.sim_steps} steps" if real is None else "") + f" ({time.perf_counter() - t0:.1f} s) -> {path}, log {log}")
+    run.report(f"pick: {result.outcome} after {len(result.transitions)} transitions"
+               + (f", loads {', '.join(f'{x:.2f}' for x in loads)} N (T_Fz {result.threshold:.2f} N)" if loads else "")
+               + (f", {result.sim_steps} steps" if real is None else "") + f" ({run.elapsed():.1f} s)",
+               written=f"{path}, log {log}")
 
 
 @eval_app.command("labels")

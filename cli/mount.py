@@ -4,7 +4,6 @@ of where it ended up. Registered on the `dlo` app by cli/main.py."""
 from __future__ import annotations
 
 import dataclasses
-import time
 from pathlib import Path
 
 import typer
@@ -37,35 +36,33 @@ def mount_cmd(
     from dlo.schema import HeldShape, World
     from dlo.stages.capture import save_overview
     from dlo.stages.mount import MountConfig, mount
+    from dlo.stages.runner import StageRun
 
     cfg = config_for(MountConfig, config, set_, seed=seed,
                      clips=[c.strip() for c in clips.split(",") if c.strip()] if clips else None)
-    t0 = time.perf_counter()
-    w = artifacts.load(World, world)
-    s = artifacts.load(HeldShape, shape) if shape is not None else None
+    run = StageRun("mount", cfg, report=say)
+    w = run.load("world", World, world)
+    s = run.load("shape", HeldShape, shape) if shape is not None else None
     real = open_cell(cell, w, world, execute)
     if real is not None and (truth is not None or overlay is not None):
         raise InputError("--truth and --overlay (the simulator's overview camera) are for the simulated cell")
-    new_world, log, true = mount(w, s, cfg, world_hash=artifacts.content_hash(world), cell=real)
+    new_world, log, true = mount(w, s, cfg, world_hash=run.hash("world"), cell=real)
     seated = sum(p.seated for p in log.pushes)
     line = f"mount: {log.outcome}, {seated} of {len(log.clips)} clip(s) seated by the robots' check"
     if truth is not None:
         mounted = sum(true.mounted.values())
         line += f"; truth: {mounted} of {len(log.clips)} mounted, {len(true.collisions)} collision(s)"
     line += (f" ({log.sim_steps * w.sim.timestep:.0f} s simulated, " if real is None else " (") \
-        + f"{time.perf_counter() - t0:.0f} s)"
+        + f"{run.elapsed():.0f} s)"
     if log.outcome != "mounted":
         say(f"{line}: {log.failure}")
         raise typer.Exit(1)
-    inputs = {"world": world} | ({"shape": shape} if shape is not None else {})
-    prov = artifacts.provenance("mount", cfg, inputs=inputs, seed=cfg.seed, t0=t0)
-    artifacts.save(new_world, out / "world", prov)
-    path = artifacts.save(log, out / "mount", prov)
+    run.save(new_world, out / "world")
+    path = run.save(log, out / "mount")
     if truth is not None:
-        artifacts.save(dataclasses.replace(true, log_hash=artifacts.content_hash(path)), truth, prov)
-    if overlay is not None:
-        save_overview(overlay, new_world)
-    say(f"{line} -> {path}" + (f", overlay {overlay}" if overlay else ""))
+        run.save(dataclasses.replace(true, log_hash=artifacts.content_hash(path)), truth)
+    run.overlay(overlay, lambda p: save_overview(p, new_world))
+    run.report(line, written=path)
 
 
 def register(app: typer.Typer) -> None:

@@ -61,7 +61,7 @@ def provenance(stage: str, config, inputs: dict[str, Path] | None = None, seed: 
     """A stage's provenance. ``inputs``: the input artifacts, recorded by content hash; ``lineage``: hashes of what they
     came from (the world a frame was captured in), so that a later stage can check its inputs
     belong together."""
-    cfg = to_dict(config)
+    cfg = config if isinstance(config, dict) else to_dict(config)
     recorded = {name: content_hash(p) for name, p in (inputs or {}).items()}
     recorded.update({name: h for name, h in (lineage or {}).items() if h})
     return Provenance(
