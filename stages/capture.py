@@ -8,8 +8,11 @@ import numpy as np
 
 from dlo.config import field
 from dlo.errors import InputError
-from dlo.schema import Frame, FrameTruth
-from dlo.schema import World
+from dlo.schema import Frame, FrameTruth, World
+from dlo.sim.camera import render, sensed_frame
+from dlo.sim.cell import SimCell
+from dlo.sim.truth import covered_by, sample_centrelines, visible_samples
+from dlo.viz import save_png
 from dlo.world import SensorNoise
 
 
@@ -54,9 +57,6 @@ def capture(world: World, camera: str, config: CaptureConfig, world_hash: str | 
             cell=None) -> Capture:
     """Render the camera's frame in simulation (with its truth), or, given a real ``cell``, read
     the camera (no truth: ``Capture.truth`` None)."""
-    from dlo.sim.camera import render, sensed_frame
-    from dlo.sim.cell import SimCell
-    from dlo.sim.truth import covered_by, sample_centrelines, visible_samples
 
     cam = world.camera(camera)  # an unknown name is an InputError before anything is built
     if cell is not None:
@@ -105,7 +105,6 @@ def capture(world: World, camera: str, config: CaptureConfig, world_hash: str | 
 
 def save_overview(path, world) -> None:
     """The overview camera's noise-free image of the cell (for people, not perception)."""
-    from dlo.viz import save_png
 
     try:
         frame = capture(world, "overview", CaptureConfig(noise=False)).frame

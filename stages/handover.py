@@ -31,11 +31,13 @@ import dataclasses
 import numpy as np
 
 from dlo.config import field
+from dlo.control.vitac_grasp import VitacGraspConfig, searching_grasp
 from dlo.errors import InputError
-from dlo.geometry import distance_to_polyline
-from dlo.holding import EMPTY_FRACTION
+from dlo.geometry import backed_off, distance_to_polyline
+from dlo.holding import EMPTY_FRACTION, holders
+from dlo.model.kinematics import Arm
 from dlo.schema import HandoverLog, HandoverPlan, HandoverTruth, Transition, World
-from dlo.control.vitac_grasp import VitacGraspConfig
+from dlo.sim.cell import SimCell
 
 
 @dataclasses.dataclass
@@ -60,12 +62,6 @@ class HandoverConfig:
 def handover(world: World, plan: HandoverPlan, config: HandoverConfig, holder: str = "ur10e",
              world_hash: str | None = None, plan_hash: str | None = None, cell=None,
              ) -> tuple[World, HandoverLog, HandoverTruth | None]:
-    from dlo.control.vitac_grasp import searching_grasp
-    from dlo.geometry import backed_off
-    from dlo.holding import holders
-    from dlo.model.kinematics import Arm
-    from dlo.sim.cell import SimCell
-
     spec = world.robot(plan.robot)
     if spec.gripper is None or not spec.gripper.vitac_finger:
         raise InputError(f"robot {plan.robot!r} has no ViTac jaws: nothing measures the gap")

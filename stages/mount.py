@@ -62,15 +62,20 @@ from typing import Callable
 
 import numpy as np
 
+from dlo.calibration import level_on_plane
 from dlo.config import field
-from dlo.control.vitac_grasp import VitacGraspConfig
+from dlo.control.vitac_grasp import VitacGraspConfig, in_hand, searching_grasp
 from dlo.errors import ActionError, InputError
 from dlo.geometry import arc_length, backed_off, distance_to_polyline
-from dlo.holding import EMPTY_FRACTION
-from dlo.perception.correct import CorrectConfig
-from dlo.perception.held import ReconstructConfig
+from dlo.holding import EMPTY_FRACTION, holders
+from dlo.model.kinematics import Arm
+from dlo.perception.correct import CorrectConfig, correct
+from dlo.perception.held import ReconstructConfig, reconstruct
+from dlo.planning import motion
 from dlo.planning.cograsp import PlanHandoverConfig
+from dlo.planning.scene import PlanningScene
 from dlo.schema import ClipPush, HeldShape, MountLog, MountTruth, Transition, World
+from dlo.sim.cell import SimCell
 from dlo.world import GRAVITY
 
 
@@ -348,12 +353,6 @@ class _Failed(Exception):
 
 def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash: str | None = None,
           cell=None) -> tuple[World, MountLog, MountTruth | None]:
-    from dlo.control.vitac_grasp import in_hand, searching_grasp
-    from dlo.holding import holders
-    from dlo.model.kinematics import Arm
-    from dlo.planning.scene import PlanningScene
-    from dlo.sim.cell import SimCell
-
     for _, method in config.sight.views:
         if method not in ("slab", "shape"):
             raise InputError(f"unknown sight method {method!r} (slab or shape)")
@@ -563,7 +562,6 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
         def plan_to(role: _Role, T_target: np.ndarray, what: str, q_hint=None) -> None:
             """A joint-space move to a pose: IK there, the straight joint path if it is free, else
             OMPL in the cell with the other arm where it stands (the plan-handover machinery)."""
-            from dlo.planning import motion
 
             q_now = role.arm.q()
             res = role.arm.kin.ik(T_target, q_now if q_hint is None else q_hint, restarts=config.join.ik_restarts,
@@ -669,7 +667,6 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
             """A hand's grasp beside clip i: OMPL to a pre-grasp backed off along its approach above
             where the cable should lie, straight in (the TCP ``grasp_bias`` lower), ViTac grasp
             (after a miss, feeling at ``search``'s offsets: by default ``config.search``)."""
-            from dlo.planning import motion
 
             clip = fixtures[i]
             jc = config.join
@@ -881,9 +878,6 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
             calibration error), read where it crosses that distance along the row; ``guess(x)``:
             where the cable should be x out; the view looks for it there too, beyond a stretch that
             the arm may hide. None, and why, where it is not seen so far out."""
-            from dlo.calibration import level_on_plane
-            from dlo.perception.held import reconstruct
-            from dlo.perception.correct import correct
 
             try:
                 frame = cell.frame(camera, seed=config.seed + 31)

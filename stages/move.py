@@ -12,7 +12,9 @@ import numpy as np
 from dlo.config import field
 from dlo.errors import ActionError, InputError
 from dlo.geometry import is_rigid
+from dlo.model.kinematics import Arm
 from dlo.schema import World
+from dlo.sim.cell import SimCell
 
 
 @dataclasses.dataclass
@@ -23,9 +25,6 @@ class MoveConfig:
 
 
 def move(world: World, robot: str, T_world_tcp, config: MoveConfig, cell=None) -> World:
-    from dlo.model.kinematics import Arm
-    from dlo.sim.cell import SimCell
-
     T = np.asarray(T_world_tcp, float)
     if not is_rigid(T, 1e-6):
         raise InputError("the target TCP pose is not a rigid transform")

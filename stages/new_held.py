@@ -18,7 +18,10 @@ import numpy as np
 from dlo.config import field
 from dlo.errors import ActionError, InputError
 from dlo.holding import EMPTY_FRACTION
+from dlo.model.kinematics import Arm, top_down_tcp
 from dlo.schema import World
+from dlo.sim.cell import SimCell
+from dlo.sim.robot import SimArm
 from dlo.world import BinSpec, CableSpec, SimParams, default_cell, vitac_jaws
 
 # A softer cable than the bin's (EI 0.015 N m^2): the paper's tracking experiment uses "a more
@@ -62,10 +65,6 @@ class NewHeldConfig:
 
 
 def new_held(config: NewHeldConfig, progress: Callable[[str], None] | None = None) -> World:
-    from dlo.model.kinematics import Arm, top_down_tcp
-    from dlo.sim.cell import SimCell
-    from dlo.sim.robot import SimArm
-
     if not 0.05 <= config.grasp_at <= 0.95:
         raise InputError(f"grasp_at must lie in [0.05, 0.95], got {config.grasp_at}")
     if config.cable.length <= 0 or config.cable.diameter <= 0:

@@ -23,7 +23,9 @@ import numpy as np
 
 from dlo.config import field
 from dlo.errors import ActionError, InputError
+from dlo.model.kinematics import Arm, top_down_tcp
 from dlo.schema import Grasp, PickLog, PickTruth, Transition, World
+from dlo.sim.cell import SimCell
 from dlo.world import BIN_CABLE_DIAMETER, GRAVITY
 
 
@@ -83,9 +85,6 @@ RAISED = 0.05  # truth: a cable with a node this far above the rim was lifted of
 
 def pick(world: World, grasp: Grasp, config: PickConfig, world_hash: str, grasp_hash: str | None = None,
          robot: str = "ur10e", cell=None) -> tuple[World, PickLog, PickTruth | None]:
-    from dlo.model.kinematics import Arm, top_down_tcp
-    from dlo.sim.cell import SimCell
-
     if config.end not in ("place", "hold"):
         raise InputError(f"pick end {config.end!r}: expected place or hold")
     spec = world.robot(robot)

@@ -12,6 +12,8 @@ import time
 import numpy as np
 
 from dlo.errors import InputError
+from dlo.model.kinematics import Arm
+from dlo.planning import cograsp, handover, motion
 from dlo.planning.cograsp import PlanHandoverConfig
 from dlo.schema import HandoverPlan, HeldShape, World
 
@@ -20,9 +22,6 @@ __all__ = ["PlanHandoverConfig", "plan_handover"]
 
 def plan_handover(world: World, shape: HeldShape, config: PlanHandoverConfig, holder: str = "ur10e",
                   shape_hash: str | None = None, world_hash: str | None = None) -> HandoverPlan:
-    from dlo.planning import cograsp, handover, motion
-    from dlo.model.kinematics import Arm
-
     t0 = time.perf_counter()
     if config.planner not in motion.PLANNERS:
         raise InputError(f"unknown planner {config.planner!r}; one of {', '.join(motion.PLANNERS)}")

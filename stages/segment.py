@@ -8,6 +8,8 @@ import numpy as np
 
 from dlo.errors import InputError
 from dlo.geometry import Intrinsics
+from dlo.perception import prompts, segmenter
+from dlo.perception.merge import sort_merge_discard
 from dlo.perception.segmenter import SegmentConfig
 from dlo.schema import Frame, Segmentation
 
@@ -55,7 +57,6 @@ def segment(rgb: np.ndarray, depth: np.ndarray | None, intrinsics: Intrinsics, c
             floor: np.ndarray | None = None) -> Segmentation:
     """Masks of the cables of one image. ``foreground`` (RGB-only) replaces the automatic one;
     ``floor`` (``floor_cutoff``) keeps the top layer off the bin's floor."""
-    from dlo.perception import prompts, segmenter
 
     segmenter.check_image(rgb, depth)
     H, W = rgb.shape[:2]
@@ -130,7 +131,6 @@ def _uncrop(seg: Segmentation, offset: tuple[int, int], full_hw: tuple[int, int]
 
 
 def _merge(masks, scores, layer, threshold, a_px, small: int, config: SegmentConfig, W: int, H: int) -> Segmentation:
-    from dlo.perception.merge import sort_merge_discard
 
     # Fragments (a walk that could not get going) and masks scored below min_score carry no
     # instance and do not enter Algorithm 1; merged_from still names the prompts.

@@ -14,7 +14,9 @@ from __future__ import annotations
 import numpy as np
 
 from dlo.errors import ActionError, InputError
-from dlo.perception.grasp import SelectGraspConfig
+from dlo.geometry import ConvexPolygon
+from dlo.perception.grasp import FingerCheck, SelectGraspConfig, from_lower_end, passes_under, pose_on, positions
+from dlo.perception.shape import shape_from_mask
 from dlo.schema import Frame, Grasp, GraspPose, Segmentation
 
 
@@ -28,10 +30,6 @@ def grasp_frame(position: np.ndarray, yaw: float) -> np.ndarray:
 
 
 def select_grasp(seg: Segmentation, frame: Frame, config: SelectGraspConfig) -> Grasp:
-    from dlo.geometry import ConvexPolygon
-    from dlo.perception.grasp import FingerCheck, from_lower_end, passes_under, pose_on, positions
-    from dlo.perception.shape import shape_from_mask
-
     if len(seg.masks) == 0:
         raise InputError("the segmentation has no masks: nothing to grasp")
     H, W = frame.depth.shape

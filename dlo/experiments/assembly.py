@@ -26,8 +26,27 @@ from pathlib import Path
 
 import numpy as np
 
-from dlo.config import PRESETS
+from dlo.config import PRESETS, load_config
 from dlo.errors import DloError
+from dlo.holding import holders
+from dlo.model.cable import world_centrelines
+from dlo.model.kinematics import top_down_tcp
+from dlo.perception.correct import CorrectConfig
+from dlo.perception.grasp import SelectGraspConfig
+from dlo.perception.held import ReconstructConfig
+from dlo.perception.segmenter import SegmentConfig
+from dlo.stages.capture import CaptureConfig, capture, save_overview
+from dlo.stages.capture_tactile import TactileCaptureConfig, capture_tactile
+from dlo.stages.correct import correct
+from dlo.stages.handover import HandoverConfig, handover
+from dlo.stages.mount import MountConfig, mount
+from dlo.stages.move import MoveConfig, move
+from dlo.stages.new_bin import NewBinConfig, new_bin
+from dlo.stages.pick import PickConfig, pick
+from dlo.stages.plan_handover import PlanHandoverConfig, plan_handover
+from dlo.stages.reconstruct import reconstruct
+from dlo.stages.segment import segment_frame
+from dlo.stages.select_grasp import select_grasp
 
 STAGES = ("new-bin", "capture", "segment", "select-grasp", "pick", "carry", "perceive", "plan-handover",
           "handover", "mount")
@@ -46,29 +65,6 @@ class AssemblyExperimentConfig:
 
 
 def one_run(cfg: AssemblyExperimentConfig, i: int, out: Path | None) -> dict:
-    from dlo.stages.capture import save_overview
-    from dlo.config import load_config
-    from dlo.holding import holders
-    from dlo.perception.correct import CorrectConfig
-    from dlo.perception.grasp import SelectGraspConfig
-    from dlo.perception.held import ReconstructConfig
-    from dlo.perception.segmenter import SegmentConfig
-    from dlo.stages.pick import PickConfig
-    from dlo.model.kinematics import top_down_tcp
-    from dlo.model.cable import world_centrelines
-    from dlo.stages.capture import CaptureConfig, capture
-    from dlo.stages.capture_tactile import TactileCaptureConfig, capture_tactile
-    from dlo.stages.correct import correct
-    from dlo.stages.handover import HandoverConfig, handover
-    from dlo.stages.mount import MountConfig, mount
-    from dlo.stages.move import MoveConfig, move
-    from dlo.stages.new_bin import NewBinConfig, new_bin
-    from dlo.stages.pick import pick
-    from dlo.stages.plan_handover import PlanHandoverConfig, plan_handover
-    from dlo.stages.reconstruct import reconstruct
-    from dlo.stages.segment import segment_frame
-    from dlo.stages.select_grasp import select_grasp
-
     conf = Path(cfg.configs)
     seed = cfg.seed + i
 

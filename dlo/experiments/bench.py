@@ -1,5 +1,7 @@
 """`dlo bench`: the speed of the simulated cell and of the stages, printed, never asserted
-(targets live in benchmarks, not in tests)."""
+(targets live in benchmarks, not in tests). Each bench imports what it times inside itself:
+``bench_segment_photos`` measures what a fresh `dlo segment` imports, which imports at module
+top would hide."""
 
 from __future__ import annotations
 

@@ -10,6 +10,19 @@ from pathlib import Path
 
 import numpy as np
 
+from dlo import artifacts
+from dlo.artifacts import Provenance
+from dlo.errors import ActionError, DloError
+from dlo.model.cable import world_centrelines
+from dlo.perception.grasp import SelectGraspConfig
+from dlo.perception.segmenter import SegmentConfig
+from dlo.sim.truth import out_of_bin
+from dlo.stages.capture import CaptureConfig, capture
+from dlo.stages.new_bin import NewBinConfig, new_bin
+from dlo.stages.pick import pick
+from dlo.stages.segment import segment_frame
+from dlo.stages.select_grasp import select_grasp
+
 
 PAPER_TABLE_I = [  # bin, DLOs, successful picks, errors, entanglements detected, success rate % (Table I)
     (1, 31, 27, 4, 7, 87.1), (2, 31, 28, 3, 6, 90.3), (3, 31, 28, 3, 4, 90.3), (4, 31, 28, 3, 5, 90.3),
@@ -89,17 +102,6 @@ def _one_bin(b: int, bins: int, s: int, cables: int, out: Path | None, pick_conf
              bar) -> tuple[dict, list[dict]]:
     """Bin b (seed s) picked until empty: its Table I row and the record of every pick."""
     import dataclasses
-
-    from dlo import artifacts
-    from dlo.artifacts import Provenance
-    from dlo.errors import ActionError, DloError
-    from dlo.perception.grasp import SelectGraspConfig
-    from dlo.perception.segmenter import SegmentConfig
-    from dlo.stages.capture import CaptureConfig, capture
-    from dlo.stages.new_bin import NewBinConfig, new_bin
-    from dlo.stages.pick import pick
-    from dlo.stages.segment import segment_frame
-    from dlo.stages.select_grasp import select_grasp
 
     picks = []
     progress(f"bin {b + 1}/{bins} (seed {s}): settling {cables} cables")
@@ -183,16 +185,12 @@ def _one_bin(b: int, bins: int, s: int, cables: int, out: Path | None, pick_conf
 
 def _in_bin(world) -> list[int]:
     """The cables still in the bin: not placed on the table, not out of the bin."""
-    from dlo.model.cable import world_centrelines
-    from dlo.sim.truth import out_of_bin
 
     out = set(out_of_bin(world.bin, world_centrelines(world))) | set(world.removed)
     return [i for i in range(len(world.cables)) if i not in out]
 
 
 def _bin_picking_summary(rows: list[dict], picks: list[dict], out: Path | None) -> Iterator[str]:
-    from dlo import artifacts
-
     attempts = sum(r["attempts"] for r in rows)
     successes = sum(r["successful_picks"] for r in rows)
     tp = sum(p["detected"] and p["entangled"] for p in picks)

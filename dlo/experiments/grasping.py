@@ -10,19 +10,25 @@ from pathlib import Path
 
 import numpy as np
 
+from dlo import artifacts
+from dlo.artifacts import Provenance
+from dlo.errors import ActionError, DloError, InputError
+from dlo.geometry import pixel_points
+from dlo.perception.evaluate import score_grasp
+from dlo.perception.grasp import finger_rectangles
+from dlo.perception.segmenter import SegmentConfig
+from dlo.schema import Frame, FrameTruth
+from dlo.stages.capture import CaptureConfig, capture
+from dlo.stages.frame_import import frame_from_images
+from dlo.stages.new_bin import NewBinConfig, new_bin
+from dlo.stages.segment import segment_frame
+from dlo.stages.select_grasp import select_grasp
+from dlo.viz import background, grasp_overlay, save_png, segmentation_overlay
+
 
 def select_grasp_on_bins(bins: int, cables: int, seed: int, frames: Path | None, out: Path | None,
                          grasp_config, progress: Callable[[str], None]) -> Iterator[str]:
     """Issue 4's acceptance run: segment + select-grasp on seeded bins, scored against the truth."""
-    from dlo import artifacts
-    from dlo.errors import ActionError
-    from dlo.perception.segmenter import SegmentConfig
-    from dlo.perception.evaluate import score_grasp
-    from dlo.schema import Frame, FrameTruth
-    from dlo.stages.capture import CaptureConfig, capture
-    from dlo.stages.new_bin import NewBinConfig, new_bin
-    from dlo.stages.segment import segment_frame
-    from dlo.stages.select_grasp import select_grasp
 
     rows = []
     yield "bin  seed  mask  cable  top  on_cable  p_g_mm  shape_mean_mm  shape_max_mm  o_gz_err_deg  grasp_ms"
@@ -65,7 +71,6 @@ def select_grasp_on_bins(bins: int, cables: int, seed: int, frames: Path | None,
         artifacts.write_bytes_atomic(out, json.dumps({"summary": summary, "bins": rows}, indent=1).encode())
 
 
-
 def select_grasp_on_depth_images(folder: Path, out: Path, import_options: dict, segment_config, grasp_config,
                                  read_depth: Callable, progress: Callable[[str], None]) -> Iterator[str]:
     """Every depth image of a folder: import -> segment -> select-grasp, with the overlays side by
@@ -75,14 +80,6 @@ def select_grasp_on_depth_images(folder: Path, out: Path, import_options: dict, 
     gripper's finger length (GripperSpec.finger_length, the 2F-85's 45 mm): as far as the fingers
     reach down past the target, whatever stands higher within it is what they would meet first.
     The rows and the counts also go to OUT/depth_folder.json."""
-    from dlo import artifacts
-    from dlo.artifacts import Provenance
-    from dlo.errors import DloError, InputError
-    from dlo.perception.grasp import finger_rectangles
-    from dlo.viz import background, grasp_overlay, save_png, segmentation_overlay
-    from dlo.stages.frame_import import frame_from_images
-    from dlo.stages.segment import segment_frame
-    from dlo.stages.select_grasp import select_grasp
 
     images = sorted((p for p in folder.iterdir() if p.suffix.lower() in (".png", ".npy")),
                     key=lambda p: (len(p.stem), p.stem))
@@ -154,7 +151,6 @@ def grasp_on_top(frame, position: np.ndarray, radius: float, diameter: float) ->
     surface around it is the 99th percentile of the heights there, so that a stray pixel does
     not decide. A check on sight alone: a grasp under a cable crossing the position reads that
     cable's top (select-grasp's own tests refuse such grasps)."""
-    from dlo.geometry import pixel_points
 
     pts = pixel_points(frame.depth, frame.intrinsics, np.asarray(frame.T_world_camera, float))
     dxy = np.hypot(pts[..., 0] - position[0], pts[..., 1] - position[1])

@@ -22,9 +22,18 @@ from pathlib import Path
 
 import numpy as np
 
-from dlo.control.vitac_grasp import HANDOVER_GAP as SUCCESS_GAP
+from dlo.control.vitac_grasp import HANDOVER_GAP as SUCCESS_GAP, VitacGraspConfig
 from dlo.errors import DloError
+from dlo.perception.correct import CorrectConfig
+from dlo.perception.held import ReconstructConfig
 from dlo.planning.cograsp import L_G_RANGE
+from dlo.stages.capture import CaptureConfig, capture
+from dlo.stages.capture_tactile import TactileCaptureConfig, capture_tactile
+from dlo.stages.correct import correct
+from dlo.stages.handover import HandoverConfig, handover
+from dlo.stages.new_held import NewHeldConfig, new_held
+from dlo.stages.plan_handover import PlanHandoverConfig, plan_handover
+from dlo.stages.reconstruct import reconstruct
 
 PAPER = {"success_without": 0.065, "success_with": 0.8125, "mean_gap_reduction_cm": 1.54, "trials": 32}
 
@@ -47,16 +56,6 @@ class HandoverExperimentConfig:
 
 def run(cfg: HandoverExperimentConfig, out: Path | None, progress_bar=lambda done, total, text: None) -> list[str]:
     """``progress_bar(done, total, text)``: called as the trials finish."""
-    from dlo.perception.correct import CorrectConfig
-    from dlo.perception.held import ReconstructConfig
-    from dlo.stages.capture import CaptureConfig, capture
-    from dlo.stages.capture_tactile import TactileCaptureConfig, capture_tactile
-    from dlo.stages.correct import correct
-    from dlo.control.vitac_grasp import VitacGraspConfig
-    from dlo.stages.handover import HandoverConfig, handover
-    from dlo.stages.new_held import NewHeldConfig, new_held
-    from dlo.stages.plan_handover import PlanHandoverConfig, plan_handover
-    from dlo.stages.reconstruct import reconstruct
 
     rows = []
     total = 2 * len(cfg.configurations) * len(cfg.l_gs)

@@ -10,16 +10,20 @@ from pathlib import Path
 
 import numpy as np
 
+from dlo import artifacts
+from dlo.artifacts import Provenance
+from dlo.errors import DloError, InputError
+from dlo.geometry import Intrinsics
+from dlo.images import read_grey, read_rgb, size_note
+from dlo.perception.evaluate import label_offset, matched_scores, moved_label_iou, score_against_labels, summary
+from dlo.stages.capture import CaptureConfig, capture
+from dlo.stages.new_bin import NewBinConfig, new_bin
+from dlo.stages.segment import segment, segment_frame
+
 
 def segment_on_bins(bins: int, cables: int, seed: int, out: Path | None, segment_config,
                     progress: Callable[[str], None]) -> Iterator[str]:
     """Issue 3's acceptance run: seeded bins of identical orange cables, default sensor noise."""
-    from dlo import artifacts
-    from dlo.artifacts import Provenance
-    from dlo.perception.evaluate import score_against_labels, summary
-    from dlo.stages.capture import CaptureConfig, capture
-    from dlo.stages.new_bin import NewBinConfig, new_bin
-    from dlo.stages.segment import segment_frame
 
     rows, scenes = [], []
     yield "scene  seed  masks  pure(>=0.9)  mean_iou  top_hit  best_top_iou  segment_s"
@@ -58,9 +62,6 @@ def dataset_scenes(folder: Path, limit: int | None) -> Iterator[tuple[Path, np.n
     NNNNN_mask_all.png is their union and is skipped): image path, RGB and the K x H x W labels."""
     import re
 
-    from dlo.errors import InputError
-    from dlo.images import read_grey, read_rgb, size_note
-
     images = sorted(p for p in folder.glob("*.jpg") if re.fullmatch(r"\d+", p.stem))
     if not images:
         raise InputError(f"{folder}: no NNNNN.jpg images")
@@ -86,10 +87,6 @@ def segment_on_dataset(folder: Path, segment_config, limit: int | None, progress
     the masks' union with the cables' union (foreground). The set's figures: per-cable means over
     all its cables, the foreground IoU's mean over its scenes. ``record``, where given, receives
     them as ``summary`` and ``scenes`` (per scene: the per-cable lists and the scene's means)."""
-    from dlo.errors import DloError
-    from dlo.geometry import Intrinsics
-    from dlo.perception.evaluate import matched_scores
-    from dlo.stages.segment import segment
 
     cables = {"iou": [], "dice": [], "boundary_f": []}
     rows, times = [], []
@@ -128,7 +125,6 @@ def segment_on_dataset(folder: Path, segment_config, limit: int | None, progress
 def labels_on_dataset(folder: Path, limit: int | None) -> Iterator[str]:
     """How far a dataset's labels lie from the cables they label, measured on its bright cables
     (``label_offset``), and what a segmentation exact to the image would score against them."""
-    from dlo.perception.evaluate import label_offset, moved_label_iou
 
     offsets, ceiling, cables = [], [], 0
     yield "scene   cable  dx(px)  dy(px)  iou_label_moved_onto_image"

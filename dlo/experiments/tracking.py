@@ -17,6 +17,17 @@ from pathlib import Path
 import numpy as np
 
 from dlo.errors import DloError
+from dlo.model.kinematics import top_down_tcp
+from dlo.perception.correct import CorrectConfig
+from dlo.perception.evaluate import centreline_error
+from dlo.perception.held import ReconstructConfig
+from dlo.perception.tactile import find_contact
+from dlo.stages.capture import CaptureConfig, capture
+from dlo.stages.capture_tactile import TactileCaptureConfig, capture_tactile
+from dlo.stages.correct import correct
+from dlo.stages.move import MoveConfig, move
+from dlo.stages.new_held import NewHeldConfig, SOFT_BENDING_STIFFNESS, SOFT_IN_HAND_CENTRE, new_held
+from dlo.stages.reconstruct import reconstruct
 
 PAPER = {"mean_correction_cm": 2.34, "time_per_frame_s": 1.9, "trials": 10, "frames": 40}
 
@@ -34,8 +45,6 @@ class TrackingConfig:
 def random_pose(rng: np.random.Generator, centre, cfg: TrackingConfig) -> np.ndarray:
     from scipy.spatial.transform import Rotation
 
-    from dlo.model.kinematics import top_down_tcp
-
     p = np.asarray(centre, float) + rng.uniform(-1, 1, 3) * np.asarray(cfg.box)
     T = top_down_tcp(p, rng.uniform(-cfg.yaw, cfg.yaw))
     T[:3, :3] = T[:3, :3] @ Rotation.from_rotvec([*rng.uniform(-cfg.tilt, cfg.tilt, 2), 0.0]).as_matrix()
@@ -45,16 +54,6 @@ def random_pose(rng: np.random.Generator, centre, cfg: TrackingConfig) -> np.nda
 def run(cfg: TrackingConfig, out: Path | None, rec_cfg=None, cor_cfg=None,
         progress_bar=lambda done, total, text: None) -> list[str]:
     """``progress_bar(done, total, text)``: called as the frames are tracked."""
-    from dlo.perception.correct import CorrectConfig
-    from dlo.perception.held import ReconstructConfig
-    from dlo.perception.evaluate import centreline_error
-    from dlo.perception.tactile import find_contact
-    from dlo.stages.capture import CaptureConfig, capture
-    from dlo.stages.capture_tactile import TactileCaptureConfig, capture_tactile
-    from dlo.stages.correct import correct
-    from dlo.stages.move import MoveConfig, move
-    from dlo.stages.new_held import SOFT_BENDING_STIFFNESS, SOFT_IN_HAND_CENTRE, NewHeldConfig, new_held
-    from dlo.stages.reconstruct import reconstruct
 
     rec_cfg, cor_cfg = rec_cfg or ReconstructConfig(), cor_cfg or CorrectConfig()
     rows, figures = [], {}
