@@ -7,7 +7,8 @@ from pathlib import Path
 
 import typer
 
-from dlo.cli.common import ConfigOpt, NumOpt, OutOpt, SetOpt, config_for, say
+from dlo.cli.common import (ConfigOpt, NumOpt, OutOpt, SetOpt, WorkspaceOpt, WorkspaceWorldOpt, apply_workspace,
+                            config_for, say)
 from dlo.errors import InputError
 
 app = typer.Typer(help="ROS bags (ROS1 .bag files, ROS2 bag folders): recordings in, stage outputs out.",
@@ -30,6 +31,8 @@ def import_cmd(
                                     "from (default world)."),
     camera_height: float = NumOpt(None, "--camera-height", gt=0, help="frame without tf to the camera: it looks "
                                         "straight down from this height, m (default 1)."),
+    workspace: str = WorkspaceOpt,
+    world: Path = WorkspaceWorldOpt,
     config: Path = ConfigOpt,
     set_: list[str] = SetOpt,
 ) -> None:
@@ -39,6 +42,8 @@ def import_cmd(
     camera info beside it; its pose comes from /tf and /tf_static. Shapes keep every PointCloud2
     message of the topic (one entry each, points as published, in their frame); NaN points are
     left out and counted."""
+    import dataclasses
+
     from dlo import bags
     from dlo.config import to_dict
     from dlo.stages.bag_import import BagImportConfig, bag_import
@@ -48,8 +53,14 @@ def import_cmd(
     run = StageRun("bag import", None, report=say)
     with bags.BagReader(bag) as b:
         result = bag_import(b, cfg, what, list(topic), index, camera)
+    if workspace is not None or world is not None:
+        if result.what != "frame":
+            raise InputError(f"--workspace and --world are for a frame; {bag} gave {result.what}")
+        result = dataclasses.replace(result, artifact=apply_workspace(result.artifact, workspace, world, run))
     # what was read is part of the settings: the same bag gives other artifacts with other topics
     run.config = {**to_dict(cfg), "as": result.what, "topics": result.topics, "index": index, "camera": camera}
+    if workspace is not None:
+        run.config["workspace"] = workspace
     run.record("bag", bags.bag_sha256(bag))
     run.save(result.artifact, out)
     run.report(f"bag import: {_summary(result)}", then="".join(f"; {n}" for n in result.notes))

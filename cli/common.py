@@ -9,14 +9,41 @@ from typing import Any
 import typer
 
 from dlo.config import load_config
+from dlo.errors import InputError
 
 ConfigOpt = typer.Option(None, "--config", help="TOML file with the stage's config (see `dlo config show`).")
 SetOpt = typer.Option([], "--set", help="Override one config key: --set key=value (dotted for tables).")
 CellOpt = typer.Option(None, "--cell", help="Run on the real cell: its config (TOML, see "
                        "fixtures/cells/real-example.toml) and a real world (dlo cell world). Default: the simulator.")
+WorkspaceOpt = typer.Option(None, "--workspace", help="The frame's workspace, the bin's floor in the image: "
+                            "'x,y x,y x,y ...' in pixels.")
+WorkspaceWorldOpt = typer.Option(None, "--world", help="Or: a world whose bin is projected through the frame's "
+                                 "pose (T_world_camera) as its workspace, with the floor's height.")
+NoWorkspaceOpt = typer.Option(False, "--no-workspace", help="Run on the whole image of a frame that has no "
+                              "workspace (without it such a frame is refused).")
 ExecuteOpt = typer.Option(False, "--execute", help="With --cell: really send the motions. Without it each motion is "
                           "checked and printed, nothing is sent, and the stage stops (exit 3, nothing written) at the "
                           "first reading of the world that depends on one.")
+
+
+def apply_workspace(frame, workspace: str | None, world: Path | None, run):
+    """The frame with the workspace given on the command line (--workspace or --world), if any;
+    the world is recorded as an input of ``run``."""
+    if workspace is None and world is None:
+        return frame
+    from dlo.schema import World
+    from dlo.stages.frame_import import parse_polygon, with_workspace
+
+    return with_workspace(frame, parse_polygon(workspace) if workspace is not None else None,
+                          run.load("world", World, world) if world is not None else None, world)
+
+
+def require_workspace(frame, path: Path, whole_image: bool) -> None:
+    """Refuse a frame that does not know where the bin is, unless the whole image is meant."""
+    if not frame.workspace and not whole_image:
+        from dlo.stages.frame_import import NO_WORKSPACE
+
+        raise InputError(f"{path} {NO_WORKSPACE}")
 
 
 def OutOpt(default, *names: str, help: str, kind: str = "artifact"):
@@ -79,8 +106,6 @@ def open_cell(cell: Path | None, world, world_path: Path, execute: bool):
     """The real cell for a stage that acts (None: the stage builds the simulated one). The world
     must be of the cell it runs on: a simulated world knows cable states that a real cell does not
     have, and a real world has no physics to simulate."""
-    from dlo.errors import InputError
-
     if cell is None:
         if execute:
             raise InputError("--execute needs --cell: it sends motions to a real cell")

@@ -11,7 +11,8 @@ import typer
 from dlo.cli import bag
 from dlo.cli import cell
 from dlo.cli import handover, mount
-from dlo.cli.common import CellOpt, ConfigOpt, ExecuteOpt, NumOpt, OutOpt, SetOpt, config_for, open_cell, say
+from dlo.cli.common import (CellOpt, ConfigOpt, ExecuteOpt, NoWorkspaceOpt, NumOpt, OutOpt, SetOpt, WorkspaceOpt,
+                            WorkspaceWorldOpt, apply_workspace, config_for, open_cell, require_workspace, say)
 from dlo.config import PRESETS
 from dlo.errors import ActionError, DloError, DryRun, InputError
 
@@ -215,6 +216,7 @@ def segment_cmd(
     checkpoint: Path = typer.Option(None, "--checkpoint", help="sam2: the SAM2 checkpoint (.pt)."),
     model_config: str = typer.Option(None, "--model-config", help="sam2: its model config, e.g. "
                                      "configs/sam2.1/sam2.1_hiera_t.yaml."),
+    no_workspace: bool = NoWorkspaceOpt,
     config: Path = ConfigOpt,
     set_: list[str] = SetOpt,
 ) -> None:
@@ -237,6 +239,7 @@ def segment_cmd(
         raise InputError("give either --frame or --rgb")
     if frame is not None:
         f = run.load("frame", Frame, frame)
+        require_workspace(f, frame, no_workspace)
         image, dep = f.rgb, f.depth
     else:
         from dlo.images import read_rgb
@@ -359,6 +362,8 @@ def frame_import_cmd(
                                         "in the world frame (camera looking straight down)."),
     fx: float = NumOpt(None, "--fx", gt=0, help="Focal length in px (default: a 60 deg field of view)."),
     camera: str = typer.Option("imported", "--camera", help="Camera name recorded in the frame."),
+    workspace: str = WorkspaceOpt,
+    world: Path = WorkspaceWorldOpt,
 ) -> None:
     """Make a frame artifact from image files, so that every stage runs on recorded data.
 
@@ -369,6 +374,8 @@ def frame_import_cmd(
     from dlo.stages.runner import StageRun
 
     cfg = {"depth_scale": depth_scale, "depth_encoding": depth_encoding, "camera_height": camera_height, "fx": fx}
+    if workspace is not None:
+        cfg["workspace"] = workspace
     run = StageRun("frame import", cfg, report=say)
     dep = None if depth is None else _read_depth(depth, depth_scale, depth_encoding, camera_height)
     image = None
@@ -376,7 +383,7 @@ def frame_import_cmd(
         from dlo.images import read_rgb
 
         image = read_rgb(rgb)
-    frame = frame_from_images(image, dep, fx, camera_height, camera)
+    frame = apply_workspace(frame_from_images(image, dep, fx, camera_height, camera), workspace, world, run)
     for name, path in (("depth", depth), ("rgb", rgb)):
         if path is not None:
             run.record(name, artifacts.sha256_bytes(Path(path).read_bytes()))
@@ -391,6 +398,7 @@ def select_grasp_cmd(
     out: Path = OutOpt(..., "--out", help="Grasp artifact to write (OUT.json + OUT.npz)."),
     overlay: Path = OutOpt(None, "--overlay", kind="file", help="Also write a PNG: skeleton, S, p_g, jaw footprint."),
     r: float = NumOpt(None, "--r", ge=0, le=1, help="Grasp position along the shape (0.5 bin picking, 0.9 full run)."),
+    no_workspace: bool = NoWorkspaceOpt,
     config: Path = ConfigOpt,
     set_: list[str] = SetOpt,
 ) -> None:
@@ -410,6 +418,7 @@ def select_grasp_cmd(
     run = StageRun("select-grasp", cfg, report=say)
     s = run.load("seg", Segmentation, seg)
     f = run.load("frame", Frame, frame)
+    require_workspace(f, frame, no_workspace)
     run.same(s.frame_hash, "frame", f"{seg} was made from another frame than {frame}")
     result = dataclasses.replace(select_grasp(s, f, cfg), frame_hash=run.hash("frame"), world_hash=f.world_hash,
                                  segmentation_hash=run.hash("seg"))

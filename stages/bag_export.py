@@ -3,7 +3,9 @@
 What each artifact becomes (topics under ``prefix``, default ``/dlo``; poses and shapes of the world
 in ``world_frame``):
   frame          <camera>/color/image_raw (rgb8), <camera>/depth/image_raw (32FC1 m, NaN = no data),
-                 a camera_info beside each, and world -> <camera>_optical_frame on /tf_static
+                 a camera_info beside each, world -> <camera>_optical_frame on /tf_static, and
+                 <camera>/workspace (std_msgs/String, JSON: the bin's floor in pixels, "workspace",
+                 and in the world, "workspace_floor") where the frame knows it
   shape_series   shape: one PointCloud2 per entry, in its own frame and stamp
   held_shape     <robot>/held_shape (or held_shape_corrected): a PointCloud2
   grasp          grasp/pose (PoseStamped, T_world_grasp), grasp/shape (PointCloud2, S)
@@ -15,6 +17,7 @@ Stamps come from the artifact where it has one (frames, series); the rest take `
 from __future__ import annotations
 
 import dataclasses
+import json
 import re
 
 import numpy as np
@@ -70,6 +73,9 @@ def bag_export(writer: bags.BagWriter, items: list[tuple[str, Artifact]], config
             if np.isfinite(a.depth).any():  # all NaN is how a frame without depth says so: no topic then
                 out += [(t, f"{base}/depth/image_raw", m.image(t, fid, a.depth.astype(np.float32)), False),
                         (t, f"{base}/depth/camera_info", m.camera_info(t, fid, a.intrinsics), False)]
+            if a.workspace:
+                ws = {"workspace": a.workspace, "workspace_floor": a.workspace_floor}
+                out.append((t, f"{base}/workspace", m.string(json.dumps(ws)), False))
             T = np.asarray(a.T_world_camera, float)
             if fid in static and not np.allclose(static[fid][1], T, atol=1e-9):
                 raise InputError(f"{label} and {static[fid][2]}: camera {a.camera!r} at two poses; /tf_static holds "

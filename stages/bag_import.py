@@ -16,6 +16,7 @@ lists the bag's topics.
 from __future__ import annotations
 
 import dataclasses
+import json
 
 import numpy as np
 
@@ -218,9 +219,21 @@ def _frame(bag: bags.BagReader, config: BagImportConfig, topics: list[str], inde
                   # no RGB: a uniform grey image, as frame import makes (colour tests pass, geometry decides)
                   rgb=rgb if rgb is not None else np.full((H, W, 3), 128, np.uint8),
                   depth=depth if depth is not None else np.full((H, W), np.nan, np.float32))
+    # the workspace bag export writes beside the camera's images (<camera>/workspace)
+    ws_topic = _namespace(_namespace(main)) + "/workspace"
+    if ws_topic in bag.topics and bag.topics[ws_topic].msgtype == bags.STRING:
+        # a String has no header: the message recorded nearest the image
+        wmsg = min(bag.messages([ws_topic]), key=lambda rec: abs(rec[1] - t_ns))[2]
+        try:
+            ws = json.loads(wmsg.data)
+            frame.workspace, frame.workspace_floor = ws["workspace"], ws.get("workspace_floor", [])
+        except (ValueError, KeyError, TypeError):
+            raise InputError(f"topic {ws_topic}: not the workspace JSON bag export writes") from None
+    else:
+        ws_topic = None
     if n > 1:
         notes.append(f"image {i} of {n} on {main}")
-    used = [x for x in (rgb_topic, depth_topic, info_topic) if x is not None] + tf_topics
+    used = [x for x in (rgb_topic, depth_topic, info_topic, ws_topic) if x is not None] + tf_topics
     return Imported(frame, "frame", used, notes)
 
 

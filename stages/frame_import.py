@@ -3,11 +3,19 @@ every stage runs on recorded data as on the simulated cell."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
+from dlo.calibration import bin_floor, bin_floor_polygon
 from dlo.errors import InputError
 from dlo.geometry import Intrinsics
-from dlo.schema import Frame
+from dlo.schema import Frame, World
+
+# what segment and select-grasp say about a frame that does not know where the bin is
+NO_WORKSPACE = ("has no workspace (the bin's floor in the image): give it on import (--workspace 'x,y x,y x,y "
+                "...' in pixels, or --world WORLD to project that world's bin through the frame's pose), or "
+                "--no-workspace to use the whole image")
 
 
 def looking_down(height: float) -> np.ndarray:
@@ -52,3 +60,37 @@ def frame_from_images(rgb: np.ndarray | None, depth: np.ndarray | None, fx: floa
                  T_world_camera=looking_down(camera_height or 1.0).tolist(), source="real",
                  rgb=rgb if rgb is not None else np.full((H, W, 3), 128, np.uint8),
                  depth=depth.astype(np.float32) if depth is not None else np.full((H, W), np.nan, np.float32))
+
+
+def parse_polygon(text: str) -> list[list[float]]:
+    """A pixel polygon from the command line: "x,y x,y x,y ..." (at least 3 vertices)."""
+    try:
+        points = [[float(c) for c in v.split(",")] for v in text.split()]
+    except ValueError:
+        points = []
+    if len(points) < 3 or any(len(p) != 2 or not all(np.isfinite(p)) for p in points):
+        raise InputError(f"--workspace {text!r}: expected at least three vertices 'x,y x,y x,y' in pixels")
+    return points
+
+
+def with_workspace(frame: Frame, polygon: list[list[float]] | None = None, world: World | None = None,
+                   world_path=None) -> Frame:
+    """The frame with its workspace: a pixel ``polygon`` (the floor's height then unknown), or the
+    bin of ``world`` projected through the frame's intrinsics and pose, with its floor."""
+    if polygon is not None and world is not None:
+        raise InputError("give --workspace or --world, not both")
+    W, H = frame.intrinsics.width, frame.intrinsics.height
+    if world is not None:
+        polygon = bin_floor_polygon(world, frame.intrinsics, np.asarray(frame.T_world_camera, float))
+        if not polygon:
+            raise InputError(f"the bin of {world_path or 'the world'} lies behind the camera at the frame's pose "
+                             "(T_world_camera): the frame's pose and the world disagree")
+        floor = bin_floor(world).round(6).tolist()
+    elif polygon is not None:
+        floor = []
+    else:
+        return frame
+    pts = np.asarray(polygon, float)
+    if pts[:, 0].max() < 0 or pts[:, 1].max() < 0 or pts[:, 0].min() > W or pts[:, 1].min() > H:
+        raise InputError(f"the workspace {np.round(pts, 1).tolist()} lies outside the {W}x{H} image")
+    return dataclasses.replace(frame, workspace=[list(map(float, p)) for p in polygon], workspace_floor=floor)

@@ -2,6 +2,7 @@
 cdcpd bags import to shapes with the points and stamps rosbags reads from the raw messages, the
 decoders follow the message layouts, and bad input is one line with exit 2 and nothing written."""
 
+import dataclasses
 import hashlib
 import json
 import types
@@ -60,14 +61,16 @@ def _assert_same_frame(a: Frame, b: Frame):
     # through a quaternion and back: equal to 1e-12 (the 12 decimals capture rounds to)
     np.testing.assert_allclose(b.T_world_camera, a.T_world_camera, rtol=0, atol=1e-12)
     assert (b.camera, b.stamp, b.source) == (a.camera, a.stamp, "bag")
+    assert (b.workspace, b.workspace_floor) == (a.workspace, a.workspace_floor)
 
 
 @pytest.mark.parametrize("name,storage", [("f.bag", "mcap"), ("f_mcap", "mcap"), ("f_sqlite", "sqlite3")])
 def test_sim_frame_round_trip(tmp_path, sim_frame, name, storage):
     frame, _ = sim_frame
     counts = _export(tmp_path / name, [("frame", frame)], storage=storage)
-    assert counts == {"/dlo/inclined/color/image_raw": 1, "/dlo/inclined/color/camera_info": 1,
-                      "/dlo/inclined/depth/image_raw": 1, "/dlo/inclined/depth/camera_info": 1, "/tf_static": 1}
+    assert frame.workspace and counts == {
+        "/dlo/inclined/color/image_raw": 1, "/dlo/inclined/color/camera_info": 1, "/dlo/inclined/depth/image_raw": 1,
+        "/dlo/inclined/depth/camera_info": 1, "/dlo/inclined/workspace": 1, "/tf_static": 1}
     r = _import(tmp_path / name)
     assert r.what == "frame" and not r.notes, r.notes
     _assert_same_frame(frame, r.artifact)
@@ -97,6 +100,66 @@ def test_frame_round_trip_through_the_cli(tmp_path, sim_frame):
     with bags.BagReader(tmp_path / "x.bag") as b:
         prov = json.loads(b.first("/dlo/provenance").data)
     assert prov["stage"] == "bag export" and prov["inputs"] == {str(path): artifacts.content_hash(path)}
+
+
+def test_a_top_frame_through_a_bag_segments_and_grasps_as_the_original(tmp_path):
+    """A bag round trip once lost the workspace, and segment then returned only the bin's rim and
+    select-grasp put p_g on the bin wall, without a word."""
+    from dlo.perception.grasp import SelectGraspConfig
+    from dlo.perception.segmenter import SegmentConfig
+    from dlo.stages.segment import segment_frame
+    from dlo.stages.select_grasp import select_grasp
+
+    frame = artifacts.load(Frame, ROOT / "fixtures" / "scenes" / "small" / "top.json")
+    _export(tmp_path / "top.bag", [("frame", frame)])
+    back = _import(tmp_path / "top.bag").artifact
+    assert len(back.workspace) == 4 and len(back.workspace_floor) == 4
+    a, b = segment_frame(frame, SegmentConfig()), segment_frame(back, SegmentConfig())
+    assert len(a.masks) == len(b.masks) > 0 and np.array_equal(a.masks, b.masks)
+    ga, gb = select_grasp(a, frame, SelectGraspConfig()), select_grasp(b, back, SelectGraspConfig())
+    assert ga.chosen.mask == gb.chosen.mask
+    assert np.linalg.norm(np.subtract(ga.chosen.position, gb.chosen.position)) < 1e-4
+
+
+def test_a_frame_without_a_workspace_is_refused_by_segment_and_select_grasp(tmp_path):
+    frame = artifacts.load(Frame, ROOT / "fixtures" / "scenes" / "small" / "top.json")
+    bare = dataclasses.replace(frame, workspace=[], workspace_floor=[])
+    artifacts.save(bare, tmp_path / "bare", artifacts.Provenance(stage="test"))
+    r = run_dlo("segment", "--frame", tmp_path / "bare.json", "--out", tmp_path / "seg")
+    _assert_one_line_error(r, 2, "has no workspace", "--workspace", "--world", "--no-workspace")
+    assert not (tmp_path / "seg.json").exists()
+    r = run_dlo("segment", "--frame", tmp_path / "bare.json", "--no-workspace", "--out", tmp_path / "seg")
+    assert r.returncode == 0, r.stderr
+    r = run_dlo("select-grasp", "--seg", tmp_path / "seg", "--frame", tmp_path / "bare.json", "--out", tmp_path / "g")
+    _assert_one_line_error(r, 2, "has no workspace")
+    assert not (tmp_path / "g.json").exists()
+
+
+def test_a_workspace_given_on_import_by_polygon_or_by_world(tmp_path):
+    from dlo.stages.frame_import import with_workspace
+
+    frame = artifacts.load(Frame, ROOT / "fixtures" / "scenes" / "small" / "top.json")
+    world = artifacts.load(World, ROOT / "fixtures" / "scenes" / "small" / "world.json")
+    bare = dataclasses.replace(frame, workspace=[], workspace_floor=[])
+    # the world's bin through the frame's (reported) pose: the workspace the capture gave
+    projected = with_workspace(bare, world=world)
+    assert projected.workspace == frame.workspace and projected.workspace_floor == frame.workspace_floor
+    _export(tmp_path / "bare.bag", [("frame", bare)])
+    r = run_dlo("bag", "import", "--bag", tmp_path / "bare.bag", "--world",
+                ROOT / "fixtures" / "scenes" / "small" / "world.json", "--out", tmp_path / "f")
+    assert r.returncode == 0, r.stderr
+    saved = artifacts.load_with_provenance(Frame, tmp_path / "f.json")
+    assert saved.artifact.workspace == frame.workspace and "world" in saved.provenance.inputs
+    r = run_dlo("bag", "import", "--bag", tmp_path / "bare.bag", "--workspace", "10,20 600,20 600,400",
+                "--out", tmp_path / "p")
+    assert r.returncode == 0, r.stderr
+    p = artifacts.load(Frame, tmp_path / "p.json")
+    assert p.workspace == [[10.0, 20.0], [600.0, 20.0], [600.0, 400.0]] and p.workspace_floor == []
+    for bad, needle in (("10,20 600,20", "at least three vertices"), ("a,b c,d e,f", "at least three"),
+                        ("-90,-90 -50,-90 -50,-50", "outside the")):
+        r = run_dlo("bag", "import", "--bag", tmp_path / "bare.bag", "--workspace", bad, "--out", tmp_path / "q")
+        _assert_one_line_error(r, 2, needle)
+        assert not (tmp_path / "q.json").exists()
 
 
 def test_frame_from_a_recording_of_other_drivers(tmp_path, sim_frame):
