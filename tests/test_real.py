@@ -95,14 +95,37 @@ def test_drivers_import_without_vendor_packages():
 
 
 def test_example_cell_config_loads_and_bad_values_are_refused(tmp_path):
-    cfg = load_cell(ROOT / "fixtures" / "cells" / "real-example.toml")
+    example = ROOT / "fixtures" / "cells" / "real-example.toml"
+    cfg = load_cell(example, placeholders_ok=True)
     assert cfg.ur.host and len(cfg.pandas) == 2 and cfg.gelsight[0].rotate == 90
     with pytest.raises(InputError, match="speed_scale"):
-        load_cell(ROOT / "fixtures" / "cells" / "real-example.toml", ["safety.speed_scale=1.5"])
+        load_cell(example, ["safety.speed_scale=1.5"], placeholders_ok=True)
     bad = tmp_path / "bad.toml"
     bad.write_text("[ur]\nhots = '1.2.3.4'\n")
     with pytest.raises(InputError, match="hots"):
         load_cell(bad)
+
+
+def test_the_unedited_example_cell_reaches_no_address(tmp_path):
+    """The example once named private lab addresses (192.168.1.x) and invited `dlo cell check` on
+    it: unedited, that reached whatever answered there. Now it names documentation addresses and
+    every command refuses it before opening anything."""
+    example = ROOT / "fixtures" / "cells" / "real-example.toml"
+    assert "192.168." not in example.read_text()
+    for args in (["cell", "check", "--cell", example],
+                 ["cell", "world", "--cell", example, "--from", ROOT / "fixtures" / "scenes" / "small" / "world.json",
+                  "--out", "/tmp/never-written"]):
+        r = run_dlo(*args, timeout=60)
+        lines = [x for x in r.stderr.splitlines() if x.strip()]
+        assert r.returncode == 2 and len(lines) == 1, r.stderr
+        assert "ur.host 192.0.2.10" in lines[0] and "pandas[1].host 192.0.2.22" in lines[0], lines[0]
+    with pytest.raises(InputError, match="documentation addresses"):
+        load_cell(example)
+    # addresses filled in are taken, host names too
+    filled = tmp_path / "lab.toml"
+    filled.write_text(example.read_text().replace("192.0.2.10", "10.0.0.5").replace("192.0.2.21", "panda-a.lab")
+                      .replace('"192.0.2.22"', '""').replace('"192.0.2.30"', '""'))
+    assert load_cell(filled).ur.host == "10.0.0.5"
 
 
 # -- command translation ----------------------------------------------------------------------------

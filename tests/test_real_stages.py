@@ -301,9 +301,9 @@ def test_the_pendular_motion_is_refused_at_the_example_cells_speed_limit(real_wo
     from dlo.real.config import load_cell
     from dlo.stages.pick import _pendulum
 
-    from conftest import ROOT
+    from tests.conftest import ROOT
 
-    safety = load_cell(ROOT / "fixtures" / "cells" / "real-example.toml").safety
+    safety = load_cell(ROOT / "fixtures" / "cells" / "real-example.toml", placeholders_ok=True).safety
     log = Log()
     gate = Gate(True, safety, report=lambda line: None)
     cfg = PickConfig()

@@ -8,6 +8,7 @@ the world's robots and cameras. An empty address means the device is not part of
 
 from __future__ import annotations
 
+import ipaddress
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -125,7 +126,31 @@ class CellConfig:
     timeout: float = field(2.0, "s a device may take to answer before it counts as not answering")
 
 
-def load_cell(path: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> CellConfig:
+# RFC 5737 / RFC 3849: addresses reserved for documentation, which the example cell uses so that
+# nothing answers for a cell nobody filled in
+DOCUMENTATION_NETS = [ipaddress.ip_network(n) for n in ("192.0.2.0/24", "198.51.100.0/24", "203.0.113.0/24",
+                                                          "2001:db8::/32")]
+
+
+def placeholders(cfg: CellConfig) -> list[str]:
+    """The config's addresses that are documentation addresses (``ur.host 192.0.2.10``)."""
+    hosts = [("ur.host", cfg.ur.host), ("rc_visard.host", cfg.rc_visard.host)]
+    hosts += [(f"pandas[{i}].host", p.host) for i, p in enumerate(cfg.pandas)]
+    out = []
+    for key, host in hosts:
+        try:
+            address = ipaddress.ip_address(host)
+        except ValueError:
+            continue  # empty (no device) or a host name
+        if any(address in net for net in DOCUMENTATION_NETS):
+            out.append(f"{key} {host}")
+    return out
+
+
+def load_cell(path: str | Path, overrides: list[str] | tuple[str, ...] = (), placeholders_ok: bool = False
+              ) -> CellConfig:
+    """The cell config at ``path``; one that still holds documentation addresses (the example's)
+    is refused unless ``placeholders_ok`` (reading it without connecting to anything)."""
     cfg = load_config(CellConfig, path, overrides)
     s = cfg.safety
     if not 0 < s.speed_scale <= 1:
@@ -142,4 +167,8 @@ def load_cell(path: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> 
             raise InputError(f"{path}: {name}: every lower bound must lie below its upper bound")
     if cfg.timeout <= 0:
         raise InputError(f"{path}: timeout must be positive")
+    left = placeholders(cfg)
+    if left and not placeholders_ok:
+        raise InputError(f"{path}: {', '.join(left)}: documentation addresses (RFC 5737), not a cell's: fill in "
+                         "your devices' addresses (an empty one leaves the device out)")
     return cfg
