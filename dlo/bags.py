@@ -18,6 +18,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import os
+import struct
 import shutil
 import tempfile
 from collections import deque
@@ -31,6 +32,7 @@ from dlo.errors import InputError
 from dlo.geometry import Intrinsics
 
 IMAGE = "sensor_msgs/msg/Image"
+COMPRESSED_IMAGE = "sensor_msgs/msg/CompressedImage"  # image_transport's compressed and compressedDepth
 CAMERA_INFO = "sensor_msgs/msg/CameraInfo"
 POINTCLOUD2 = "sensor_msgs/msg/PointCloud2"
 JOINT_STATE = "sensor_msgs/msg/JointState"
@@ -191,12 +193,69 @@ def image_role(encoding: str) -> str | None:
     return ENCODINGS[encoding][0] if encoding in ENCODINGS else None
 
 
+def compressed_role(fmt: str) -> str | None:
+    """A CompressedImage's role from its format: image_transport writes "rgb8; jpeg compressed bgr8"
+    (compressed) and "16UC1; compressedDepth png" (compressedDepth); some drivers just "jpeg"."""
+    f = fmt.lower()
+    if "compresseddepth" in f:
+        return None if "rvl" in f else "depth"
+    return "rgb" if any(k in f for k in ("jpeg", "jpg", "png")) else None
+
+
+def message_image_role(msg: Any) -> tuple[str | None, str]:
+    """(role, what it is encoded as) of an Image or CompressedImage message."""
+    if hasattr(msg, "format"):
+        return compressed_role(msg.format), msg.format
+    return image_role(msg.encoding), msg.encoding
+
+
+def _compressed_to_array(msg: Any, depth_unit: float) -> tuple[str, np.ndarray]:
+    """A CompressedImage: colour as OpenCV decodes it (image_transport encodes bgr8 or mono8);
+    compressedDepth as its codec writes it: a config header (the compression format, then the two
+    float32 quantisation parameters), then a 16-bit PNG of 16UC1 depth in ``depth_unit``, or of
+    32FC1 depth quantised as inverse depth (depth = a / (v - b), v = 0 no data)."""
+    import cv2
+
+    fmt = msg.format
+    data = np.asarray(msg.data, np.uint8).reshape(-1).tobytes()
+    role = compressed_role(fmt)
+    if role is None:
+        raise InputError(f"compressed image format {fmt!r} is not read here; dlo reads jpeg and png colour images "
+                         "and png compressedDepth")
+    if role == "rgb":
+        img = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
+        if img is None:
+            raise InputError(f"a {fmt!r} image that does not decode ({len(data)} bytes)")
+        return "rgb", np.ascontiguousarray(img[..., ::-1])
+    start = data.find(b"\x89PNG")
+    if start not in (8, 12):  # the header: [format int32,] two float32 (older codecs wrote no format)
+        raise InputError(f"a {fmt!r} image without the compressedDepth header and PNG data ({len(data)} bytes)")
+    a, b = struct.unpack("<ff", data[start - 8:start])
+    png = cv2.imdecode(np.frombuffer(data[start:], np.uint8), cv2.IMREAD_UNCHANGED)
+    if png is None or png.ndim != 2 or png.dtype != np.uint16:
+        raise InputError(f"a {fmt!r} image whose PNG does not decode to 16-bit depth")
+    encoding = fmt.split(";")[0].strip()
+    v = png.astype(np.float32)
+    if encoding == "16UC1":
+        depth = v * np.float32(depth_unit)
+    elif encoding == "32FC1":
+        with np.errstate(divide="ignore"):
+            depth = (np.float32(a) / (v - np.float32(b))).astype(np.float32)
+    else:
+        raise InputError(f"compressedDepth of {encoding!r} is not read here; dlo reads 16UC1 and 32FC1")
+    depth[png == 0] = np.nan
+    return "depth", depth.astype(np.float32)
+
+
 def image_to_array(msg: Any, depth_unit: float = 0.001) -> tuple[str, np.ndarray]:
-    """A sensor_msgs/Image -> ("rgb", H x W x 3 uint8) or ("depth", H x W float32 m, NaN = no data).
+    """A sensor_msgs/Image or CompressedImage -> ("rgb", H x W x 3 uint8) or ("depth", H x W float32 m,
+    NaN = no data).
 
     mono8 becomes grey RGB; bgr8/rgba8/bgra8 are reordered, alpha dropped. 16UC1 depth is in units
     of ``depth_unit`` m (REP 118: mm); in both depth encodings 0 means no data (REP 118), so it
     becomes NaN, as dlo marks no data. Row padding (``step``) and big-endian data are honoured."""
+    if hasattr(msg, "format"):
+        return _compressed_to_array(msg, depth_unit)
     enc = msg.encoding
     if enc not in ENCODINGS:
         raise InputError(f"image encoding {enc!r} is not read here; dlo reads {', '.join(ENCODINGS)}")

@@ -28,7 +28,7 @@ from dlo.geometry import Intrinsics
 from dlo.schema import Frame, JointSeries, ShapeSeries, WrenchSeries
 
 # The message types each kind of import reads.
-KINDS = {"frame": (bags.IMAGE, bags.CAMERA_INFO), "shapes": (bags.POINTCLOUD2,), "wrench": (bags.WRENCH,),
+KINDS = {"frame": (bags.IMAGE, bags.COMPRESSED_IMAGE, bags.CAMERA_INFO), "shapes": (bags.POINTCLOUD2,), "wrench": (bags.WRENCH,),
          "joints": (bags.JOINT_STATE,)}
 
 
@@ -125,6 +125,9 @@ def _nearest(bag: bags.BagReader, topic: str, t_ns: int):
 
 
 def _namespace(topic: str) -> str:
+    """The namespace of a topic, an image_transport topic's (.../image_raw/compressed) that of its raw image."""
+    for transport in ("/compressed", "/compressedDepth"):
+        topic = topic.removesuffix(transport)
     return topic.rsplit("/", 1)[0]
 
 
@@ -138,17 +141,17 @@ def _decode_image(topic: str, msg, config: BagImportConfig) -> np.ndarray:
 def _frame(bag: bags.BagReader, config: BagImportConfig, topics: list[str], index: int | None,
            camera: str | None) -> Imported:
     notes: list[str] = []
-    given_images = [n for n in topics if bag.topics[n].msgtype == bags.IMAGE]
+    image_types = (bags.IMAGE, bags.COMPRESSED_IMAGE)
+    given_images = [n for n in topics if bag.topics[n].msgtype in image_types]
     given_info = [n for n in topics if bag.topics[n].msgtype == bags.CAMERA_INFO]
     given: dict[str, list[str]] = {"rgb": [], "depth": []}
     found: dict[str, list[str]] = {"rgb": [], "depth": []}
-    for name in bag.of_type(bags.IMAGE):
-        enc = bag.first(name).encoding
-        role = bags.image_role(enc)
+    for name in bag.of_type(bags.IMAGE) + bag.of_type(bags.COMPRESSED_IMAGE):
+        role, enc = bags.message_image_role(bag.first(name))
         if role is None:
             if name in given_images:
                 raise InputError(f"topic {name}: image encoding {enc!r} is not read here; dlo reads "
-                                 f"{', '.join(bags.ENCODINGS)}")
+                                 f"{', '.join(bags.ENCODINGS)}, and compressed jpeg, png and png compressedDepth")
             notes.append(f"{name} skipped (encoding {enc})")
             continue
         (given if name in given_images else found)[role].append(name)

@@ -5,6 +5,7 @@ decoders follow the message layouts, and bad input is one line with exit 2 and n
 import dataclasses
 import hashlib
 import json
+import struct
 import types
 
 import numpy as np
@@ -218,6 +219,88 @@ def test_frame_from_a_recording_of_other_drivers(tmp_path, sim_frame):
     # the nearest depth image is 3 ms off: too far for a 1 ms tolerance
     with bags.BagReader(tmp_path / "rec.bag") as b, pytest.raises(InputError, match="no depth image .* within"):
         bag_import(b, BagImportConfig(sync_tolerance=0.001))
+
+
+def _compressed_depth(depth_m: np.ndarray, encoding: str, header_format: bool = True) -> bytes:
+    """compressed_depth_image_transport's encoding, written out here: [format int32,] two float32
+    quantisation parameters, then a 16-bit PNG (16UC1: mm; 32FC1: a / depth + b, 0 = no data)."""
+    import cv2
+
+    valid = np.isfinite(depth_m)
+    if encoding == "16UC1":
+        a, b = 0.0, 0.0
+        v = np.where(valid, np.round(depth_m * 1000), 0).astype(np.uint16)
+    else:
+        quantisation, max_depth = 100.0, 10.0
+        a = quantisation * (quantisation + 1.0)
+        b = 1.0 - a / max_depth
+        v = np.where(valid, np.round(a / np.where(valid, depth_m, 1.0) + b), 0).astype(np.uint16)
+    ok, png = cv2.imencode(".png", v)
+    assert ok
+    return ((struct.pack("<i", 0) if header_format else b"") + struct.pack("<ff", a, b) + png.tobytes())
+
+
+@pytest.mark.parametrize("colour,depth_encoding", [("png", "16UC1"), ("jpeg", "32FC1"), ("png", "16UC1-old")])
+def test_compressed_colour_and_depth_topics(tmp_path, sim_frame, colour, depth_encoding):
+    """What RealSense and rc_visard drivers record through image_transport: CompressedImage colour
+    (jpeg or png, bgr8 inside) and compressedDepth (png 16UC1 in mm, or 32FC1 as quantised inverse
+    depth; older codecs wrote no format word in the header), each beside its raw topic's name."""
+    import cv2
+    from rosbags.rosbag1 import Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    frame, _ = sim_frame
+    ts = get_typestore(Stores.ROS1_NOETIC)
+    m = bags.Messages(ts, ros1=True)
+    t = 1_700_000_000_000_000_000
+    H, W = frame.depth.shape
+    ok, encoded = cv2.imencode("." + colour, frame.rgb[..., ::-1])
+    enc = depth_encoding.split("-")[0]
+    fmt_colour = f"rgb8; {colour} compressed bgr8"
+    cimg = ts.types[bags.COMPRESSED_IMAGE](header=m.header(t, "cam_optical_frame"), format=fmt_colour,
+                                           data=np.frombuffer(encoded.tobytes(), np.uint8))
+    payload = _compressed_depth(frame.depth, enc, header_format=not depth_encoding.endswith("old"))
+    dimg = ts.types[bags.COMPRESSED_IMAGE](header=m.header(t, "cam_optical_frame"),
+                                           format=f"{enc}; compressedDepth png", data=np.frombuffer(payload, np.uint8))
+    intr = Intrinsics(W, H, 500.0, 501.0, 320.5, 240.25)
+    with Writer(tmp_path / "rec.bag") as w:
+        for topic, msg in (("/cam/color/image_raw/compressed", cimg),
+                           ("/cam/depth/image_rect_raw/compressedDepth", dimg),
+                           ("/cam/color/camera_info", m.camera_info(t, "cam_optical_frame", intr)),
+                           ("/other/camera_info", m.camera_info(t, "other", intr))):
+            c = w.add_connection(topic, msg.__msgtype__, typestore=ts)
+            w.write(c, t, ts.serialize_ros1(msg, msg.__msgtype__))
+    r = _import(tmp_path / "rec.bag")
+    f = r.artifact
+    assert r.what == "frame" and f.intrinsics == intr
+    if colour == "png":
+        assert f.rgb.tobytes() == frame.rgb.tobytes()
+    else:  # jpeg is lossy: close, and not reordered
+        assert np.abs(f.rgb.astype(int) - frame.rgb).mean() < 4
+    assert np.array_equal(np.isnan(f.depth), np.isnan(frame.depth))
+    if enc == "16UC1":  # whole mm, exactly as the raw 16UC1 image reads
+        mm = np.where(np.isnan(frame.depth), 0, np.round(frame.depth * 1000))
+        np.testing.assert_array_equal(f.depth, np.where(mm == 0, np.nan, mm.astype(np.float32) * np.float32(0.001)))
+    else:  # quantisation 100: steps of depth^2 / a, under 0.1 mm at 1 m
+        err = np.abs(f.depth - frame.depth)[np.isfinite(frame.depth)]
+        assert err.max() <= 1e-4 * np.nanmax(frame.depth) ** 2, err.max()
+
+
+def test_a_compressed_format_not_read_is_one_line(tmp_path):
+    from rosbags.rosbag1 import Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS1_NOETIC)
+    m = bags.Messages(ts, ros1=True)
+    msg = ts.types[bags.COMPRESSED_IMAGE](header=m.header(0, "cam"), format="16UC1; compressedDepth rvl",
+                                          data=np.zeros(20, np.uint8))
+    with Writer(tmp_path / "rvl.bag") as w:
+        c = w.add_connection("/cam/depth/compressedDepth", msg.__msgtype__, typestore=ts)
+        w.write(c, 0, ts.serialize_ros1(msg, msg.__msgtype__))
+    r = run_dlo("bag", "import", "--bag", tmp_path / "rvl.bag", "--topic", "/cam/depth/compressedDepth",
+                "--out", tmp_path / "f")
+    _assert_one_line_error(r, 2, "compressedDepth rvl", "not read here")
+    assert not (tmp_path / "f.json").exists()
 
 
 def _real_bags():
