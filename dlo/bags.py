@@ -297,7 +297,8 @@ def camera_info_to_intrinsics(msg: Any) -> Intrinsics | None:
     """A sensor_msgs/CameraInfo -> Intrinsics; None for an uncalibrated camera (K all zero).
 
     plumb_bob and rational_polynomial coefficients are OpenCV's (k1 k2 p1 p2 k3 [k4 k5 k6]) and are
-    kept as they are (at least five); other distortion models mean something else and are refused."""
+    kept as they are (at least five; bag import then undistorts the images); other distortion
+    models mean something else and are refused."""
     K = np.asarray(_field(msg, "k", "K"), float).reshape(-1)
     D = [float(x) for x in np.asarray(_field(msg, "d", "D"), float).reshape(-1)]
     if K.size != 9 or not np.any(K):

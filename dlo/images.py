@@ -150,3 +150,25 @@ def _png_exif(path: Path) -> bytes | None:
             if kind == b"IEND":
                 return None
             f.seek(length + 4, 1)  # the data and its CRC
+
+
+def undistort(rgb: np.ndarray, depth: np.ndarray, intrinsics):
+    """The images as a pinhole camera with the same K would see them, and those intrinsics without
+    distortion (OpenCV's k1 k2 p1 p2 k3 [k4 k5 k6]): every stage projects with the pinhole model.
+    Colour is interpolated; depth takes the nearest pixel (an average across a cable's edge would
+    invent a surface between it and what lies below); pixels that come from outside the image are
+    black and NaN. Without distortion the images come back as they are."""
+    import dataclasses
+
+    import cv2
+
+    D = np.asarray(intrinsics.distortion, float)
+    if not np.any(D):
+        return rgb, depth, intrinsics
+    K = intrinsics.matrix()
+    size = (intrinsics.width, intrinsics.height)
+    mx, my = cv2.initUndistortRectifyMap(K, D, None, K, size, cv2.CV_32FC1)
+    rgb = cv2.remap(rgb, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+    depth = cv2.remap(depth.astype(np.float32), mx, my, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT,
+                      borderValue=float("nan"))
+    return rgb, depth, dataclasses.replace(intrinsics, distortion=[0.0] * 5)

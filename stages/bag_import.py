@@ -25,6 +25,7 @@ from dlo.artifacts import Artifact
 from dlo.config import field
 from dlo.errors import InputError
 from dlo.geometry import Intrinsics
+from dlo.images import undistort
 from dlo.schema import Frame, JointSeries, ShapeSeries, WrenchSeries
 
 # The message types each kind of import reads.
@@ -204,6 +205,13 @@ def _frame(bag: bags.BagReader, config: BagImportConfig, topics: list[str], inde
     if intr is None:
         intr = Intrinsics.centred(W, H)
         notes.append("no camera info: principal point at the centre, a 60 deg field of view")
+    elif any(intr.distortion):
+        # the stages project with the pinhole model: the images are undistorted here, once
+        coeffs = " ".join(f"{c:g}" for c in intr.distortion)
+        rgb_u, depth_u, intr = undistort(rgb if rgb is not None else np.zeros((H, W, 3), np.uint8),
+                                         depth if depth is not None else np.full((H, W), np.nan, np.float32), intr)
+        rgb, depth = (rgb_u if rgb is not None else None), (depth_u if depth is not None else None)
+        notes.append(f"undistorted (coefficients {coeffs}): the frame is a pinhole camera's")
 
     tf = bags.TfTree()
     tf_topics = bag.of_type(bags.TF)

@@ -184,7 +184,7 @@ def test_frame_from_a_recording_of_other_drivers(tmp_path, sim_frame):
     bgr = ts.types[bags.IMAGE](header=m.header(t, "cam_optical_frame"), height=H, width=W, encoding="bgr8",
                                is_bigendian=0, step=3 * W,
                                data=np.frombuffer(frame.rgb[..., ::-1].tobytes(), np.uint8))
-    intr = Intrinsics(W, H, 500.0, 501.0, 320.5, 240.25, [0.1, -0.05, 0.001, 0.002, 0.01])
+    intr = Intrinsics(W, H, 500.0, 501.0, 320.5, 240.25)  # distortion: test_a_distorted_camera_is_undistorted
     other = Intrinsics(W // 2, H // 2, 250.0, 250.0, 160.0, 120.0)
     T_world_base = np.array([[0, -1, 0, 0.5], [1, 0, 0, 0.1], [0, 0, 1, 0.8], [0, 0, 0, 1.0]])
     T_base_cam = np.asarray(frame.T_world_camera)
@@ -219,6 +219,52 @@ def test_frame_from_a_recording_of_other_drivers(tmp_path, sim_frame):
     # the nearest depth image is 3 ms off: too far for a 1 ms tolerance
     with bags.BagReader(tmp_path / "rec.bag") as b, pytest.raises(InputError, match="no depth image .* within"):
         bag_import(b, BagImportConfig(sync_tolerance=0.001))
+
+
+def test_a_distorted_camera_is_undistorted_on_import(tmp_path):
+    """Dots on a plane 1 m away, drawn where a camera with barrel distortion sees them: after import
+    they lie where the pinhole camera with the same K projects them, and the frame says it has no
+    distortion (the stages project with the pinhole model; the distortion was once stored and never
+    applied)."""
+    import cv2
+    from rosbags.rosbag1 import Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    W, H = 640, 480
+    K = np.array([[500.0, 0, 319.5], [0, 500.0, 239.5], [0, 0, 1]])
+    D = np.array([-0.25, 0.08, 0.001, -0.001, 0.0])
+    grid = np.array([[x, y, 1.0] for x in np.linspace(-0.5, 0.5, 9) for y in np.linspace(-0.38, 0.38, 7)])
+    seen, _ = cv2.projectPoints(grid, np.zeros(3), np.zeros(3), K, D)
+    pinhole, _ = cv2.projectPoints(grid, np.zeros(3), np.zeros(3), K, np.zeros(5))
+    img = np.zeros((H, W, 3), np.uint8)
+    for u, v in seen.reshape(-1, 2):
+        cv2.circle(img, (int(round(u * 16)), int(round(v * 16))), 3 * 16, (255, 255, 255), -1, cv2.LINE_AA, 4)
+    depth = np.full((H, W), 1.0, np.float32)
+    ts = get_typestore(Stores.ROS1_NOETIC)
+    m = bags.Messages(ts, ros1=True)
+    intr = Intrinsics(W, H, 500.0, 500.0, 319.5, 239.5, D.tolist())
+    with Writer(tmp_path / "d.bag") as w:
+        for topic, msg in (("/cam/color/image_raw", m.image(0, "cam_optical_frame", img)),
+                           ("/cam/depth/image_raw", m.image(0, "cam_optical_frame", depth)),
+                           ("/cam/color/camera_info", m.camera_info(0, "cam_optical_frame", intr))):
+            c = w.add_connection(topic, msg.__msgtype__, typestore=ts)
+            w.write(c, 0, ts.serialize_ros1(msg, msg.__msgtype__))
+    r = _import(tmp_path / "d.bag")
+    f = r.artifact
+    assert not any(f.intrinsics.distortion) and (f.intrinsics.fx, f.intrinsics.cx) == (500.0, 319.5)
+    assert any("undistorted" in n for n in r.notes)
+    grey = f.rgb[..., 0].astype(float)
+    n, labels, stats, centres = cv2.connectedComponentsWithStats((grey > 60).astype(np.uint8))
+    found = centres[1:][stats[1:, cv2.CC_STAT_AREA] > 10]
+    assert len(found) == len(grid)
+    for p in pinhole.reshape(-1, 2):
+        assert np.min(np.linalg.norm(found - p, axis=1)) < 0.5  # px
+    # depth by the nearest pixel: the plane stays exactly 1 m (barrel distortion: the distorted image
+    # covers every undistorted pixel, so none comes from outside it)
+    assert np.array_equal(f.depth, np.ones((H, W), np.float32))
+    # the exported camera info then says what the data is: pinhole, no distortion
+    _export(tmp_path / "again.bag", [("frame", f)])
+    assert not any(_import(tmp_path / "again.bag").artifact.intrinsics.distortion)
 
 
 def _compressed_depth(depth_m: np.ndarray, encoding: str, header_format: bool = True) -> bytes:
