@@ -26,8 +26,12 @@ def blend_labels(rgb: np.ndarray, labels: np.ndarray, alpha: float = 0.55) -> np
 
 
 def put_label(img: np.ndarray, text: str, xy, colour=(255, 255, 255)) -> None:
+    """Text with a dark outline, legible on any background. The outline is the same text drawn
+    shifted by a pixel each way: OpenCV 5 draws thicker text wider, so a thick dark copy under the
+    thin one no longer lines up with it (every label read doubled)."""
     x, y = int(xy[0]), int(xy[1])
-    cv2.putText(img, text, (x, y), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 3, cv2.LINE_AA)
+    for dx, dy in ((-1, -1), (0, -1), (1, -1), (-1, 0), (1, 0), (-1, 1), (0, 1), (1, 1)):
+        cv2.putText(img, text, (x + dx, y + dy), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
     cv2.putText(img, text, (x, y), cv2.FONT_HERSHEY_SIMPLEX, 0.45, colour, 1, cv2.LINE_AA)
 
 
