@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import sys
+import time
 from pathlib import Path
 from typing import Any
 
@@ -91,15 +92,41 @@ def say(message: str) -> None:
     print(message, file=sys.stderr, flush=True)
 
 
-def progress_bar(done: int, total: int, text: str) -> None:
-    """One line on stderr: redrawn in place on a terminal, a line per update in a log."""
-    width = 24
-    filled = int(round(width * done / total)) if total else width
-    line = f"[{'#' * filled}{'.' * (width - filled)}] {done}/{total} {text}"
-    if sys.stderr.isatty():
-        print("\r" + line[:120].ljust(120), end="" if done < total else "\n", file=sys.stderr, flush=True)
-    else:
-        print(line, file=sys.stderr, flush=True)
+def _clock(seconds: float) -> str:
+    s = int(round(seconds))
+    return f"{s // 3600}:{s // 60 % 60:02d}:{s % 60:02d}" if s >= 3600 else f"{s // 60}:{s % 60:02d}"
+
+
+class ProgressBar:
+    """``bar(done, total, text)``: one line on stderr, redrawn in place on a terminal and a line per
+    update in a log, with the time since the work began and, once something is done, an estimate
+    of the time left (the mean pace so far). A new total, or a count that goes back, starts anew."""
+
+    def __init__(self, stream=None, clock=time.perf_counter):
+        self.stream, self.clock = stream, clock
+        self.t0 = self.total = None
+        self.first = self.last = 0
+
+    def line(self, done: int, total: int, text: str) -> str:
+        now = self.clock()
+        if self.t0 is None or total != self.total or done < self.last:
+            self.t0, self.total, self.first = now, total, done
+        self.last = done
+        elapsed = now - self.t0
+        width = 24
+        filled = int(round(width * done / total)) if total else width
+        timing = _clock(elapsed)
+        if self.first < done < total:
+            timing += f", about {_clock(elapsed / (done - self.first) * (total - done))} left"
+        return f"[{'#' * filled}{'.' * (width - filled)}] {done}/{total} {text} ({timing})"
+
+    def __call__(self, done: int, total: int, text: str) -> None:
+        stream = self.stream or sys.stderr
+        line = self.line(done, total, text)
+        if stream.isatty():
+            print("\r" + line[:120].ljust(120), end="" if done < total else "\n", file=stream, flush=True)
+        else:
+            print(line, file=stream, flush=True)
 
 
 def open_cell(cell: Path | None, world, world_path: Path, execute: bool):

@@ -92,11 +92,11 @@ def sim_new_photos(
     set_: list[str] = SetOpt,
 ) -> None:
     """Render photo-like top views of 1-4 cables on a dark cloth, with each cable's mask and centreline."""
-    from dlo.cli.common import progress_bar
+    from dlo.cli.common import ProgressBar
     from dlo.sim.photos import PhotoConfig, write_dataset
 
     cfg = config_for(PhotoConfig, config, set_)
-    r = write_dataset(out, count, seed, cfg, progress=progress_bar)
+    r = write_dataset(out, count, seed, cfg, progress=ProgressBar())
     say(f"new-photos: {r.images} images, {r.cables} cables, {r.crossings} crossings, "
         f"{r.seconds_per_image:.2f} s per image -> {out}")
 
@@ -573,12 +573,12 @@ def experiment_tracking(
 ) -> None:
     """The tracking experiment (Sec. IV-B): a held soft cable moved at random, reconstructed and
     corrected every frame, scored against the truth."""
-    from dlo.cli.common import progress_bar
+    from dlo.cli.common import ProgressBar
     from dlo.experiments.tracking import TrackingConfig, run
 
     if trials < 1 or frames < 1:
         raise InputError("--trials and --frames must be at least 1")
-    for line in run(TrackingConfig(trials=trials, frames=frames, seed=seed), out, progress_bar=progress_bar):
+    for line in run(TrackingConfig(trials=trials, frames=frames, seed=seed), out, progress_bar=ProgressBar()):
         print(line, flush=True)
 
 
@@ -593,14 +593,14 @@ def experiment_handover(
     without and with correction; gaps and collisions from the simulator's truth."""
     import dataclasses
 
-    from dlo.cli.common import progress_bar
+    from dlo.cli.common import ProgressBar
     from dlo.experiments.handover import HandoverExperimentConfig, l_g_values, run
 
     if trials < 1 or not 1 <= configurations <= 4:
         raise InputError("--trials must be at least 1 and --configurations 1 to 4")
     base = HandoverExperimentConfig(seed=seed)
     cfg = dataclasses.replace(base, configurations=base.configurations[:configurations], l_gs=l_g_values(trials))
-    for line in run(cfg, out, progress_bar=progress_bar):
+    for line in run(cfg, out, progress_bar=ProgressBar()):
         print(line, flush=True)
 
 
@@ -619,7 +619,7 @@ def experiment_assembly(
     """The full assembly (Sec. IV-C, Fig. 5): bin picking, handover and mounting into three clips,
     N runs; per-stage and overall success, every failure classified (minutes per run)."""
     from dlo.experiments.assembly import AssemblyExperimentConfig, run
-    from dlo.cli.common import progress_bar
+    from dlo.cli.common import ProgressBar
 
     if runs < 1 or jobs < 1:
         raise InputError("--runs and --jobs must be at least 1")
@@ -629,7 +629,7 @@ def experiment_assembly(
         raise InputError("--keep needs --out (the folder the worlds go to)")
     cfg = AssemblyExperimentConfig(runs=runs, seed=seed, configs=str(configs), jobs=jobs, sequence_run=sequence,
                                    keep=keep)
-    for line in run(cfg, out, progress_bar):
+    for line in run(cfg, out, ProgressBar()):
         print(line, flush=True)
 
 
@@ -645,7 +645,7 @@ def experiment_bin_picking(
     set_: list[str] = SetOpt,
 ) -> None:
     """The paper's bin-picking experiment (Table I): pick every cable out of seeded bins."""
-    from dlo.cli.common import progress_bar
+    from dlo.cli.common import ProgressBar
     from dlo.experiments.bin_picking import bin_picking
     from dlo.stages.pick import PickConfig
 
@@ -653,7 +653,7 @@ def experiment_bin_picking(
         raise InputError("--bins, --cables and --jobs must be at least 1")
     cfg = config_for(PickConfig, config, set_)
     print("bin  DLOs  successful  errors  entanglements  rate[%]")
-    for line in bin_picking(bins, cables, seed, out, cfg, say, progress_bar, jobs=jobs):
+    for line in bin_picking(bins, cables, seed, out, cfg, say, ProgressBar(), jobs=jobs):
         print(line, flush=True)
 
 

@@ -102,3 +102,27 @@ def test_config_show_and_artifact_hash(scenes):
     r = run_dlo("artifact", "hash", scenes / "small" / "world.json")
     assert r.returncode == 0 and len(r.stdout.split()[0]) == 64
     _assert_one_line_error(run_dlo("config", "show", "nope"), 2, "unknown stage")
+
+
+def test_the_progress_bar_says_how_long_it_ran_and_what_is_left():
+    import io
+
+    from dlo.cli.common import ProgressBar
+
+    t = [100.0]
+    out = io.StringIO()
+    bar = ProgressBar(stream=out, clock=lambda: t[0])
+    bar(0, 4, "bin 1")
+    t[0] += 90
+    bar(1, 4, "bin 1 done")
+    t[0] += 90
+    bar(2, 4, "bin 2 done")
+    t[0] += 200
+    bar(4, 4, "done")
+    lines = out.getvalue().splitlines()
+    assert lines[0].endswith("0/4 bin 1 (0:00)")
+    assert lines[1].endswith("1/4 bin 1 done (1:30, about 4:30 left)")  # 90 s a bin, 3 to go
+    assert lines[2].endswith("2/4 bin 2 done (3:00, about 3:00 left)")
+    assert lines[3].endswith("4/4 done (6:20)")
+    bar(0, 10, "a new count")  # another total starts the clock anew
+    assert out.getvalue().splitlines()[-1].endswith("(0:00)")

@@ -247,16 +247,17 @@ def classify(row: dict) -> str:
 def run(cfg: AssemblyExperimentConfig, out: Path | None, progress=None) -> list[str]:
     t0 = time.perf_counter()
     rows: list[dict] = []
-    from concurrent.futures import ProcessPoolExecutor
+    from concurrent.futures import ProcessPoolExecutor, as_completed
 
     # every run in a fresh process: OMPL seeds its sampler once per process, so a run that followed
     # others in a worker planned from another stream than the same seed's run alone
     with ProcessPoolExecutor(max(1, cfg.jobs), max_tasks_per_child=1) as pool:
         futures = [pool.submit(one_run, cfg, i, out) for i in range(cfg.runs)]
-        for f in futures:
+        for f in as_completed(futures):  # as they finish, whichever worker ran them
             rows.append(f.result())
             if progress:
                 progress(len(rows), cfg.runs, f"run {rows[-1]['run']}: {classify(rows[-1])}")
+    rows.sort(key=lambda r: r["run"])
     summary = summarise(rows)
     summary["wall_s"] = round(time.perf_counter() - t0, 1)
     lines = report(summary)

@@ -68,16 +68,21 @@ def bin_picking(bins: int, cables: int, seed: int, out: Path | None, pick_config
     processes, with the same table; the progress bar is then a line per finished bin."""
     rows, picks = [], []
     if jobs > 1:
-        from concurrent.futures import ProcessPoolExecutor
+        from concurrent.futures import ProcessPoolExecutor, as_completed
 
         with ProcessPoolExecutor(jobs) as pool:
             futures = [pool.submit(_one_bin, b, bins, seed + b, cables, out, pick_config, _quiet, _quiet)
                        for b in range(bins)]
-            for f in futures:
+            bar(0, bins, f"{bins} bins, {jobs} at a time")
+            for f in as_completed(futures):  # each bin's line as it finishes
                 row, bin_picks = f.result()
                 rows.append(row)
                 picks += bin_picks
+                bar(len(rows), bins, f"bin {row['bin']} done")
                 yield _bin_line(row)
+        order = sorted(range(len(rows)), key=lambda k: rows[k]["bin"])
+        rows = [rows[k] for k in order]
+        picks.sort(key=lambda p: (p["seed"], p["attempt"]))
     else:
         for b in range(bins):
             row, bin_picks = _one_bin(b, bins, seed + b, cables, out, pick_config, progress, bar)
