@@ -132,13 +132,13 @@ $(P)/held.json $(P)/held.png: $(P)/held.raw.json $(P)/tactile.json $(CONF)/corre
 	$(DLO) correct --shape $(PIPE)/$*/held.raw --tactile $(PIPE)/$*/tactile --config $(CONF)/correct.toml --out $(PIPE)/$*/held --overlay $(PIPE)/$*/held.png 2>&1 | tee $(PIPE)/$*/held.log
 
 $(P)/plan.json $(P)/plan.png: $(P)/carried.json $(P)/held.json $(CONF)/plan-handover.toml
-	$(DLO) plan-handover --world $(PIPE)/$*/carried.json --shape $(PIPE)/$*/held --config $(CONF)/plan-handover.toml --out $(PIPE)/$*/plan --overlay $(PIPE)/$*/plan.png 2>&1 | grep -v "leaked" | tee $(PIPE)/$*/plan.log
+	$(DLO) plan-handover --world $(PIPE)/$*/carried.json --shape $(PIPE)/$*/held --config $(CONF)/plan-handover.toml --out $(PIPE)/$*/plan --overlay $(PIPE)/$*/plan.png 2>&1 | grep --line-buffered -v "leaked" | tee $(PIPE)/$*/plan.log
 
 $(P)/handover/handover.json $(P)/handover/world.json $(if $(SIM),$(P)/handover.truth.json $(P)/handover.png): $(P)/carried.json $(P)/plan.json $(CONF)/handover.toml
 	$(DLO) handover --world $(PIPE)/$*/carried.json --plan $(PIPE)/$*/plan $(ACT) --config $(CONF)/handover.toml --out $(PIPE)/$*/handover $(call truth,$(PIPE)/$*/handover.truth) $(if $(SIM),--overlay $(PIPE)/$*/handover.png) 2>&1 | tee $(PIPE)/$*/handover.log
 
 $(P)/mount/mount.json $(P)/mount/world.json $(if $(SIM),$(P)/mount.truth.json $(P)/mount.png): $(P)/handover/world.json $(P)/held.json $(CONF)/mount.toml
-	$(DLO) mount --world $(PIPE)/$*/handover/world.json --shape $(PIPE)/$*/held $(ACT) --config $(CONF)/mount.toml --out $(PIPE)/$*/mount $(call truth,$(PIPE)/$*/mount.truth) $(if $(SIM),--overlay $(PIPE)/$*/mount.png) 2>&1 | grep -v "leaked" | tee $(PIPE)/$*/mount.log
+	$(DLO) mount --world $(PIPE)/$*/handover/world.json --shape $(PIPE)/$*/held $(ACT) --config $(CONF)/mount.toml --out $(PIPE)/$*/mount $(call truth,$(PIPE)/$*/mount.truth) $(if $(SIM),--overlay $(PIPE)/$*/mount.png) 2>&1 | grep --line-buffered -v "leaked" | tee $(PIPE)/$*/mount.log
 
 # Every stage's report, its score against the simulator's truth (simulation only), and the paths to look at.
 $(P)/summary.txt: $(P)/mount/mount.json

@@ -46,7 +46,7 @@ def mount_cmd(
     real = open_cell(cell, w, world, execute)
     if real is not None and (truth is not None or overlay is not None):
         raise InputError("--truth and --overlay (the simulator's overview camera) are for the simulated cell")
-    new_world, log, true = mount(w, s, cfg, world_hash=run.hash("world"), cell=real)
+    new_world, log, true = mount(w, s, cfg, world_hash=run.hash("world"), cell=real, progress=say)
     seated = sum(p.seated for p in log.pushes)
     line = f"mount: {log.outcome}, {seated} of {len(log.clips)} clip(s) seated by the robots' check"
     if truth is not None:

@@ -352,7 +352,8 @@ class _Failed(Exception):
 
 
 def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash: str | None = None,
-          cell=None) -> tuple[World, MountLog, MountTruth | None]:
+          cell=None, progress: Callable[[str], None] | None = None) -> tuple[World, MountLog, MountTruth | None]:
+    """``progress``: told every transition as it happens (the mount runs for minutes)."""
     for _, method in config.sight.views:
         if method not in ("slab", "shape"):
             raise InputError(f"unknown sight method {method!r} (slab or shape)")
@@ -483,6 +484,8 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
             log.transitions.append(Transition(state, round(now(), 4),
                                               [round(float(v), 5) for v in role.arm.tcp()[:3, 3]],
                                               round(role.arm.opening(), 5), note=f"{role.name}: {text}"))
+            if progress is not None:
+                progress(f"mount {now():6.1f} s: {role.name} {state}" + (f": {text}" if text else ""))
 
         def axis_now() -> np.ndarray:
             return cell.cable_nodes()[built.index(cable_index)]

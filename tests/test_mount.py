@@ -40,8 +40,11 @@ def test_one_clip_mount(held_by_panda):
     jaws open (seated 4.9 mm under the lips before, 0.7 mm over them after: the stiff cable's
     capsules are 2.9 cm long); alone, it stays 6.7 mm under them."""
     one_clip = dataclasses.replace(held_by_panda, clips=[c for c in held_by_panda.clips if c.name == "clip2"])
-    after, log, truth = mount(one_clip, None, MountConfig(clips=("clip2",)))
+    told = []
+    after, log, truth = mount(one_clip, None, MountConfig(clips=("clip2",)), progress=told.append)
     assert log.outcome == "mounted", log.failure
+    # every transition is told as it happens (the mount runs for minutes and would look hung)
+    assert len(told) == len(log.transitions) and told[-1].startswith("mount") and "released" in told[-1]
     assert log.released and [p.seated for p in log.pushes] == [True]
     assert truth.mounted == {"clip2": True}
     assert truth.depth["clip2"] > 0.003  # well under the lips (6.75 mm: on the pocket's floor)
