@@ -22,6 +22,22 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
     add_completion=False,
 )
+
+
+def _version(value: bool) -> None:
+    if value:
+        from dlo import __version__
+        from dlo.artifacts import git_revision
+
+        rev = git_revision()
+        print(f"dlo {__version__}" + (f" ({rev})" if rev else ""))
+        raise typer.Exit()
+
+
+@app.callback()
+def _main(version: bool = typer.Option(False, "--version", callback=_version, is_eager=True,
+                                       help="Print the version (and the git revision of a source checkout).")):
+    """dlo: robotic assembly of cables — each stage a command over JSON/NPZ artifacts."""
 sim_app = typer.Typer(help="The simulated cell.", no_args_is_help=True)
 artifact_app = typer.Typer(help="Inspect artifacts.", no_args_is_help=True)
 config_app = typer.Typer(help="Stage configs.", no_args_is_help=True)

@@ -126,3 +126,10 @@ def test_the_progress_bar_says_how_long_it_ran_and_what_is_left():
     assert lines[3].endswith("4/4 done (6:20)")
     bar(0, 10, "a new count")  # another total starts the clock anew
     assert out.getvalue().splitlines()[-1].endswith("(0:00)")
+
+
+def test_version():
+    from dlo import __version__
+
+    r = run_dlo("--version")
+    assert r.returncode == 0 and r.stdout.startswith(f"dlo {__version__}"), (r.stdout, r.stderr)
