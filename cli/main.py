@@ -720,7 +720,8 @@ def artifact_show(
     check: bool = typer.Option(False, "--check", help="Also load it as a stage would, NPZ included: exit 2 "
                                "on any mismatch."),
 ) -> None:
-    """Schema, provenance and arrays of an artifact."""
+    """An artifact as one JSON document on stdout (for jq): its path, schema, data, provenance and
+    arrays (shape and dtype of each; the values stay in the NPZ)."""
     import json
 
     from dlo import artifacts
@@ -728,8 +729,8 @@ def artifact_show(
     if check:
         artifacts.verify(path)
     doc, json_path = artifacts.read_document(path)
-    print(f"{json_path}: {doc['schema']}")
-    print(json.dumps({"provenance": doc.get("provenance"), "arrays": doc.get("arrays")}, indent=1))
+    print(json.dumps({"path": str(json_path), "schema": doc["schema"], "data": doc.get("data"),
+                      "provenance": doc.get("provenance"), "arrays": doc.get("arrays")}, indent=1))
 
 
 @config_app.command("show")

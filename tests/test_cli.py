@@ -133,3 +133,11 @@ def test_version():
 
     r = run_dlo("--version")
     assert r.returncode == 0 and r.stdout.startswith(f"dlo {__version__}"), (r.stdout, r.stderr)
+
+
+def test_artifact_show_is_one_json_document_with_the_data():
+    r = run_dlo("artifact", "show", ROOT / "fixtures" / "scenes" / "small" / "top.json")
+    assert r.returncode == 0, r.stderr
+    doc = json.loads(r.stdout)
+    assert doc["schema"].startswith("dlo.frame/") and doc["data"]["camera"] == "top"
+    assert doc["provenance"]["stage"] == "capture" and "rgb" in doc["arrays"]
