@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 import typer
+import typer.core
 
 from dlo.cli import bag
 from dlo.cli import cell
@@ -16,7 +17,20 @@ from dlo.cli.common import (CellOpt, ConfigOpt, ExecuteOpt, NoWorkspaceOpt, NumO
 from dlo.config import PRESETS
 from dlo.errors import ActionError, DloError, DryRun, InputError
 
+# --help lists the stages in the order a run goes through them, then the tools
+ORDER = ("sim", "capture", "segment", "select-grasp", "pick", "move", "capture-tactile", "reconstruct", "correct",
+         "plan-handover", "handover", "mount", "frame", "bag", "cell", "eval", "experiment", "bench", "artifact",
+         "config")
+
+
+class _InPipelineOrder(typer.core.TyperGroup):
+    def list_commands(self, ctx):
+        names = super().list_commands(ctx)
+        return sorted(names, key=lambda n: ORDER.index(n) if n in ORDER else len(ORDER))
+
+
 app = typer.Typer(
+    cls=_InPipelineOrder,
     help="dlo: robotic assembly of cables — each stage a command over JSON/NPZ artifacts.",
     no_args_is_help=True,
     pretty_exceptions_enable=False,

@@ -141,3 +141,11 @@ def test_artifact_show_is_one_json_document_with_the_data():
     doc = json.loads(r.stdout)
     assert doc["schema"].startswith("dlo.frame/") and doc["data"]["camera"] == "top"
     assert doc["provenance"]["stage"] == "capture" and "rgb" in doc["arrays"]
+
+
+def test_help_lists_the_stages_in_pipeline_order():
+    r = run_dlo("--help")
+    listed = [line.split()[1] for line in r.stdout.splitlines() if line.startswith("│ ") and line[2:3].isalpha()]
+    stages = ["capture", "segment", "select-grasp", "pick", "move", "capture-tactile", "reconstruct", "correct",
+              "plan-handover", "handover", "mount"]
+    assert [n for n in listed if n in stages] == stages, listed
