@@ -85,21 +85,33 @@ def truth_overlay(rgb, depth, cable_ids, pixels_by_cable, top_layer) -> np.ndarr
     return np.hstack([img, depth_to_rgb(depth)])
 
 
+def muted(rgb: np.ndarray) -> np.ndarray:
+    """The image in dim grey: context for colours drawn over it, which then stand out whatever
+    the cables' own colour (orange masks over orange cables could not be told apart)."""
+    grey = cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2GRAY).astype(np.float64)
+    return np.repeat((40 + 0.45 * grey)[..., None], 3, axis=2).round().astype(np.uint8)
+
+
 def segmentation_overlay(rgb, masks, prompts, top_layer) -> np.ndarray:
-    """Kept masks coloured by id over the image, the top layer outlined, prompts as white dots."""
+    """Kept masks in full colour by id over the image in dim grey, each outlined and numbered in its
+    colour; the top layer outlined in yellow, prompts as white dots."""
     labels = np.full(rgb.shape[:2], -1, np.int64)
     for k in range(len(masks) - 1, -1, -1):  # the best mask on top
         labels[masks[k]] = k
-    img = blend_labels(rgb, labels, 0.6)
+    img = blend_labels(muted(rgb), labels, 0.8)
+    colours = palette(max(len(masks), 1))
     contours, _ = cv2.findContours(top_layer.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
     cv2.drawContours(img, contours, -1, (255, 255, 0), 1)
+    for k, m in enumerate(masks):
+        outline, _ = cv2.findContours(m.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+        cv2.drawContours(img, outline, -1, tuple(int(c) for c in colours[k]), 1)
     for x, y in np.round(prompts).astype(int):
         cv2.circle(img, (int(x), int(y)), 3, (255, 255, 255), -1)
     for k, m in enumerate(masks):
         ys, xs = np.nonzero(m)
         if len(xs):
             i = len(xs) // 2
-            put_label(img, str(k), (xs[i] + 4, ys[i]))
+            put_label(img, str(k), (xs[i] + 4, ys[i]), tuple(int(c) for c in colours[k]))
     return img
 
 
