@@ -192,7 +192,8 @@ def eval_held_shape_cmd(
     r = score_held_shape(s, t)
     cable = r["cable"]
     print(f"{'corrected' if s.corrected else 'visual'} shape of cable {cable}: error mean {r['error_mean_mm']:.1f} / "
-          f"p95 {r['error_p95_mm']:.1f} / max {r['error_max_mm']:.1f} mm, covers {100 * r['coverage']:.0f} % of it")
+          f"p95 {r['error_p95_mm']:.1f} / max {r['error_max_mm']:.1f} mm; it covers {100 * r['coverage']:.0f} % of "
+          "the cable's whole true centreline (points within 1 cm)")
     if out is not None:
         artifacts.write_bytes_atomic(out, json.dumps(r, indent=1).encode())
 

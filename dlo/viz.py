@@ -187,6 +187,11 @@ def held_shape_overlay(rgb, intrinsics, T_world_camera, shape, prompts=None, reg
         cv2.line(img, tuple(pts[k]), tuple(pts[k + 1]), colour, 2, cv2.LINE_AA)
     for x, y in np.round(prompts if prompts is not None else np.zeros((0, 2))).astype(int):
         cv2.circle(img, (int(x), int(y)), 3, (255, 255, 255), -1)
+    legend = [("green: the shape where seen", (0, 220, 0)), ("red: bridged (unseen)", (255, 40, 40)),
+              ("white dots: the segmenter's prompts", (255, 255, 255)),
+              ("yellow: where prompts were sought", (255, 255, 0))]
+    for i, (text, colour) in enumerate(legend):
+        put_label(img, text, (8, 18 + 16 * i), colour)
     return img
 
 
