@@ -4,16 +4,18 @@ from __future__ import annotations
 
 import dataclasses
 
+import cv2
 import numpy as np
 
 from dlo.config import field
 from dlo.errors import InputError
+from dlo.geometry import Intrinsics, look_at
 from dlo.schema import Frame, FrameTruth, World
 from dlo.sim.camera import render, sensed_frame
 from dlo.sim.cell import SimCell
 from dlo.sim.truth import covered_by, sample_centrelines, visible_samples
-from dlo.viz import save_png
-from dlo.world import SensorNoise
+from dlo.viz import put_label, save_png
+from dlo.world import CameraSpec, SensorNoise
 
 
 @dataclasses.dataclass
@@ -103,11 +105,40 @@ def capture(world: World, camera: str, config: CaptureConfig, world_hash: str | 
     return Capture(frame, truth, pixels)
 
 
+def clip_closeups(world, size: tuple[int, int] = (320, 240)) -> list[tuple[str, np.ndarray]]:
+    """A noise-free close-up of each clip, seen along its slot from 12 cm away and above, so that a
+    person can tell whether the cable sits in the pocket, on the lips or beside the clip."""
+    W, H = size
+    views = []
+    with SimCell(world, physics=False) as cell:
+        for clip in world.clips:
+            T = np.asarray(clip.T_world_clip, float)
+            slot = T[:3, 3] + T[:3, 2] * (clip.base_height + clip.slot_depth / 2)
+            eye = slot - 0.10 * T[:3, 1] + 0.06 * T[:3, 2] + 0.02 * T[:3, 0]
+            cam = CameraSpec(f"close-up {clip.name}", "virtual", Intrinsics(W, H, 0.9 * W, 0.9 * W, (W - 1) / 2,
+                                                                          (H - 1) / 2),
+                             look_at(eye, slot).tolist(), near=0.02, far=2.0)
+            rgb, _, _ = render(cell.client, cam)
+            put_label(rgb, clip.name, (6, 16))
+            views.append((clip.name, rgb))
+    return views
+
+
 def save_overview(path, world) -> None:
-    """The overview camera's noise-free image of the cell (for people, not perception)."""
+    """The overview camera's noise-free image of the cell (for people, not perception), and below
+    it a close-up of each clip."""
 
     try:
         frame = capture(world, "overview", CaptureConfig(noise=False)).frame
     except InputError:
         return  # a world without the overview camera
-    save_png(path, frame.rgb)
+    image = frame.rgb
+    views = [rgb for _, rgb in clip_closeups(world)]
+    if views:
+        W = image.shape[1]
+        strip = np.concatenate(views, axis=1)
+        scale = W / strip.shape[1]
+        strip = cv2.resize(strip, (W, int(round(strip.shape[0] * scale))), interpolation=cv2.INTER_AREA) \
+            if scale < 1 else np.pad(strip, ((0, 0), (0, W - strip.shape[1]), (0, 0)))
+        image = np.concatenate([image, strip], axis=0)
+    save_png(path, image)
