@@ -175,8 +175,8 @@ def tactile_reference_cmd(
     frames: int = NumOpt(10, "--frames", ge=1, help="Frames averaged."),
     set_: list[str] = SetOpt,
 ) -> None:
-    """Record a ViTac finger's no-contact reference, the jaws open (name it as the [[gelsight]]
-    table's `reference`): every ViTac frame of that finger is read against it."""
+    """Record a ViTac finger's no-contact reference, the jaws open (name it as the `reference` of
+    the finger's gelsight table): every ViTac frame of that finger is read against it."""
     from dlo.viz import save_png
 
     if frames < 1:

@@ -149,3 +149,24 @@ def test_help_lists_the_stages_in_pipeline_order():
     stages = ["capture", "segment", "select-grasp", "pick", "move", "capture-tactile", "reconstruct", "correct",
               "plan-handover", "handover", "mount"]
     assert [n for n in listed if n in stages] == stages, listed
+
+
+def test_no_help_text_loses_its_brackets_to_markup():
+    # rich reads [...] as markup: "[[gelsight]]" in a help text came out as "[]"
+    import typer.main
+    from typer.testing import CliRunner
+
+    from dlo.cli.main import app
+
+    root = typer.main.get_command(app)
+
+    def paths(cmd, prefix=()):
+        yield prefix
+        if hasattr(cmd, "commands"):  # a group (typer may vendor click: no isinstance)
+            for name, sub in cmd.commands.items():
+                yield from paths(sub, prefix + (name,))
+
+    runner = CliRunner()
+    for path in paths(root):
+        out = runner.invoke(app, [*path, "--help"], terminal_width=200).output
+        assert "[]" not in out, (path, [line for line in out.splitlines() if "[]" in line])
