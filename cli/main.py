@@ -108,6 +108,9 @@ def sim_new_bin(
     world = new_bin(cfg, progress=say)
     run.save(world, out / "world")
     s = world.settle
+    from dlo.model.pile import pile_of
+
+    say(f"new-bin: the pile: {pile_of(world).line()}")
     run.report(f"new-bin: {cfg.cables} cables settled in {s['sim_time']:.1f} s simulated "
                f"({run.elapsed():.1f} s wall), max joint stretch {s['max_stretch']:.1%}")
 

@@ -14,6 +14,7 @@ from dlo import artifacts
 from dlo.artifacts import Provenance
 from dlo.errors import ActionError, DloError
 from dlo.model.cable import world_centrelines
+from dlo.model.pile import pile_of
 from dlo.perception.grasp import SelectGraspConfig
 from dlo.perception.segmenter import SegmentConfig
 from dlo.sim.truth import out_of_bin
@@ -112,6 +113,8 @@ def _one_bin(b: int, bins: int, s: int, cables: int, out: Path | None, pick_conf
     progress(f"bin {b + 1}/{bins} (seed {s}): settling {cables} cables")
     t_bin = time.perf_counter()
     world = new_bin(NewBinConfig(cables=cables, seed=s))
+    pile = pile_of(world)
+    progress(f"bin {b + 1}/{bins} (seed {s}): {pile.line()}")
     attempts = successes = detected = no_grasp = 0
     missed: list[np.ndarray] = []
     counts: dict[str, int] = {}
@@ -183,7 +186,7 @@ def _one_bin(b: int, bins: int, s: int, cables: int, out: Path | None, pick_conf
            "errors": attempts - successes, "entanglements_detected": detected, "success_rate": rate,
            "attempts": attempts, "left_in_bin": left,
            # out of the bin after a pick had ended (slid over the wall, thrown out), never placed
-           "lost": cables - len(world.removed) - left, "results": counts,
+           "lost": cables - len(world.removed) - left, "results": counts, "pile": pile.as_dict(),
            "wall_s": round(time.perf_counter() - t_bin, 1)}
     return row, picks
 
@@ -215,6 +218,14 @@ def _bin_picking_summary(rows: list[dict], picks: list[dict], out: Path | None) 
            f"(paper 29), truly entangled {summary['entanglements_true']}, detection precision "
            f"{_pct(summary['detection_precision'])} recall {_pct(summary['detection_recall'])}; "
            f"results {summary['results']}")
+    piles = [r["pile"] for r in rows if "pile" in r]
+    if piles:
+        yield (f"piles (dlo/model/pile.py): {np.mean([p['crossings'] for p in piles]):.0f} crossings per bin, "
+               f"each cable under {np.mean([np.mean(p['under']) for p in piles]):.1f} others on average, up to "
+               f"{max(p['max_stack'] for p in piles)} stacked, {np.mean([p['connectors_against'] for p in piles]):.1f} "
+               f"connectors against another cable per bin; lifting one raised a second in "
+               f"{summary['entanglements_true']} of {attempts} picks (the paper detected "
+               f"{sum(x[4] for x in PAPER_TABLE_I)} in {sum(x[1] for x in PAPER_TABLE_I)})")
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
         artifacts.write_bytes_atomic(out / "table1.json", json.dumps(
