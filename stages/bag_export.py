@@ -11,6 +11,10 @@ in ``world_frame``):
   grasp          grasp/pose (PoseStamped, T_world_grasp), grasp/shape (PointCloud2, S)
   handover_plan  <robot>/handover/trajectory (JointTrajectory), .../grasp_pose, .../pregrasp_pose
   wrench_series  wrench (WrenchStamped); joint_series: joint_states (JointState)
+  world          every robot: <robot>/robot_description (its URDF, links named <robot>/<link>),
+                 <robot>/joint_states, and world -> <robot>/<link> on /tf_static for every link at
+                 the world's joint angles (rviz and Foxglove draw the robots from these); the
+                 cables' centrelines as cables (PointCloud2)
 Stamps come from the artifact where it has one (frames, series); the rest take ``stamp``.
 """
 
@@ -26,9 +30,12 @@ from dlo import bags
 from dlo.artifacts import Artifact
 from dlo.config import field
 from dlo.errors import InputError
-from dlo.schema import Frame, Grasp, HandoverPlan, HeldShape, JointSeries, ShapeSeries, WrenchSeries
+from dlo.model.cable import world_centrelines
+from dlo.model.kinematics import Arm
+from dlo.model.robots import described
+from dlo.schema import Frame, Grasp, HandoverPlan, HeldShape, JointSeries, ShapeSeries, World, WrenchSeries
 
-EXPORTED = (Frame, ShapeSeries, HeldShape, Grasp, HandoverPlan, WrenchSeries, JointSeries)
+EXPORTED = (Frame, ShapeSeries, HeldShape, Grasp, HandoverPlan, WrenchSeries, JointSeries, World)
 
 
 @dataclasses.dataclass
@@ -107,6 +114,8 @@ def bag_export(writer: bags.BagWriter, items: list[tuple[str, Artifact]], config
         elif isinstance(a, JointSeries):
             for i, t in enumerate(a.stamps_ns):
                 out.append((int(t), f"{prefix}/joint_states", _joint_state(m, int(t), a, i), False))
+        elif isinstance(a, World):
+            out += _world(m, a, default_ns, prefix, world, static, label)
         else:
             raise InputError(f"{label}: a dlo.{a.KIND} artifact has no ROS message here; bag export writes "
                              f"{', '.join(c.KIND for c in EXPORTED)}")
@@ -127,3 +136,26 @@ def _joint_state(m: bags.Messages, t_ns: int, a: JointSeries, i: int):
     cols = [j for j in range(len(a.names)) if any(np.isfinite(r[j]) for r in rows)]
     values = [r[cols] if np.isfinite(r[cols]).all() else np.zeros(0) for r in rows]
     return m.joint_state(t_ns, [a.names[j] for j in cols], *values)
+
+
+def _world(m: bags.Messages, w: World, t: int, prefix: str, world: str, static: dict, label: str) -> list:
+    """The robots of a world as ROS tools draw them, and its cables."""
+    out = []
+    for spec in w.robots:
+        name = _name(spec.name)
+        q = np.asarray(w.robot_q.get(spec.name, spec.home), float)
+        kin = Arm.for_robot(spec)
+        out.append((t, f"{prefix}/{name}/robot_description", m.string(described(spec, name)), True))
+        joints = [kin.model.names[j] for j in range(1, kin.model.njoints)]
+        out.append((t, f"{prefix}/{name}/joint_states",
+                    m.joint_state(t, [f"{name}/{j}" for j in joints], q, [], []), False))
+        for link, T in kin.link_poses(q).items():
+            fid = f"{name}/{link}"
+            if fid in static and not np.allclose(static[fid][1], T, atol=1e-9):
+                raise InputError(f"{label} and {static[fid][2]}: robot {spec.name!r} in two poses; /tf_static "
+                                 "holds one: export them to separate bags")
+            static.setdefault(fid, (t, T, label))
+    cables = [c for c in world_centrelines(w) if len(c)]
+    if cables:
+        out.append((t, f"{prefix}/cables", m.pointcloud2(t, world, np.concatenate(cables)), False))
+    return out

@@ -591,3 +591,37 @@ def test_cli_export_refuses_what_it_cannot_write(tmp_path, small_bag):
     assert small_bag.read_bytes() == before
     assert list(tmp_path.iterdir()) == []
     assert sorted(p.name for p in small_bag.parent.iterdir()) == ["small.bag"]  # no temporary left behind
+
+
+def test_a_world_exports_its_robots_and_cables_for_ros_tools(tmp_path):
+    """Exported bags opened in Foxglove with no robot in them: a world now brings each robot's
+    description, joint states and every link's pose on /tf_static, and the cables."""
+    import xml.etree.ElementTree as ET
+
+    from dlo.model.cable import world_centrelines
+    from dlo.model.kinematics import Arm
+
+    world = artifacts.load(World, ROOT / "fixtures" / "scenes" / "fullrun" / "world.json")
+    counts = _export(tmp_path / "w.bag", [("world", world)])
+    names = [r.name for r in world.robots]
+    for n in names:
+        assert counts[f"/dlo/{n}/robot_description"] == 1 and counts[f"/dlo/{n}/joint_states"] == 1
+    assert counts["/dlo/cables"] == 1 and counts["/tf_static"] == 1
+    with bags.BagReader(tmp_path / "w.bag") as b:
+        urdf = ET.fromstring(b.first("/dlo/ur10e/robot_description").data)
+        links = {link.get("name") for link in urdf.iter("link")}
+        tf = b.first("/tf_static")
+        cables = bags.pointcloud2_to_points(b.first("/dlo/cables"))[0]
+        joints = b.first("/dlo/panda_a/joint_states")
+    assert links and all(link.startswith("ur10e/") for link in links)
+    assert all(m.get("filename", "").startswith("package://example-robot-data/")
+               for m in urdf.iter("mesh") if m.get("filename", "").endswith((".stl", ".dae")))
+    published = {t.child_frame_id: t for t in tf.transforms}
+    assert links <= set(published)  # every link of the description has its pose
+    # the TCP's pose in the bag is the arm model's at the world's joint angles
+    spec = world.robot("ur10e")
+    T = Arm.for_robot(spec).fk(world.robot_q.get("ur10e", spec.home))
+    p = published["ur10e/tcp"].transform.translation
+    np.testing.assert_allclose([p.x, p.y, p.z], T[:3, 3], atol=1e-9)
+    assert len(joints.name) == 7 and joints.name[0].startswith("panda_a/")
+    assert len(cables) == sum(len(c) for c in world_centrelines(world))

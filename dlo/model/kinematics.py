@@ -56,6 +56,14 @@ class Arm:
         pin.framesForwardKinematics(self.model, self.data, np.asarray(q, float))
         return self.T_world_base @ self.data.oMf[self.frame].homogeneous
 
+    def link_poses(self, q) -> dict[str, np.ndarray]:
+        """T_world_link of every link of the model at ``q`` (the fingers where the model holds them)."""
+        import pinocchio as pin
+
+        pin.framesForwardKinematics(self.model, self.data, np.asarray(q, float))
+        return {f.name: self.T_world_base @ self.data.oMf[i].homogeneous
+                for i, f in enumerate(self.model.frames) if f.type == pin.FrameType.BODY}
+
     def jacobian(self, q) -> np.ndarray:
         """6 x n Jacobian of the TCP (linear rows first), world-aligned axes at the TCP."""
         import pinocchio as pin

@@ -251,3 +251,15 @@ def urdf_file(text: str, name: str) -> Path:
     if not path.exists():
         path.write_text(text)
     return path
+
+
+def described(spec, prefix: str) -> str:
+    """``robot_urdf(spec)`` for ROS tools (a robot_description): every link and joint named
+    ``prefix/name``, so that several robots share one tf tree, and meshes as package:// paths of
+    example-robot-data instead of this machine's files."""
+    import re
+
+    urdf = robot_urdf(spec)
+    urdf = re.sub(r'(<(?:link|joint)\b[^>]*\bname=")([^"]+)"', lambda m: f'{m.group(1)}{prefix}/{m.group(2)}"', urdf)
+    urdf = re.sub(r'(<(?:parent|child)\b[^>]*\blink=")([^"]+)"', lambda m: f'{m.group(1)}{prefix}/{m.group(2)}"', urdf)
+    return re.sub(r'filename="[^"]*?/share/example-robot-data/', 'filename="package://example-robot-data/', urdf)
