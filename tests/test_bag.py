@@ -582,9 +582,9 @@ def test_cli_unknown_topic_and_wrong_type(tmp_path, small_bag):
 
 
 def test_cli_export_refuses_what_it_cannot_write(tmp_path, small_bag):
-    world = ROOT / "fixtures" / "scenes" / "small" / "world.json"
-    r = run_dlo("bag", "export", world, "--out", tmp_path / "w.bag")
-    _assert_one_line_error(r, 2, "world.json", "dlo.world artifact has no ROS message")
+    truth = ROOT / "fixtures" / "scenes" / "small" / "top.truth.json"
+    r = run_dlo("bag", "export", truth, "--out", tmp_path / "w.bag")
+    _assert_one_line_error(r, 2, "top.truth.json", "dlo.frame_truth artifact has no ROS message")
     before = small_bag.read_bytes()
     r = run_dlo("bag", "export", ROOT / "fixtures" / "scenes" / "small" / "top.json", "--out", small_bag)
     _assert_one_line_error(r, 2, "exists already")
