@@ -2,7 +2,7 @@
 command a user runs (`dlo eval segment --dataset`), each asserting the floor it stands at, so a
 change that breaks segmentation on real images fails CI. Skipped only where ../shared is absent.
 
-The floors sit a little under the figures measured at the commit that set them (README,
+The floors sit a little under the figures measured at the commit that set them (docs/perception.md,
 Segmentation); the labels themselves are a pixel or two off the cables (`dlo eval labels`), which
 bounds the IoU, not the boundary F-score at 2 px."""
 

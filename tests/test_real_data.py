@@ -2,7 +2,7 @@
 commands a user runs, each asserting the floor a user relies on, so that a change that breaks a
 real-data path fails CI. Skipped, with the path, only where the data is absent (a fresh clone).
 
-Floors, not hashes: the figures they guard are in the README (Grasp selection, Recorded data)."""
+Floors, not hashes: the figures they guard are in the README and docs/perception.md (grasp selection, wire-harness depth images)."""
 
 import json
 
