@@ -8,7 +8,8 @@ from pathlib import Path
 
 import typer
 
-from dlo.cli.common import CellOpt, ConfigOpt, ExecuteOpt, NumOpt, OutOpt, SetOpt, config_for, open_cell, say
+from dlo.backend import open_cell
+from dlo.cli.common import CellOpt, ConfigOpt, ExecuteOpt, NumOpt, OutOpt, SetOpt, config_for, say
 from dlo.errors import InputError
 
 
@@ -52,7 +53,7 @@ def move_cmd(
     cfg = config_for(MoveConfig, config, set_)
     run = StageRun("move", cfg, report=say)
     w = run.load("world", World, world)
-    new = move(w, robot, top_down_tcp(list(to), yaw), cfg, cell=open_cell(cell, w, world, execute))
+    new = move(w, robot, top_down_tcp(list(to), yaw), cfg, cell=open_cell(cell, w, world, execute, say))
     run.save(new, out)
     run.report(f"move: {robot} to ({to[0]:.3f}, {to[1]:.3f}, {to[2]:.3f}) m ({run.elapsed():.1f} s)")
 
@@ -80,7 +81,7 @@ def capture_tactile_cmd(
     cfg = config_for(TactileCaptureConfig, config, set_, seed=seed)
     run = StageRun("capture-tactile", cfg, report=say)
     w = run.load("world", World, world)
-    real = open_cell(cell, w, world, execute=False)  # reading a finger moves nothing
+    real = open_cell(cell, w, world, False, say)  # reading a finger moves nothing
     if real is not None and truth is not None:
         raise InputError("--truth: a real ViTac frame has no ground truth")
     frame, tr = capture_tactile(w, robot, cfg, world_hash=run.hash("world"), cell=real)
@@ -262,7 +263,7 @@ def handover_cmd(
     w = run.load("world", World, world)
     p = run.load("plan", HandoverPlan, plan)
     run.same(p.world_hash, "world", f"{plan} was planned on another world than {world}")
-    real = open_cell(cell, w, world, execute)
+    real = open_cell(cell, w, world, execute, say)
     if real is not None and truth is not None:
         raise InputError("--truth: a real cell has no ground truth")
     new_world, log, true = handover(w, p, cfg, holder=holder, world_hash=run.hash("world"),

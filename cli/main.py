@@ -12,8 +12,9 @@ import typer.core
 from dlo.cli import bag
 from dlo.cli import cell
 from dlo.cli import handover, mount
+from dlo.backend import open_cell
 from dlo.cli.common import (CellOpt, ConfigOpt, ExecuteOpt, NoWorkspaceOpt, NumOpt, OutOpt, SetOpt, WorkspaceOpt,
-                            WorkspaceWorldOpt, apply_workspace, config_for, open_cell, require_workspace, say)
+                            WorkspaceWorldOpt, apply_workspace, config_for, require_workspace, say)
 from dlo.config import PRESETS
 from dlo.errors import ActionError, DloError, DryRun, InputError
 
@@ -159,7 +160,7 @@ def capture_cmd(
     run = StageRun("capture", cfg, report=say)
     w = run.load("world", World, world)
     w.camera(camera)
-    real = open_cell(cell, w, world, execute=False)  # a camera moves nothing
+    real = open_cell(cell, w, world, False, say)  # a camera moves nothing
     if real is not None and truth is not None:
         raise InputError("--truth: a real camera's frame has no ground truth")
     result = capture(w, camera, cfg, world_hash=run.hash("world"), cell=real)
@@ -499,7 +500,7 @@ def pick_cmd(
     w = run.load("world", World, world)
     g = run.load("grasp", Grasp, grasp)
     run.same(g.world_hash, "world", f"{grasp} was selected on a frame of another world than {world}")
-    real = open_cell(cell, w, world, execute)
+    real = open_cell(cell, w, world, execute, say)
     if real is not None and truth is not None:
         raise InputError("--truth: a real cell has no ground truth")
     new_world, result, pick_truth = pick(w, g, cfg, run.hash("world"), run.hash("grasp"), cell=real)

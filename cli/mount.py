@@ -8,7 +8,8 @@ from pathlib import Path
 
 import typer
 
-from dlo.cli.common import CellOpt, ConfigOpt, ExecuteOpt, NumOpt, OutOpt, SetOpt, config_for, open_cell, say
+from dlo.backend import open_cell
+from dlo.cli.common import CellOpt, ConfigOpt, ExecuteOpt, NumOpt, OutOpt, SetOpt, config_for, say
 from dlo.errors import InputError
 
 
@@ -43,7 +44,7 @@ def mount_cmd(
     run = StageRun("mount", cfg, report=say)
     w = run.load("world", World, world)
     s = run.load("shape", HeldShape, shape) if shape is not None else None
-    real = open_cell(cell, w, world, execute)
+    real = open_cell(cell, w, world, execute, say)
     if real is not None and (truth is not None or overlay is not None):
         raise InputError("--truth and --overlay (the simulator's overview camera) are for the simulated cell")
     new_world, log, true = mount(w, s, cfg, world_hash=run.hash("world"), cell=real, progress=say)

@@ -52,7 +52,7 @@ def line_waypoints(kin, q0, dz=-0.03, spacing=0.005):
 
 def test_sim_and_real_arms_share_the_interface():
     from dlo.real.franka import PandaArm
-    from dlo.real.interface import Arm
+    from dlo.model.cell import Arm
     from dlo.real.ur import URArm
     from dlo.sim.robot import SimArm
 
@@ -64,7 +64,7 @@ def test_sim_and_real_arms_share_the_interface():
             want = list(inspect.signature(getattr(Arm, m)).parameters)
             assert list(inspect.signature(getattr(cls, m)).parameters) == want, (cls.__name__, m)
     from dlo.real.cell import RealCell
-    from dlo.real.interface import Cell
+    from dlo.model.cell import Cell
     from dlo.sim.cell import SimCell
 
     members = [m for m in Cell.__dict__ if not m.startswith("_") and callable(Cell.__dict__[m])]

@@ -1,4 +1,4 @@
-"""The real cell: vendor drivers behind the simulated cell's interfaces (dlo/real/interface.py).
+"""The real cell: vendor drivers behind the simulated cell's interfaces (dlo/model/cell.py).
 
 One module per device, each importing its vendor package only inside the function that talks to
 the device, so `dlo` and the simulated cell run without the `real` extra:

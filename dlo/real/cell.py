@@ -2,7 +2,7 @@
 config names, every arm sharing one safety gate. The counterpart of ``dlo.sim.cell.SimCell`` for
 the stages that act (capture, capture-tactile, pick, move, handover, mount): both offer
 
-* ``arm(robot, rng=None, joint_speed=..., linear_speed=...)``: SimArm's interface (dlo/real/interface.py);
+* ``arm(robot, rng=None, joint_speed=..., linear_speed=...)``: SimArm's interface (dlo/model/cell.py);
 * ``frame(camera)``, ``tactile_frame(robot, sensing)``: a camera's RGB-D frame, a ViTac frame;
 * ``move_together(arms, paths, steps_per_leg)``: two arms along joint paths in step;
 * ``contact_watch(robots)``: the simulator's record of unplanned contacts; here a stand-in that

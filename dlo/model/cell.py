@@ -2,7 +2,8 @@
 ``dlo.sim.robot.SimArm`` has and the real drivers implement the same way, and what
 ``dlo.sim.cell.SimCell`` and ``dlo.real.cell.RealCell`` both offer the stages that act (tested).
 
-Units as everywhere (DESIGN.md): joint angles rad, openings m, wrenches N and N m in the
+The protocols live in the cell's model, under both backends; ``dlo.backend.open_cell`` picks the
+backend a stage acts on. Units as everywhere (docs/architecture.md): joint angles rad, openings m, wrenches N and N m in the
 sensor's frame, poses 4 x 4 in the world frame.
 """
 
