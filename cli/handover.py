@@ -121,7 +121,7 @@ def reconstruct_cmd(
     tf = run.load("tactile", TactileFrame, tactile)
     if f.world_hash and tf.world_hash and f.world_hash != tf.world_hash:
         raise InputError(f"{frame} and {tactile} were taken in different worlds")
-    run.lineage["world"] = f.world_hash or tf.world_hash
+    run.record("world", f.world_hash or tf.world_hash)
     result = reconstruct(f, tf, cfg, frame_hash=run.hash("frame"))
     run.save(result.shape, out)
     run.overlay(overlay, lambda p: save_png(p, held_shape_overlay(f.rgb, f.intrinsics, f.T_world_camera, result.shape,

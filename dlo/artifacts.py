@@ -57,13 +57,14 @@ class Provenance:
 
 
 def provenance(stage: str, config, inputs: dict[str, Path] | None = None, seed: int | None = None,
-               t0: float | None = None, lineage: dict[str, str | None] | None = None):
-    """A stage's provenance. ``inputs``: the input artifacts, recorded by content hash; ``lineage``: hashes of what they
-    came from (the world a frame was captured in), so that a later stage can check its inputs
-    belong together."""
+               t0: float | None = None, hashes: dict[str, str | None] | None = None):
+    """A stage's provenance. ``inputs``: the input artifacts, recorded by content hash; ``hashes``:
+    hashes recorded as given (None left out): inputs already hashed, inputs that are no artifact
+    (an image file, a bag), and what the inputs came from (the world a frame was captured in), so
+    that a later stage can check its inputs belong together."""
     cfg = config if isinstance(config, dict) else to_dict(config)
     recorded = {name: content_hash(p) for name, p in (inputs or {}).items()}
-    recorded.update({name: h for name, h in (lineage or {}).items() if h})
+    recorded.update({name: h for name, h in (hashes or {}).items() if h})
     return Provenance(
         stage=stage,
         config=cfg,

@@ -4,21 +4,16 @@ dlo.model.cell; the stages do not know which they got."""
 
 from __future__ import annotations
 
-import sys
 from collections.abc import Callable
 from pathlib import Path
 
 from dlo.errors import InputError
 
 
-def _stderr(line: str) -> None:
-    print(line, file=sys.stderr, flush=True)
-
-
-def open_cell(cell: Path | None, world, world_path: Path, execute: bool, report: Callable[[str], None] = _stderr):
+def open_cell(cell: Path | None, world, world_path: Path, execute: bool, report: Callable[[str], None]):
     """The real cell for a stage that acts (None: the stage builds the simulated one). The world
     must be of the cell it runs on: a simulated world knows cable states that a real cell does not
-    have, and a real world has no physics to simulate."""
+    have, and a real world has no physics to simulate. ``report``: where --execute's warning goes."""
     if cell is None:
         if execute:
             raise InputError("--execute needs --cell: it sends motions to a real cell")

@@ -3,7 +3,7 @@ recorded by content hash, the checks that inputs belong together, the same prove
 artifact the run writes (only the wall time grows), the overlay when asked for, and the report
 line that names what was written.
 
-    run = StageRun("select-grasp", cfg)
+    run = StageRun("select-grasp", cfg, report=say)
     seg = run.load("seg", Segmentation, seg_path)
     frame = run.load("frame", Frame, frame_path)
     run.same(seg.frame_hash, "frame", f"{seg_path} was made from another frame than {frame_path}")
@@ -17,7 +17,6 @@ caller opens it), so a run that fails after its first save leaves nothing behind
 
 from __future__ import annotations
 
-import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -27,20 +26,16 @@ from dlo import artifacts
 from dlo.errors import InputError
 
 
-def _stderr(line: str) -> None:
-    print(line, file=sys.stderr, flush=True)
-
-
 class StageRun:
     """One run of a stage. ``stage``: its name in the provenance; ``config``: its config, or the
     settings of a command without one as a dict (the provenance's seed is the config's ``seed``
-    where it has one)."""
+    where it has one); ``report``: where the report line goes (the commands' stderr)."""
 
-    def __init__(self, stage: str, config: Any, report: Callable[[str], None] = _stderr):
+    def __init__(self, stage: str, config: Any, report: Callable[[str], None]):
         self.stage, self.config, self._say = stage, config, report
         self.t0 = time.perf_counter()
         self.inputs: dict[str, Path] = {}
-        self.lineage: dict[str, str | None] = {}
+        self.recorded: dict[str, str] = {}
         self._hashes: dict[str, str] = {}
         self._first: Path | None = None
         self._overlay: Path | None = None
@@ -63,9 +58,12 @@ class StageRun:
             self._hashes[name] = artifacts.content_hash(self.inputs[name])
         return self._hashes[name]
 
-    def record(self, name: str, digest: str) -> None:
-        """An input that is not an artifact (an image file, a bag), recorded by its own hash."""
-        self.lineage[name] = digest
+    def record(self, name: str, digest: str | None) -> None:
+        """A hash recorded in the provenance as it is (None: nothing): an input that is not an
+        artifact (an image file, a bag), or what the inputs came from (the world a frame was
+        captured in)."""
+        if digest:
+            self.recorded[name] = digest
 
     def same(self, recorded: str | None, name: str, message: str) -> None:
         """Refuse (bad input) when an artifact says it was made from another ``name`` than the
@@ -79,14 +77,16 @@ class StageRun:
     # -- outputs ------------------------------------------------------------------------------
 
     def provenance(self) -> artifacts.Provenance:
-        """What every artifact of this run records (the wall time is taken at each call)."""
-        return artifacts.provenance(self.stage, self.config, inputs=self.inputs,
-                                    seed=getattr(self.config, "seed", None), t0=self.t0, lineage=self.lineage)
+        """What every artifact of this run records (the wall time is taken at each call; the
+        inputs' hashes once, by ``hash``)."""
+        hashes = {name: self.hash(name) for name in self.inputs} | self.recorded
+        return artifacts.provenance(self.stage, self.config, seed=getattr(self.config, "seed", None), t0=self.t0,
+                                    hashes=hashes)
 
-    def save(self, artifact, path: Path, provenance: artifacts.Provenance | None = None) -> Path:
-        """Save ``artifact`` at ``path`` with this run's provenance (or the one given); the first
-        artifact saved is the one the report line names."""
-        saved = artifacts.save(artifact, path, provenance or self.provenance())
+    def save(self, artifact, path: Path) -> Path:
+        """Save ``artifact`` at ``path`` with this run's provenance; the first artifact saved is
+        the one the report line names."""
+        saved = artifacts.save(artifact, path, self.provenance())
         if self._first is None:
             self._first = saved
         return saved
