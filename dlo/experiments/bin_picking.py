@@ -81,8 +81,7 @@ def bin_picking(bins: int, cables: int, seed: int, out: Path | None, pick_config
                 picks += bin_picks
                 bar(len(rows), bins, f"bin {row['bin']} done")
                 yield _bin_line(row)
-        order = sorted(range(len(rows)), key=lambda k: rows[k]["bin"])
-        rows = [rows[k] for k in order]
+        rows.sort(key=lambda r: r["bin"])
         picks.sort(key=lambda p: (p["seed"], p["attempt"]))
     else:
         for b in range(bins):

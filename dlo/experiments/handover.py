@@ -39,9 +39,9 @@ PAPER = {"success_without": 0.065, "success_with": 0.8125, "mean_gap_reduction_c
 
 
 def l_g_values(trials: int) -> tuple[float, ...]:
-    """``trials`` offsets L_g spread evenly over the paper's range (one trial: 10 cm, the default)."""
+    """``trials`` offsets L_g spread evenly over the paper's range (one trial: the planner's default)."""
     if trials == 1:
-        return (0.10,)
+        return (PlanHandoverConfig().l_g,)
     return tuple(round(float(v), 4) for v in np.linspace(*L_G_RANGE, trials))
 
 

@@ -17,6 +17,9 @@ import dataclasses
 
 import numpy as np
 
+from dlo.geometry import resample
+from dlo.model.cable import world_centrelines
+
 
 @dataclasses.dataclass
 class PileStats:
@@ -74,7 +77,7 @@ def pile_statistics(centrelines: list[np.ndarray], diameter: float, connector_si
             under[j] += i_over > 0
             under[i] += j_over > 0
     # stacks: points every half diameter along each cable against every other cable's points
-    pts = [_resample(c, 0.5 * diameter) for c in lines]
+    pts = [resample(c, 0.5 * diameter) for c in lines]
     stacked_len = total = 0
     max_stack = 1 if n else 0
     for i, a in enumerate(pts):
@@ -105,17 +108,8 @@ def pile_statistics(centrelines: list[np.ndarray], diameter: float, connector_si
                      height=float(zs.max() - zs.min()))
 
 
-def _resample(c: np.ndarray, step: float) -> np.ndarray:
-    seg = np.linalg.norm(np.diff(c, axis=0), axis=1)
-    s = np.concatenate([[0.0], np.cumsum(seg)])
-    at = np.arange(0.0, s[-1] + 1e-12, step)
-    return np.stack([np.interp(at, s, c[:, k]) for k in range(3)], axis=1)
-
-
 def pile_of(world, cables: list[int] | None = None) -> PileStats:
     """The pile of a world's cables (those given, else all), from its saved state."""
-    from dlo.model.cable import world_centrelines
-
     lines = world_centrelines(world)
     chosen = range(len(lines)) if cables is None else cables
     specs = [world.cables[i] for i in chosen]
