@@ -141,7 +141,9 @@ def test_a_thick_cable_with_two_loops_in_a_row_is_one_mask():
     # Development photo 1039 (`dlo sim new-photos` defaults): a 20 px cable that loops twice, the
     # two self-crossings four widths apart. Merged into one six-branch node they paired wrongly and
     # the cable came back as two masks (IoU 0.53); each node has four branches, so each is a
-    # crossing of its own.
+    # crossing of its own. With a foreground a pixel wider the first node's pairing left the loop
+    # between the two nodes open at both ends there (two pieces again, IoU 0.76): a loop coming
+    # back to its node unpaired is spliced into the cable that passes it.
     from dlo.perception.evaluate import matched_scores
     from dlo.sim.photos import PhotoConfig, render_photo
 
@@ -162,17 +164,47 @@ def test_a_loop_whose_way_back_lies_on_its_way_in_is_one_mask():
     assert matched_scores(seg.masks, truth)["iou"].min() >= 0.9
 
 
-def test_the_shaded_flank_of_a_cable_on_a_plain_cloth_is_foreground():
+def test_the_shaded_flank_and_the_rim_of_a_cable_on_a_plain_cloth_are_foreground():
     # Lit from one side, a cable's far flank is dim beside its highlight though still lighter than
-    # the dark cloth. With the edge at 0.35 of the contrast of the cable's highlight, the automatic
+    # the dark cloth; and every round cable is darkest at its rim, whose outermost pixel ring is
+    # partly cable. With the edge at 0.35 of the contrast of the cable's highlight, the automatic
     # foreground of these eight photos (the milder development kind) had a mean IoU of 0.862 with
-    # the true one, most of the loss along one side of each cable; at half the step it ends, 0.880.
+    # the true one, most of the loss along one side of each cable; at half the step it ends, 0.887,
+    # with 52 % of the cables' outermost 1.5 px found; with lighter rim pixels counted from 0.35
+    # of it, 0.934 and 77 %.
+    import cv2
+
     from dlo.sim.photos import PhotoConfig, render_photo
 
     config = PhotoConfig(length_px=(600.0, 1400.0), loops=(0, 1), ambient=(0.45, 0.65))
-    ious = []
+    ious, rims = [], []
     for seed in range(2000, 2008):
         rgb, truth, _ = render_photo(seed, config)
         t, f = truth.any(0), prompts.foreground_auto(rgb)
         ious.append((t & f).sum() / (t | f).sum())
-    assert np.mean(ious) >= 0.872, np.round(ious, 3)
+        rim = t & (cv2.distanceTransform(t.astype(np.uint8), cv2.DIST_L2, 3) <= 1.5)
+        rims.append((rim & f).sum() / rim.sum())
+    assert np.mean(ious) >= 0.92, np.round(ious, 3)
+    assert np.mean(rims) >= 0.72, np.round(rims, 3)
+
+
+@pytest.mark.parametrize("cable_rgb, shadow_grey", [((200, 40, 40), 130), ((40, 40, 40), 160)])
+def test_a_shadow_beside_a_cable_on_a_light_panel_is_no_foreground(cable_rgb, shadow_grey):
+    # A shadow is its background darker, right beside the cable that casts it: the lower edge
+    # threshold that takes in a cable's rim takes in 71-78 % of these shadows where it applies to
+    # darker pixels too; it applies to lighter ones only.
+    import cv2
+
+    rgb = np.full((240, 320, 3), 225, np.uint8)
+    pts = np.array([[20, 200], [120, 60], [300, 120]], np.int32).reshape(-1, 1, 2)
+    shadow = np.zeros((240, 320), np.uint8)
+    cv2.polylines(shadow, [pts + 4], False, 255, 10)
+    cable = np.zeros((240, 320), np.uint8)
+    cv2.polylines(cable, [pts], False, 255, 8)
+    rgb[shadow > 0] = shadow_grey
+    rgb[cable > 0] = cable_rgb
+    rgb = cv2.GaussianBlur(rgb, (0, 0), 0.8)
+    fg = prompts.foreground_auto(rgb)
+    beside = (shadow > 0) & (cv2.distanceTransform((cable == 0).astype(np.uint8), cv2.DIST_L2, 3) > 1.5)
+    assert (fg & (cable > 0)).sum() >= 0.9 * (cable > 0).sum()
+    assert (fg & beside).sum() <= 0.05 * beside.sum(), (fg & beside).sum() / beside.sum()

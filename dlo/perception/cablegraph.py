@@ -467,6 +467,7 @@ class _SkeletonGraph:
                 if ends[i] in self.attached or ends[j] in self.attached:
                     self.gap_links |= {ends[i], ends[j]}
         self._open_rings(links)
+        self._close_lassos(links)
         self._bridge_gaps(links)
         return links
 
@@ -499,6 +500,31 @@ class _SkeletonGraph:
                     break
                 e = nxt
 
+    def _close_lassos(self, links) -> None:
+        """A chain of branches that leaves a node and comes back to it, unpaired at both ends, is
+        a loop whose two ends the node's pairing could not join to each other (a hairpin costs
+        more than two ends left over): a cable does not end twice in one crossing. Where another
+        cable passes that node, the loop is its loop and is spliced into it like a ring."""
+        for n, at in self.at.items():
+            for a in sorted(e for e in at if e not in links):
+                if a in links:  # spliced in the meantime
+                    continue
+                chain, e = [], a
+                while True:
+                    out = (e[0], 1 - e[1])
+                    chain.append(e)
+                    nxt = links.get(out)
+                    if nxt is None or len(chain) > len(self.branches):
+                        break
+                    e = nxt
+                z = out
+                if z == a or z in links or self.end_node[z[0]][z[1]] != n:
+                    continue
+                links[a], links[z] = z, a  # the loop closed at its node, then spliced
+                ring = [(b, 1 - s) for b, s in chain]
+                if not self._splice_at(ring, z, links):
+                    del links[a], links[z]
+
     def _link_cost(self, a, b) -> float:
         """The cost of continuing branch end ``a`` into ``b`` (an end joined to its crossing across
         a gap in the foreground pays nothing for the chord's stretch outside it)."""
@@ -511,9 +537,15 @@ class _SkeletonGraph:
     def _splice(self, ring: list[tuple[int, int]], links) -> bool:
         """Join ``ring`` (the ends leaving each of its branches, each linked to the next) into
         a cable passing one of its nodes; False where none passes."""
+        return self._splice_at(ring, None, links)
+
+    def _splice_at(self, ring, only, links) -> bool:
+        """``_splice``, opening the ring only at its link from ``only`` where that is given."""
         on_ring = {b for b, _ in ring}
         best = None
         for x in ring:
+            if only is not None and x != only:
+                continue
             y = links[x]
             n = self.end_node[x[0]][x[1]]
             if n <= 0 or self.end_node[y[0]][y[1]] != n:

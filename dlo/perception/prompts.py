@@ -83,7 +83,8 @@ def top_layer_from_depth(depth: np.ndarray, a_threshold: int, roi: np.ndarray | 
 
 
 def foreground_auto(rgb: np.ndarray, max_width: int = 21, min_contrast: float = 12.0,
-                    darker_weight: float = 0.3, edge_window: int = 7, thick_widths: float = 2.5) -> np.ndarray:
+                    darker_weight: float = 0.3, edge_window: int = 7, thick_widths: float = 2.5,
+                    rim_fraction: float = 0.35, edge_reach: int = 3, noise_percentile: float = 99.7) -> np.ndarray:
     """Cable pixels of an RGB image on a plain background (see the module docstring).
 
     The background is plain but may be shaded or made of a few panels, so its colour is taken
@@ -98,7 +99,15 @@ def foreground_auto(rgb: np.ndarray, max_width: int = 21, min_contrast: float = 
     half of the contrast just inside it (the maximum within ``edge_window`` pixels): the middle of
     the blurred step from cable to background, wherever its height. Measured against the cable's
     brightest part instead (its highlight, across the whole cable), the edge left out the shaded
-    flank of a cable lit from one side. Anything that survives a morphological opening
+    flank of a cable lit from one side. A round cable is darkest at its rim (the surface turns
+    away from the light), so on a background darker than the cable its outermost pixel ring, partly
+    cable, falls below half: pixels *lighter* than their background, up to ``edge_reach`` px out,
+    count from ``rim_fraction`` of the contrast inside, where a shadow (darker, same hue) cannot be
+    one of them. At half, the foreground of rendered photos of cables on dark cloth missed 13 % of the
+    cables' pixels, 60 % of them on that ring; issue 32 measured the same ring on real photos.
+    Nothing out there counts unless it stands out of the background's own texture: the
+    ``noise_percentile`` of the contrast of pixels far from any cable (wood grain, cloth weave).
+    Anything that survives a morphological opening
     with a disk of ``max_width`` pixels (a table edge, a wooden border, a box) is no cable.
     """
     import cv2
@@ -130,8 +139,12 @@ def foreground_auto(rgb: np.ndarray, max_width: int = 21, min_contrast: float = 
     # the edge at half the step it ends: the contrast just inside it is the local maximum
     inside = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (edge_window, edge_window))
     local = cv2.dilate(dist, inside)
-    fg = core | ((dist > 0.5 * local) & (dist > min_contrast)
-                 & (cv2.dilate(core.astype(np.uint8), np.ones((5, 5), np.uint8)) > 0))
+    far = cv2.dilate(core.astype(np.uint8), np.ones((15, 15), np.uint8)) == 0
+    texture = float(np.percentile(dist[far], noise_percentile)) if far.any() else 0.0
+    lighter = lab8[..., 0] > background[..., 0]
+    fraction = np.where(lighter, np.float32(rim_fraction), np.float32(0.5))
+    near = cv2.dilate(core.astype(np.uint8), np.ones((2 * edge_reach + 1,) * 2, np.uint8)) > 0
+    fg = core | ((dist > fraction * local) & (dist > max(min_contrast, texture)) & near)
     fg = cv2.morphologyEx(fg.astype(np.uint8) * 255, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
     # Thick blobs, at half resolution (an opening costs a quarter there). Thick is relative to the
     # cables seen: where two cables cross, the foreground is wider than either, so the disk is
