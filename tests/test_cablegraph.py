@@ -208,3 +208,37 @@ def test_a_shadow_beside_a_cable_on_a_light_panel_is_no_foreground(cable_rgb, sh
     beside = (shadow > 0) & (cv2.distanceTransform((cable == 0).astype(np.uint8), cv2.DIST_L2, 3) > 1.5)
     assert (fg & (cable > 0)).sum() >= 0.9 * (cable > 0).sum()
     assert (fg & beside).sum() <= 0.05 * beside.sum(), (fg & beside).sum() / beside.sum()
+
+
+def test_two_cables_leaving_the_image_side_by_side_are_two_cables():
+    # Where two cables reach the border touching each other, their foreground joins there and the
+    # skeleton ran from one into the other along the border: one U-shaped cable.
+    import cv2
+
+    from dlo.perception.evaluate import matched_scores
+
+    H, W = 300, 400
+    truth = np.zeros((2, H, W), np.uint8)
+    cv2.polylines(truth[0], [np.array([[195, -5], [190, 80], [80, 250]], np.int32).reshape(-1, 1, 2)], False, 1, 12)
+    cv2.polylines(truth[1], [np.array([[207, -5], [215, 90], [340, 230]], np.int32).reshape(-1, 1, 2)], False, 1, 12)
+    rgb = np.full((H, W, 3), 40, np.uint8)
+    rgb[truth.any(0) > 0] = (60, 90, 200)
+    rgb = cv2.GaussianBlur(rgb, (0, 0), 0.8)
+    graph = cablegraph.trace(rgb, truth.any(0) > 0)
+    assert len(graph.cables) == 2
+    assert all(c.score == 1.0 for c in graph.cables)  # each from the border to its free end
+    seg = segment(rgb, None, Intrinsics.centred(W, H), SegmentConfig())
+    assert matched_scores(seg.masks, truth > 0)["iou"].min() >= 0.8
+
+
+def test_a_loop_touching_the_border_stays_in_its_cable():
+    # Milder development photo 2029: a cable's small loop touches the image's bottom border at a
+    # glancing angle. Cut there as two cables leaving the image would be, the loop came back as a
+    # third mask and the cable's IoU fell from 0.95 to 0.85.
+    from dlo.perception.evaluate import matched_scores
+    from dlo.sim.photos import PhotoConfig, render_photo
+
+    rgb, truth, _ = render_photo(2029, PhotoConfig(length_px=(600.0, 1400.0), loops=(0, 1), ambient=(0.45, 0.65)))
+    seg = segment(rgb, None, Intrinsics.centred(rgb.shape[1], rgb.shape[0]), SegmentConfig())
+    assert len(seg.masks) == len(truth) == 2
+    assert matched_scores(seg.masks, truth)["iou"].min() >= 0.9

@@ -205,6 +205,50 @@ class _SkeletonGraph:
                 ends = [-1, -1]  # a closed loop without a junction
             self._add(p, ends)
 
+    def _cut_at_border(self) -> bool:
+        """Cables leave the image at its border; they do not turn back along it. Where two cables
+        reach the border side by side, their foreground joins there and the skeleton runs from one
+        into the other along the border: a branch that comes as close to the border as a cable's
+        end does (the cable's disk there touches it), for no longer than a few widths, between
+        stretches away from it, is two cables' ends, and is cut there into two free ends."""
+        changed = False
+        for b in list(self.branches):
+            p = self.branches[b]
+            if len(p) < 3:
+                continue
+            xs, ys = p[:, 0].astype(int), p[:, 1].astype(int)
+            border = np.minimum(np.minimum(p[:, 0], p[:, 1]), np.minimum(self.W - 1 - p[:, 0], self.H - 1 - p[:, 1]))
+            near = border <= self.dt[ys, xs] + 1.0
+            if not near[1:-1].any() or near[0] or near[-1]:
+                continue
+            idx = np.flatnonzero(near)
+            if path_length(p[idx[0]:idx[-1] + 1]) > 3.0 * self.w:
+                continue  # a cable lying along the border
+            if not self._runs_into_border(p, idx[0], idx[-1]):
+                continue  # a loop or a bend that touches the border on its way along it
+            ends = self.end_node[b]
+            self._remove(b)
+            self._add(p[:idx[0]], [ends[0], 0])
+            self._add(p[idx[-1] + 1:], [0, ends[1]])
+            changed = True
+        return changed
+
+    def _runs_into_border(self, p: np.ndarray, k0: int, k1: int) -> bool:
+        """Whether path ``p`` runs into the border before index ``k0`` and out of it after ``k1``,
+        each within 70 degrees of the border's normal over a cable's width, as two cables leaving
+        the image do (at any angle but along it); a loop touching the border meets it at a
+        glancing angle. (On Ariadne's `simple` set 60 degrees kept one of the three photos this
+        cut mends, 70 all three.)"""
+        mid = p[(k0 + k1) // 2]
+        gaps = [mid[0], mid[1], self.W - 1 - mid[0], self.H - 1 - mid[1]]
+        normal = [(-1.0, 0.0), (0.0, -1.0), (1.0, 0.0), (0.0, 1.0)][int(np.argmin(gaps))]
+        step = max(2, int(round(self.w)))
+        before, after = p[max(0, k0 - step)], p[min(len(p) - 1, k1 + step)]
+        into, out = p[k0] - before, after - p[k1]
+        cos = math.cos(math.radians(70.0))
+        return (float(into @ normal) >= cos * max(np.linalg.norm(into), 1e-9)
+                and float(-(out @ normal)) >= cos * max(np.linalg.norm(out), 1e-9))
+
     @staticmethod
     def _nodes_at(pad, xy) -> list[int]:
         """The nodes next to a branch's end pixel (none: a free end)."""
@@ -243,6 +287,7 @@ class _SkeletonGraph:
             for _ in range(20):
                 changed = self._prune_spurs()
                 changed |= self._dissolve_nodes()
+                changed |= self._cut_at_border()
                 changed |= self._merge_split_crossings(shallow)
                 changed |= self._dissolve_nodes()
                 if not changed:
