@@ -122,9 +122,9 @@ def handover(world: World, plan: HandoverPlan, config: HandoverConfig, holder: s
         search = config.search if config.grasp.correction else ()
         # after a miss the jaws come in again as wide open as on the approach: opened a re-grasp's
         # width, the fingers met a cable lying beyond their tips on the way in and pushed it ahead
-        # of them (an experiment's seed 18 missed at every offset of the search). From a cable on
+        # of them (one assembly run missed at every offset of the search). From a cable on
         # the fingers' blind part they back off opened a re-grasp's width, as before: opened wide,
-        # seed 11's re-grasps ended with the cable 6 mm towards the palm and the mount failed.
+        # one run's re-grasps ended with the cable 6 mm towards the palm and the mount failed.
         result = searching_grasp(cell, panda, cable.diameter, config.grasp, search, straight,
                                  seed=config.seed, true_gap=true_gap, note=note, phase=phase,
                                  opening=spec.gripper.stroke)

@@ -89,3 +89,19 @@ def test_every_package_is_installed_under_dlo():
     found = {module_name(p.parent / "__init__.py") for f in INSTALLED_AS for p in (ROOT / f).rglob("__init__.py")}
     assert set(setup["packages"]) == found
     assert {v: k for k, v in setup["package-dir"].items()} == {k: v for k, v in INSTALLED_AS.items() if k != "dlo"}
+
+
+def test_no_comment_or_help_text_names_an_experiment_seed():
+    # Which seed taught a rule is history: it belongs in a test named after the case or in the
+    # results pages (docs/), not beside the rule, where it reads as if the rule were for that seed.
+    import re
+
+    root = Path(__file__).resolve().parents[1]
+    named = re.compile(r"\bseeds? \d+(?![\d.])")  # not a range: "seeds 0..N-1" says what an option does
+    hits = []
+    for folder in ("dlo", "stages", "cli"):
+        for path in (root / folder).rglob("*.py"):
+            for n, line in enumerate(path.read_text().splitlines(), 1):
+                if named.search(line) and "seed=" not in line and "--seed" not in line:
+                    hits.append(f"{path.relative_to(root)}:{n}: {line.strip()}")
+    assert not hits, "\n".join(hits)

@@ -65,8 +65,8 @@ def vitac_grasp(cell, arm, cable_diameter: float, config: VitacGraspConfig, *, s
     simulator's truth after each closing (for the record, never for the decision; None on the real cell); ``note`` logs a
     transition; ``phase`` names the phase for a contact watch. ``blind_opening``: how far the jaws
     open before backing off from a cable on the finger's blind part (default: ``regrasp_opening``
-    wider than the cable). A free cable bent against one finger rides up with it: the mount's join,
-    an experiment's seed 7, five such re-grasps each found the cable 16-20 mm towards the palm again."""
+    wider than the cable). A free cable bent against one finger rides up with it: the mount's join:
+    in one assembly run five such re-grasps each found the cable 16-20 mm towards the palm again."""
     from dlo.geometry import transform
     from dlo.perception.tactile import axis_in_tcp, find_contact, grasp_centre_in_tcp
 

@@ -57,7 +57,7 @@ class SelectGraspConfig:
     gap_fraction: float = field(
         0.25, "... on this share of the gap's pixels or more refuses the position (on 141 picks of a Table I run: "
         "9 of 16 picks that lifted two cables, 1 of 105 that lifted one; at 0.15, 10 and 7, and select-grasp's "
-        "20 bins lost one top-layer grasp: seed 108's free cables all refused)")
+        "20 bins lost one top-layer grasp: one bin's free cables all refused)")
     wall_clearance: float = field(0.010, "the fingers keep this far from the bin's walls, m")
     wrist_margin: float = field(0.020, "the gripper body keeps this much more: the wrist above it is wider "
                                 "(a grasp 45 mm from a wall stopped the descent 14 cm short)")

@@ -70,7 +70,7 @@ def outside_bin(nodes: list[np.ndarray], bin_spec: BinSpec, radius_of: list[floa
     """Why a cable is not inside the bin (the first one found), or None when all are: through a
     wall (beyond ``tol``), above the rim, or sunk into the floor by more than its radius. Under
     a 31-cable pile the bottom cables press into the floor by about 2 mm (the contacts are soft):
-    seed 205 settled with one 2.1 mm in, and was refused as 'outside' at a 2 mm tolerance."""
+    one bin settled with one 2.1 mm in, and was refused as 'outside' at a 2 mm tolerance."""
     L, W, _ = bin_spec.inner_size
     cx, cy = bin_spec.centre
     for i, (pts, r) in enumerate(zip(nodes, radius_of)):
