@@ -36,6 +36,7 @@ def mount_cmd(
     from dlo import artifacts
     from dlo.schema import HeldShape, World
     from dlo.stages.capture import save_overview
+    from dlo.perception.clipview import IN_SLOT
     from dlo.stages.mount import MountConfig, mount
     from dlo.stages.runner import StageRun
 
@@ -49,7 +50,9 @@ def mount_cmd(
         raise InputError("--truth and --overlay (the simulator's overview camera) are for the simulated cell")
     new_world, log, true = mount(w, s, cfg, world_hash=run.hash("world"), cell=real, progress=say)
     seated = sum(p.seated for p in log.pushes)
-    line = f"mount: {log.outcome}, {seated} of {len(log.clips)} clip(s) seated by the robots' check"
+    seen = sum(p.seen == IN_SLOT for p in log.pushes)
+    line = (f"mount: {log.outcome}, {seated} of {len(log.clips)} clip(s) seated by the robots' hands, {seen} seen in "
+            f"the pocket by the {cfg.seat_view or 'no'} camera")
     if truth is not None:
         mounted = sum(true.mounted.values())
         line += f"; truth: {mounted} of {len(log.clips)} mounted, {len(true.collisions)} collision(s)"

@@ -398,7 +398,8 @@ class ClipPush:
     peak_force: float | None = None  # the largest push force it felt (estimated from its joint torques), N
     end_force: float | None = None  # ... at the end of the push, N
     gap_after: float | None = None  # the helper's ViTac gap after the push, m
-    seated: bool = False  # the cable's axis at the push height and still in hand: what the robots conclude
+    seen: str = ""  # what the seat camera saw in the clip's entrance (dlo/perception/clipview.py)
+    seated: bool = False  # felt at the push height, still in hand, not seen out of the pocket: the robots' verdict
     pushes: int = 0  # pushes it took
     note: str = ""
 
@@ -414,7 +415,7 @@ class MountLog(Artifact):
     helper: str  # the Panda that joined at the first clip and walked on to the others
     world_hash: str | None
     clips: list[str]
-    outcome: str  # mounted (every clip seated by the robots' check) | failed
+    outcome: str  # mounted (every clip seated by the robots' hands, none seen out of its pocket) | failed
     failure: str = ""  # why, in words, when it failed
     pushes: list[ClipPush] = dataclasses.field(default_factory=list)
     transitions: list[Transition] = dataclasses.field(default_factory=list)

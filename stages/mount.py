@@ -48,6 +48,11 @@ segment into the clip; then the helper walks on from clip to clip.
    behind holding the other side: with the clips 10 cm apart a second hand before the clip would
    stand 5 cm from the first, and the Pandas' wrists meet at 10.
 6. **release**: after the last clip the hand opens and backs off; the cable must stay in the clips.
+7. **inspect** (the seat check's third part, by sight): both arms go home, out of the board
+   camera's way (over the row they hide every clip from it), and the camera looks into each clip's
+   entrance (dlo/perception/clipview.py): the cable on the lips or no cable in the pocket fails the
+   mount, whatever the hands felt: they judge the cable beside the clip, and over it a stiff cable
+   can stay on the lips. A clip the camera does not see is left to the hands' check.
 
 The simulator's truth (``MountTruth``): for each clip whether the cable's true centreline lies in
 its pocket after the robots let go (dlo/model/clips.py), the true gaps of every grasp, and every
@@ -62,18 +67,20 @@ from typing import Callable
 
 import numpy as np
 
-from dlo.calibration import level_on_plane
+from dlo.calibration import level_on_plane, shift_onto_tops
 from dlo.config import field
 from dlo.control.vitac_grasp import VitacGraspConfig, in_hand, searching_grasp
 from dlo.errors import ActionError, InputError
 from dlo.geometry import arc_length, backed_off, distance_to_polyline
 from dlo.holding import EMPTY_FRACTION, holders
 from dlo.model.kinematics import Arm
+from dlo.perception.clipview import IN_SLOT, UNSEEN, view_clip
 from dlo.perception.correct import CorrectConfig, correct
 from dlo.perception.held import ReconstructConfig, reconstruct
 from dlo.planning import motion
 from dlo.planning.cograsp import PlanHandoverConfig
 from dlo.planning.scene import PlanningScene
+from dlo.model.clips import top_face
 from dlo.schema import ClipPush, HeldShape, MountLog, MountTruth, Transition, World
 from dlo.sim.cell import SimCell
 from dlo.world import GRAVITY
@@ -100,8 +107,8 @@ class SightConfig:
     look_interval: float = field(1.0, "... this long apart, s")
     steady: float = field(0.01, "... within this, m")
     relook: bool = field(True, "after the join's first closing on nothing the helper backs off over the join and "
-                         "looks again before it feels around (the free part moves on: in an experiment's seeds 5 "
-                         "and 7 it was 2.6 and 11 cm from where the look had put it when the jaws closed, then lay "
+                         "looks again before it feels around (the free part moves on: in two runs of the "
+                         "assembly experiment it was 2.6 and 11 cm from where the look had put it when the jaws closed, then lay "
                          "still there)")
     tip_clearance: float = field(0.003, "the fingertips grasping where it is seen stay this far above the board, m")
     above_board: float = field(0.012, "the cable is looked for no lower than this above the board (the view levelled "
@@ -140,7 +147,7 @@ class MountConfig:
     join_room: tuple[float, ...] = field(
         (0.09, -0.09), "the carrier's pose before the first clip, where it has one that allows it, leaves the helper "
         "a pose at the join this far beside the row too, low over the board, m: the free part may lie there (25 cm out "
-        "it hung up to 9 cm beside the row; an experiment's seed 11 saw it 9.6 cm out on the carrier's side, where "
+        "it hung up to 9 cm beside the row; one assembly run saw it 9.6 cm out on the carrier's side, where "
         "the carrier's forearm left the helper's none)")
     max_level_deg: float = field(40.0, "the carrier pitches its hand by at most this to level the cable, deg")
     droop: float = field(0.8, "the helper looks for the carrier's free cable droop * x^2 below the carrier's jaws "
@@ -152,14 +159,14 @@ class MountConfig:
     wait_over: tuple[float, float] = field(
         (0.08, 0.10), "before the look the helper waits this far out along the row and this much higher than its "
         "pre-grasp over where the droop guess puts the free cable, m, clear of the board camera's view of it ((0, 0): "
-        "where it stands). The free part keeps moving in the carrier's jaws (an experiment's seed 15: 31 mm down "
+        "where it stands). The free part keeps moving in the carrier's jaws (in one assembly run 31 mm down "
         "over 4.5 s after the carry, the look 4.4 s before the closing put it 25 mm too high): waiting there, the "
-        "look comes after the helper's move and 4.3 s before the closing (seeds 7 and 15; 5.4 and 4.4 s from where "
+        "look comes after the helper's move and 4.3 s before the closing (two runs; 5.4 and 4.4 s from where "
         "it stood)")
     tension_force: float = field(1.0, "the helper draws the cable straight until it pulls back with this, N")
     tension_settle: float = field(0.2, "... the helper holding still this long after each move before it feels: read "
                                   "at once, a 2 mm step's own transient read 5.6 N of push, the move over the clips' "
-                                  "1.5 N of pull (an experiment's seed 9: taut at once by that reading; held still, "
+                                  "1.5 N of pull (in one assembly run taut at once by that reading; held still, "
                                   "1 N of pull came 8 mm out)")
     tension_travel: float = field(0.03, "... moving out along the row at most this far, m")
     give_travel: float = field(0.01, "... the hand ahead easing the cable towards the pusher at most this far, m")
@@ -189,11 +196,16 @@ class MountConfig:
     ease: bool = field(True, "after a seated push the pushing hands rise until the cable's axis in them lies at the "
                        "pocket's middle height, at most as far as from the push height to there, before anything "
                        "lets go: pushed to the push height the cable beside the clip is bent over the pocket's "
-                       "floor edge, and a hand opening on it flung it back out through the lips (an experiment's "
-                       "seed 5, the middle clip, the moment the jaws opened)")
+                       "floor edge, and a hand opening on it flung it back out through the lips (an assembly "
+                       "run, the middle clip, the moment the jaws opened)")
     push_timeout: float = field(3.0, "a push held back by the cap this long in all is given up, s")
     reach_tolerance: float = field(0.003, "the push counts as reaching the push height within this, m (short of it "
                                    "by less than push_below, the axis is under the lips)")
+    seat_view: str = field("board", "the camera that looks into each clip's entrance once the arms are home: "
+                           "the mount counts only where it sees no clip with the cable on its lips or "
+                           "without a cable (dlo/perception/clipview.py; empty: the hands' checks alone)")
+    inspect_rise: float = field(0.08, "before the arms go home for the camera's look, each rises this far off the "
+                                "row, m", ge=0)
     free_ik_starts: int = field(12, "random starts of a pose's IK when the first solution collides")
     robot_margin: float = field(0.01, "planned motions keep this clear of the other Panda, m")
     walk_offsets: tuple[float, ...] = field((0.025, 0.04, 0.055), "beyond a later clip the next hand grasps at the "
@@ -222,9 +234,9 @@ class MountConfig:
                                     "cable lies can be 2-3 cm off; a cable crossing the jaws told apart, ``turns_deg``)")
     join_regrasp_cut_imprint: bool = field(False, "the helper's join re-grasps on an imprint cut by the gel's end "
                                            "with a short gap, as every other grasp does (off: there the jaws hold "
-                                           "the cable's free part, and opening them lost it, an experiment's seed 13 "
+                                           "the cable's free part, and opening them lost it, one assembly run "
                                            "twice; the pushers' fresh grasps, the cable held beyond them, need it: "
-                                           "without, seed 10's carrier pushed at a 6.6 mm gap and stalled)")
+                                           "without, one run's carrier pushed at a 6.6 mm gap and stalled)")
     seed: int = field(0, "seed of the sensor noise and the planner")
 
 
@@ -263,8 +275,8 @@ def free_cable(points: np.ndarray, held_at: np.ndarray, length: float, toward: n
                ) -> tuple[float, float, np.ndarray]:
     """How far a cable of ``length`` runs beyond a grasp at ``held_at`` on its shape ``points``:
     (on the side seen, at most, that side's end); the side whose end lies along ``toward``, or
-    the longer side seen. The shape seen may stop short of the cable's ends (an experiment's seed
-    19: 34 of its 60 cm seen, the longer side 21.8 cm beyond the grasp, 40 cm in truth); the rest
+    the longer side seen. The shape seen may stop short of the cable's ends (in one
+    assembly run 34 of its 60 cm seen, the longer side 21.8 cm beyond the grasp, 40 cm in truth); the rest
     of its length lies beyond one end or the other."""
     s = arc_length(points)
     k = int(np.argmin(np.linalg.norm(points - held_at, axis=1)))
@@ -717,7 +729,7 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
             targets, start_z = {}, feeler.arm.tcp()[2, 3]
             for role in movers:
                 # onto the row too: a re-grasp that found the cable across the jaws leaves the hand
-                # where it found it (an experiment's seed 4: 4 cm across the row, the cable pushed
+                # where it found it (in one assembly run 4 cm across the row, the cable pushed
                 # down beside the clip, no force felt)
                 targets[role.name] = axis_onto(role.arm.tcp(), offset_in_hand(role),
                                                origins[fixtures.index(clip)], across, z_axis)
@@ -895,9 +907,8 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
             unlevelled = "" if levelled is not None else ", the view not levelled (too little of the board seen)"
             ceiling = float(np.asarray(tactile.T_world_tcp)[2, 3]) + config.sight.ceiling
             if method == "slab":
-                from dlo.calibration import shift_onto_tops
                 from dlo.perception.held import free_part_at
-                from dlo.model.clips import clip_boxes, top_face
+                from dlo.model.clips import clip_boxes
 
                 frame, shifted = shift_onto_tops(frame, [top_face(c) for c in world.clips])
                 grow = config.sight.clip_margin
@@ -930,6 +941,39 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
             if p is None:
                 return None, f"the {camera} view: {how}, {corrected}"
             return lowest_for(role, p, f"the {camera} view: {how}, {corrected}")
+
+        def inspect() -> list[str]:
+            """Both arms home, upright over their bases (up first, off the cable), then
+            what ``config.seat_view`` sees in each clip's entrance, its view levelled on the board and
+            shifted onto the clips' tops as for the join (each push's ``seen``); the clips seen out of
+            their pockets, described. An arm that finds no way back, or a camera that does not see a
+            clip, leaves that clip to the hands' check."""
+            if not config.seat_view:
+                return []
+            for role in (C, H):
+                T = role.arm.tcp().copy()
+                T[2, 3] += config.inspect_rise
+                try:
+                    plan_to(role, T, f"the {role.name} rising off the row")
+                    home = np.asarray(world.robot(role.name).home, float)
+                    plan_to(role, role.arm.kin.fk(home), f"the {role.name} going home", q_hint=home)
+                except _Failed as e:
+                    note("inspect", str(e), role)
+            try:
+                frame = cell.frame(config.seat_view, seed=config.seed + 41)
+            except InputError as e:
+                note("inspect", f"no {config.seat_view} camera ({e})")
+                return []
+            frame, _ = level_on_plane(frame, board_outline, board_top)
+            frame, _ = shift_onto_tops(frame, [top_face(c) for c in world.clips])
+            out = []
+            for record in log.pushes:
+                view = view_clip(frame, by_name[record.clip], cable.diameter)
+                record.seen = view.state
+                note("inspect", f"{record.clip}: {view.describe()}")
+                if view.state not in (IN_SLOT, UNSEEN):
+                    out.append(f"{record.clip} {view.state}")
+            return out
 
         def wait_near(far: np.ndarray, cable_at: np.ndarray) -> None:
             """The helper over its join at ``far`` on the row, ``wait_over`` out and up from its
@@ -996,7 +1040,7 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
 
         if config.longer_side == "weight":
             # the handover's shape sees the cable in part and its sides came out 2-7 cm too long: it
-            # turned the shorter side ahead in an experiment's seeds 5, 10 and 19 (17-23 cm ahead where
+            # turned the shorter side ahead in three assembly runs (17-23 cm ahead where
             # the row needs 25); the weight felt there told all 13 kept runs right
             C.arm.hold(config.weigh_settle)
             felt, why = heavier_side(C.arm.external_wrench(samples=48), C.arm.tcp(), cable.mass * GRAVITY,
@@ -1078,7 +1122,7 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                     C.arm.hold(0.5)
                     if C.arm.opening() < EMPTY_FRACTION * cable.diameter:
                         # turned jaws down, a cable held near the fingertips slid out between them
-                        # (an experiment's seed 4: 6 mm from the TCP after the handover, 14 at the end)
+                        # (in one assembly run 6 mm from the TCP after the handover, 14 at the end)
                         raise _Failed(f"the {carrier} lost the cable on the carry (its jaws closed to "
                                       f"{1000 * C.arm.opening():.1f} mm)")
                     # 2. join beyond the last clip: the helper grasps the cable's free part where it
@@ -1104,7 +1148,7 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                                     break
                             return seen_at, "; ".join(looks)
 
-                        # the free part swings on after the carry (an experiment's seed 17: 74 mm beside
+                        # the free part swings on after the carry (in one assembly run 74 mm beside
                         # the row at the look, on it 4 s later, when the helper closed)
                         seen_at, how = look_until_still(look, lambda: C.arm.hold(config.sight.look_interval),
                                                         config.sight.looks if last else 1, config.sight.steady)
@@ -1117,7 +1161,7 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                     guess = droop_guess(reach_out)
                     cable_at = sight_join(guess) if config.sight.enabled else guess
                     relook = config.sight.enabled and config.sight.relook
-                    # the pose checked where the hand will close, not over the row: an experiment's seed 5 saw the
+                    # the pose checked where the hand will close, not over the row: one assembly run saw the
                     # free part 14 mm across the row, and the pre-grasp there met the carrier's wrist
                     T_h, q_h = lean_pose(H, cable_at - [0.0, 0.0, config.grasp_bias], C.arm.q(), cable_at=cable_at)
                     try:
@@ -1176,7 +1220,7 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                     if attempt:
                         # the cable slid up the fingers: grasp it afresh where the hand is, push again
                         pusher = pushers[0]
-                        ease(clip, [pusher])  # opening on the cable bent into the clip flings it out (seed 4)
+                        ease(clip, [pusher])  # opening on the cable bent into the clip flings it out
                         pusher.arm.grip(min(pusher.arm.spec.gripper.stroke,
                                             cable.diameter + config.grasp.regrasp_opening))
                         grasp_here(pusher, i, record)
@@ -1184,7 +1228,9 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                     push(clip, record, pushers, giver=giver)
                     contact = in_hand(cell, pushers[0].arm, config.grasp, seed=config.seed + 1000 + 10 * i + attempt)
                     record.gap_after = None if contact is None else round(contact[1], 6)
-                    # 4. seat check
+                    # 4. seat check, the hands' part: felt (the axis in the hand at the push height) and
+                    # tactile (still in the hand); the camera's comes at the end (7.), the arms over
+                    # the row hide the clips from it now
                     record.seated = bool(record.reached and contact is not None)
                     record.pushes = attempt + 1
                     record.note = (f"down {1000 * (record.push_depth or 0):.1f} mm, the cable's axis "
@@ -1215,8 +1261,13 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
             H.arm.hold(config.hold_s)
             pockets("the release")
             log.released = True
-            log.outcome = "mounted"
             note("released", "let go and backed off")
+            # 7. inspect: the arms out of the camera's way, the camera looks into every clip
+            watch.phase = "inspect"
+            out = inspect()
+            if out:
+                raise _Failed(f"the {config.seat_view} camera sees {'; '.join(out)} after the robots let go")
+            log.outcome = "mounted"
         except _Failed as e:
             log.failure = str(e)
             note("failed", str(e))

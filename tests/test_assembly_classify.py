@@ -37,3 +37,11 @@ def test_a_clip_empty_at_the_end_says_whether_the_cable_ever_entered_it():
     assert classify(row) == "mount: a seated clip lost the cable (push 1 into clip2)"
     row["clips_left"] = {"clip1": "never in its pocket"}
     assert "never entered" in classify(row)
+
+
+def test_a_clip_the_camera_sees_empty_at_the_end_is_the_robots_own_finding():
+    # not the disagreement class: the robots did not believe the clip was seated
+    for why in ("the board camera sees clip2 on the lips after the robots let go",
+                "the board camera sees clip1 empty; clip3 on the lips after the robots let go"):
+        c = classify(mount_failure(why, 3, [1, 1, 1]))
+        assert "camera saw a clip without the cable" in c and "check passed" not in c

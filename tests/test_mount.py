@@ -7,6 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 
+from dlo.perception.clipview import IN_SLOT
 from dlo import artifacts
 from dlo.errors import ActionError, InputError
 from dlo.control.vitac_grasp import HANDOVER_GAP
@@ -44,13 +45,30 @@ def test_one_clip_mount(held_by_panda):
     after, log, truth = mount(one_clip, None, MountConfig(clips=("clip2",)), progress=told.append)
     assert log.outcome == "mounted", log.failure
     # every transition is told as it happens (the mount runs for minutes and would look hung)
-    assert len(told) == len(log.transitions) and told[-1].startswith("mount") and "released" in told[-1]
+    assert len(told) == len(log.transitions) and all(t.startswith("mount") for t in told)
+    assert [t.state for t in log.transitions][-2:] == ["released", "inspect"]  # the camera's look, arms home
     assert log.released and [p.seated for p in log.pushes] == [True]
+    assert [p.seen for p in log.pushes] == [IN_SLOT]  # the board camera sees it in the pocket
     assert truth.mounted == {"clip2": True}
     assert truth.depth["clip2"] > 0.003  # well under the lips (6.75 mm: on the pocket's floor)
     assert truth.collisions == []
     assert holders(after) == {}  # both let go
     assert clips.mounted(world_centrelines(after)[0], after.clips[0])
+
+
+def test_a_clip_the_camera_sees_out_of_its_pocket_fails_the_mount(held_by_panda, monkeypatch):
+    # The hands' check judges the cable beside the clip; over it a stiff cable can stay on the
+    # lips. Whatever the hands concluded, the camera's look after they let go decides (the view
+    # itself is tested on rendered clips in tests/test_seat_view.py): here it reports the lips.
+    import dlo.stages.mount as M
+    from dlo.perception.clipview import ON_LIPS, ClipView
+
+    monkeypatch.setattr(M, "view_clip", lambda frame, clip, diameter: ClipView(ON_LIPS, 0.008, 40))
+    one_clip = dataclasses.replace(held_by_panda, clips=[c for c in held_by_panda.clips if c.name == "clip2"])
+    _, log, truth = mount(one_clip, None, MountConfig(clips=("clip2",)))
+    assert [p.seated for p in log.pushes] == [True] and log.released  # the hands found it seated
+    assert log.outcome == "failed" and log.failure == "the board camera sees clip2 on the lips after the robots let go"
+    assert [p.seen for p in log.pushes] == [ON_LIPS]
 
 
 @pytest.fixture(scope="module")
@@ -68,6 +86,7 @@ def test_three_clip_mount(three_clips):
     assert [p.clip for p in log.pushes] == ["clip1", "clip2", "clip3"]
     assert "the board view's slab 25.5 cm out" in next(t.note for t in log.transitions if t.state == "sight")
     assert all(p.seated for p in log.pushes)
+    assert [p.seen for p in log.pushes] == [IN_SLOT] * 3, [p.note for p in log.pushes]
     assert truth.mounted == {"clip1": True, "clip2": True, "clip3": True}
     assert truth.collisions == []
     # the truth's timeline: each clip in its pocket from its push on, and at the release as judged

@@ -170,6 +170,7 @@ def one_run(cfg: AssemblyExperimentConfig, i: int, out: Path | None) -> dict:
         row["mount_clips_tried"] = len(mlog.pushes)
         row["clips_mounted"] = mtruth.mounted
         row["clips_seated_by_robots"] = {p.clip: p.seated for p in mlog.pushes}
+        row["clips_seen_by_camera"] = {p.clip: p.seen for p in mlog.pushes}
         row["mount_pushes"] = [p.pushes for p in mlog.pushes]
         row["mount_peak_forces"] = [p.peak_force for p in mlog.pushes]  # the last push's, N, per clip
         row["mount_collisions"] = [f"{x['robot']}/{x['link']} - {x['other']} ({x['phase']})" for x in mtruth.collisions]
@@ -226,6 +227,8 @@ def classify(row: dict) -> str:
             return "mount: the fresh grasp after a push at the first clip missed the cable"
         if "not seated" in why:
             return "mount: a clip not seated (the push left the cable's axis short)"
+        if "camera sees" in why and "after the robots let go" in why:
+            return "mount: the robots' camera saw a clip without the cable after they let go (their hands' check had passed)"
         if "simulator not" in why:
             left = list((row.get("clips_left") or {}).values())
             if left and all(w == "never in its pocket" for w in left):
