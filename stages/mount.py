@@ -206,6 +206,8 @@ class MountConfig:
                            "without a cable (dlo/perception/clipview.py; empty: the hands' checks alone)")
     inspect_rise: float = field(0.08, "before the arms go home for the camera's look, each rises this far off the "
                                 "row, m", ge=0)
+    replan_time: float = field(2.0, "a joint move the planner found no way for within the join's time limit is "
+                               "planned once more for this long, s (0: given up at once)", ge=0)
     free_ik_starts: int = field(12, "random starts of a pose's IK when the first solution collides")
     robot_margin: float = field(0.01, "planned motions keep this clear of the other Panda, m")
     walk_offsets: tuple[float, ...] = field((0.025, 0.04, 0.055), "beyond a later clip the next hand grasps at the "
@@ -586,16 +588,21 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
             role.scene.set_robot(other(role).name, other(role).arm.q())
             if role.scene.collides(res.q):
                 raise _Failed(f"{what}: the {role.name} would collide there ({role.scene.first_contact(res.q)})")
-            if motion.segment_free(role.scene, q_now, res.q):
-                path = [q_now, res.q]
-            else:
-                jc = config.join
-                found = motion.plan(role.scene, q_now, res.q, planner=jc.planner, time_limit=jc.time_limit,
-                                    resolution=jc.resolution, seed=config.seed)
-                if found.path is None:
-                    raise _Failed(f"{what}: {jc.planner} found no way in {jc.time_limit:.1f} s")
-                path = found.path
+            path, _ = joint_path(role.scene, q_now, res.q, config.seed, what)
             role.arm.follow(list(path[1:]), speed=config.joint_speed)
+
+        def joint_path(scene, q_now, q_goal, seed: int, what: str) -> tuple[list, str]:
+            """The straight joint path where it is free, else OMPL's (and the planner's name), in the
+            join's time limit and, where that finds nothing, once more in ``replan_time``."""
+            if motion.segment_free(scene, q_now, q_goal):
+                return [q_now, q_goal], "straight"
+            jc = config.join
+            limits = [jc.time_limit] + ([config.replan_time] if config.replan_time > 0 else [])
+            found = motion.plan_within(scene, q_now, q_goal, limits, planner=jc.planner, resolution=jc.resolution,
+                                       seed=seed)
+            if found.path is not None:
+                return found.path, found.planner + (" on its second try" if found.extra["tries"] > 1 else "")
+            raise _Failed(f"{what}: {jc.planner} found no way in {' + '.join(f'{t:.1f}' for t in limits)} s")
 
         def let_go(role: _Role, what: str, make_room: float = 0.0) -> None:
             """Open a little, back off up (then ``make_room`` m back along the row, out of the way)."""
@@ -699,15 +706,7 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                     raise _Failed(f"the {role.name}'s {what} at {clip.name} collides ({scene.first_contact(q)})")
             if not motion.segment_free(scene, r_pre.q, r_g.q):
                 raise _Failed(f"the {role.name}'s approach at {clip.name} collides")
-            if motion.segment_free(scene, q_now, r_pre.q):
-                path, planner = [q_now, r_pre.q], "straight"
-            else:
-                res = motion.plan(scene, q_now, r_pre.q, planner=jc.planner, time_limit=jc.time_limit,
-                                  resolution=jc.resolution, seed=config.seed + i)
-                if res.path is None:
-                    raise _Failed(f"{jc.planner} found no way for the {role.name} to {clip.name} in "
-                                  f"{jc.time_limit:.1f} s")
-                path, planner = res.path, res.planner
+            path, planner = joint_path(scene, q_now, r_pre.q, config.seed + i, f"the {role.name} to {clip.name}")
             watch.phase = f"to {clip.name}"
             role.arm.grip(role.arm.spec.gripper.stroke)
             note("approach", f"{len(path)} waypoints to the pre-grasp at {clip.name} ({planner})", role)

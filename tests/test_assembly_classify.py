@@ -45,3 +45,8 @@ def test_a_clip_the_camera_sees_empty_at_the_end_is_the_robots_own_finding():
                 "the board camera sees clip1 empty; clip3 on the lips after the robots let go"):
         c = classify(mount_failure(why, 3, [1, 1, 1]))
         assert "camera saw a clip without the cable" in c and "check passed" not in c
+
+
+def test_a_planner_that_found_no_way_is_its_own_class():
+    c = classify(mount_failure("the panda_a to clip2: RRTConnect found no way in 0.5 + 2.0 s", 2, [1, 0]))
+    assert c == "mount: the planner found no way for an arm's move"

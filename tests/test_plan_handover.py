@@ -86,6 +86,19 @@ def test_planner_finds_a_way_around_an_obstacle(handover_cell):
     assert refused.path is None and "joint limit" in refused.status
 
 
+def test_a_search_that_finds_nothing_in_its_budget_is_tried_again_for_longer(handover_cell):
+    # The mount gave up on a move when RRTConnect found no way in 0.5 s; a longer second try
+    # finds the way around the obstacle that a budget too short for any search cannot.
+    world, _ = handover_cell
+    scene = PlanningScene(world, "panda_a")
+    q0 = np.array([0.95, 1.4, 0.0, -0.4, 0.0, 1.57, 0.78])
+    q1 = np.array([-2.49, 1.4, 0.0, -0.4, 0.0, 1.57, 0.78])
+    once = motion.plan_within(scene, q0, q1, [1e-6])
+    assert once.path is None and once.extra["tries"] == 1
+    r = motion.plan_within(scene, q0, q1, [1e-6, 2.0])
+    assert r.path is not None and r.extra["tries"] == 2 and np.allclose(r.path[-1], q1)
+
+
 def test_bad_input(handover_cell, tmp_path):
     world, shape = handover_cell
     with pytest.raises(InputError, match="less than L_g"):

@@ -237,6 +237,8 @@ def classify(row: dict) -> str:
             if outs:
                 return f"mount: a seated clip lost the cable ({outs[0]})"
             return "mount: the robots' check passed, the cable not in a clip after letting go"
+        if "found no way" in why:
+            return "mount: the planner found no way for an arm's move"
         if "grasp at" in why:
             return "mount: the grasp beyond a later clip missed the cable"
         return "mount: " + why.split(":")[0]

@@ -102,6 +102,22 @@ def plan(scene, q_start, q_goal, *, planner: str = "RRTConnect", time_limit: flo
                       len(path), str(status))
 
 
+def plan_within(scene, q_start, q_goal, time_limits, *, planner: str = "RRTConnect", resolution: float = 0.01,
+                seed: int = 0) -> PathResult:
+    """``plan`` with each of ``time_limits`` in turn until one finds a path: a sampling planner
+    that found nothing in a short budget often finds a way in a longer one (its samples differ from
+    run to run). The result of the last try; ``extra['tries']`` counts them."""
+    result = None
+    for k, limit in enumerate(time_limits, 1):
+        result = plan(scene, q_start, q_goal, planner=planner, time_limit=limit, resolution=resolution, seed=seed)
+        result.extra["tries"] = k
+        if result.path is not None or "joint limit" in result.status:
+            break
+    if result is None:
+        raise ValueError("plan_within needs at least one time limit")
+    return result
+
+
 def timed(path: list[np.ndarray], max_speed: float) -> np.ndarray:
     """Arrival time of each waypoint, s: each leg takes its largest joint move over ``max_speed``
     (rad/s), as the simulated arm's cosine-profile legs do (dlo/sim/robot.py, ``follow``)."""
