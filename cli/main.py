@@ -833,7 +833,7 @@ def bench_select_grasp_cmd(
 
 @bench_app.command("reconstruct")
 def bench_reconstruct_cmd(
-    worlds: int = NumOpt(5, "--worlds", ge=1, help="Held cells (seeds 0..N-1)."),
+    worlds: int = NumOpt(5, "--worlds", ge=1, help="Held cells, seeded 0 to N-1."),
     repeats: int = NumOpt(5, "--repeats", help="Repeats.", ge=1),
 ) -> None:
     """Time reconstruct + correct per frame (one thread), with and without the segmentation."""
@@ -845,7 +845,7 @@ def bench_reconstruct_cmd(
 
 @bench_app.command("plan-handover")
 def bench_plan_handover_cmd(
-    worlds: int = NumOpt(3, "--worlds", ge=1, help="Held cells (seeds 0..N-1)."),
+    worlds: int = NumOpt(3, "--worlds", ge=1, help="Held cells, seeded 0 to N-1."),
     offsets: str = typer.Option("0.08,0.10,0.12,0.15", "--offsets", help="L_g values, m, comma-separated."),
     planner: str = typer.Option("RRTConnect", "--planner"),
 ) -> None:

@@ -410,6 +410,7 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
     board_outline = np.array([(T_board @ [sx * world.board.size[0] / 2, sy * world.board.size[1] / 2, 0.0, 1.0])[:2]
                               for sx, sy in ((-1, -1), (1, -1), (1, 1), (-1, 1))])
     top_of = {c.name: float(np.asarray(c.T_world_clip, float)[2, 3]) for c in fixtures}
+    clip_tops = [top_face(c) for c in world.clips]  # what a view is shifted onto (every clip on the board)
     kins = {p: Arm.for_robot(world.robot(p)) for p in (carrier, helper)}
 
     def push_axis_z(clip) -> float:
@@ -909,7 +910,7 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                 from dlo.perception.held import free_part_at
                 from dlo.model.clips import clip_boxes
 
-                frame, shifted = shift_onto_tops(frame, [top_face(c) for c in world.clips])
+                frame, shifted = shift_onto_tops(frame, clip_tops)
                 grow = config.sight.clip_margin
                 exclude = [(np.asarray(c.T_world_clip, float) @ b.T_clip_box, np.asarray(b.half_extents) + grow)
                            for c in world.clips for b in clip_boxes(c)]
@@ -964,7 +965,7 @@ def mount(world: World, shape: HeldShape | None, config: MountConfig, world_hash
                 note("inspect", f"no {config.seat_view} camera ({e})")
                 return []
             frame, _ = level_on_plane(frame, board_outline, board_top)
-            frame, _ = shift_onto_tops(frame, [top_face(c) for c in world.clips])
+            frame, _ = shift_onto_tops(frame, clip_tops)
             out = []
             for record in log.pushes:
                 view = view_clip(frame, by_name[record.clip], cable.diameter)

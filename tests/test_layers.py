@@ -97,7 +97,7 @@ def test_no_comment_or_help_text_names_an_experiment_seed():
     import re
 
     root = Path(__file__).resolve().parents[1]
-    named = re.compile(r"\bseeds? \d+(?![\d.])")  # not a range: "seeds 0..N-1" says what an option does
+    named = re.compile(r"\bseeds? \d+")
     hits = []
     for folder in ("dlo", "stages", "cli"):
         for path in (root / folder).rglob("*.py"):

@@ -567,7 +567,7 @@ class _SkeletonGraph:
                     continue
                 links[a], links[z] = z, a  # the loop closed at its node, then spliced
                 ring = [(b, 1 - s) for b, s in chain]
-                if not self._splice_at(ring, z, links):
+                if not self._splice(ring, links, only=z):
                     del links[a], links[z]
 
     def _link_cost(self, a, b) -> float:
@@ -579,13 +579,10 @@ class _SkeletonGraph:
             self._costs[key] = self._pair_cost(self._end_props(*a), self._end_props(*b), gap)
         return self._costs[key]
 
-    def _splice(self, ring: list[tuple[int, int]], links) -> bool:
+    def _splice(self, ring: list[tuple[int, int]], links, only: tuple[int, int] | None = None) -> bool:
         """Join ``ring`` (the ends leaving each of its branches, each linked to the next) into
-        a cable passing one of its nodes; False where none passes."""
-        return self._splice_at(ring, None, links)
-
-    def _splice_at(self, ring, only, links) -> bool:
-        """``_splice``, opening the ring only at its link from ``only`` where that is given."""
+        a cable passing one of its nodes, opening it at its link from ``only`` where that is
+        given; False where none passes."""
         on_ring = {b for b, _ in ring}
         best = None
         for x in ring:
